@@ -1,0 +1,347 @@
+"""Scenario configuration: frozen dataclasses, loaded from TOML, validated field by field.
+
+Every error names the dotted field (``netem.profile.p``) and what is allowed; unknown keys are
+rejected, never ignored, because a misspelt key silently falling back to a default is the
+worst kind of experiment bug. Where the paper leaves a value open, the default here is the
+documented choice and the scenario file may change it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Union
+
+
+class ConfigError(ValueError):
+    """A bad configuration value; ``field`` is its dotted path."""
+
+    def __init__(self, field_path: str, problem: str) -> None:
+        super().__init__(f"{field_path}: {problem}")
+        self.field = field_path
+        self.problem = problem
+
+
+def _choices(*names: str) -> dict[str, Any]:
+    return {"choices": list(names)}
+
+
+def _range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+           ) -> dict[str, Any]:
+    return {"range": (lo, hi, lo_open)}
+
+
+# User-registered methods are added to these lists (see ``extend_choices``).
+_CHOICES: dict[str, list[str]] = {}
+
+
+def extend_choices(field_path: str, name: str) -> None:
+    """Allow one more value for a choice field, e.g. a user's own partition method."""
+    _CHOICES.setdefault(field_path, [])
+    if name not in _CHOICES[field_path]:
+        _CHOICES[field_path].append(name)
+
+
+@dataclass(frozen=True)
+class ZenohSettings:
+    """Zenoh session settings. ``extra`` pairs are inserted verbatim as JSON5 (TLS, auth, ACL)."""
+
+    mode: str = field(default="client", metadata=_choices("client", "peer", "router"))
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    extra: tuple[tuple[str, str], ...] = ()
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    id: str = "run"
+    seed: int = field(default=0, metadata=_range(0))
+    agents: int = field(default=3, metadata=_range(1, 64))
+    max_time: float = field(default=900.0, metadata=_range(0, lo_open=True))
+    """Simulated seconds before the run is stopped."""
+    goal: float = field(default=0.95, metadata=_range(0, 1, lo_open=True))
+    """Ground-truth coverage that ends the run (the paper's T_tot uses 95%)."""
+    realtime: float = field(default=0.0, metadata=_range(0))
+    """0: lockstep as fast as the machine allows; R > 0: ticks paced at R x wall clock."""
+    start_timeout: float = field(default=60.0, metadata=_range(0, lo_open=True))
+    liveness_timeout: float = field(default=5.0, metadata=_range(0, lo_open=True))
+    """Wall seconds of silence after which a process is declared lost (realtime mode)."""
+    log_flush: float = field(default=2.0, metadata=_range(0, lo_open=True))
+    """Simulated seconds between MCAP chunk flushes, so a killed process leaves readable logs."""
+
+
+@dataclass(frozen=True)
+class WorldSettings:
+    name: str = "maze"
+    """``maze``, ``subt``, ``small``, or a path to a box-list JSON or an occupancy PNG."""
+    seed: int = field(default=7, metadata=_range(0))
+    """Generation seed of procedural worlds (fixed by default: every user explores one map)."""
+    dt: float = field(default=0.1, metadata=_range(0, 1, lo_open=True))
+    sense_every: int = field(default=1, metadata=_range(1))
+    """Ticks between two scans of a UAV."""
+    sense_range: float = field(default=4.0, metadata=_range(0, lo_open=True))
+    rays_h: int = field(default=120, metadata=_range(1, 4096))
+    rays_v: int = field(default=17, metadata=_range(1, 512))
+    fov_v_deg: float = field(default=120.0, metadata=_range(0, 180))
+    max_speed: float = field(default=1.5, metadata=_range(0, lo_open=True))
+    max_accel: float = field(default=2.0, metadata=_range(0, lo_open=True))
+    uav_radius: float = field(default=0.25, metadata=_range(0, lo_open=True))
+    coverage_voxel: float = field(default=0.1, metadata=_range(0, lo_open=True))
+    image_resolution: float = field(default=0.1, metadata=_range(0, lo_open=True))
+    """Metres per pixel of an occupancy-image world."""
+    image_height: float = field(default=3.2, metadata=_range(0, lo_open=True))
+
+
+@dataclass(frozen=True)
+class AgentSettings:
+    method: str = field(default="voronoi", metadata=_choices("voronoi", "kmedoids"))
+    metric: str = field(default="geodesic", metadata=_choices("geodesic", "euclidean"))
+    ext: str = field(default="ext", metadata=_choices("std", "ext", "samp"))
+    alloc_period: float = field(default=1.0, metadata=_range(0, lo_open=True))
+    voxel: float = field(default=0.1, metadata=_range(0, lo_open=True))
+    ges_size: float = field(default=2.0, metadata=_range(0, lo_open=True))
+    explored_fraction: float = field(default=0.85, metadata=_range(0, 1, lo_open=True))
+    history_spacing: float = field(default=2.0, metadata=_range(0, lo_open=True))
+    """X of Algorithm 1: a History node is added when the UAV is this far from all others."""
+    rho_ff: float = field(default=1.5, metadata=_range(1, lo_open=True))
+    """Penalty on extension F-F edges (the paper only says rho_FF > 1)."""
+    w_uav: float = field(default=1.0, metadata=_range(0))
+    w_medoid: float = field(default=0.5, metadata=_range(0))
+    kmedoids_iters: int = field(default=20, metadata=_range(1))
+    samp_samples: int = field(default=8, metadata=_range(0))
+    samp_window: float = field(default=4.0, metadata=_range(0, lo_open=True))
+    knowledge_timeout: float = field(default=60.0, metadata=_range(0, lo_open=True))
+    """Simulated seconds after which a silent peer is no longer allocated work."""
+    share_period: float = field(default=1.0, metadata=_range(0, lo_open=True))
+
+
+@dataclass(frozen=True)
+class LinkProfile:
+    """One directed link's impairments, in the spirit of tc-netem (times in simulated s)."""
+
+    loss: str = field(default="none", metadata=_choices("none", "bernoulli", "gemodel"))
+    p: float = field(default=0.0, metadata=_range(0, 1))
+    """Bernoulli loss probability, or Gilbert-Elliott good->bad transition probability."""
+    r: float = field(default=1.0, metadata=_range(0, 1))
+    """Gilbert-Elliott bad->good transition probability."""
+    loss_bad: float = field(default=1.0, metadata=_range(0, 1))
+    """Gilbert-Elliott loss probability in the bad state (netem's 1-h)."""
+    loss_good: float = field(default=0.0, metadata=_range(0, 1))
+    """Gilbert-Elliott loss probability in the good state (netem's 1-k)."""
+    delay: float = field(default=0.0, metadata=_range(0))
+    jitter: float = field(default=0.0, metadata=_range(0))
+    jitter_dist: str = field(default="uniform", metadata=_choices("uniform", "normal"))
+    duplicate: float = field(default=0.0, metadata=_range(0, 1))
+    rate_kbit: float = field(default=0.0, metadata=_range(0))
+    """Token-bucket rate; 0 means unlimited."""
+    queue_bytes: int = field(default=4_000_000, metadata=_range(1))
+
+
+@dataclass(frozen=True)
+class LinkOverride:
+    src: int = field(default=0, metadata=_range(0))
+    dst: int = field(default=0, metadata=_range(0))
+    profile: LinkProfile = LinkProfile()
+
+
+@dataclass(frozen=True)
+class NetemSettings:
+    comm: str = field(default="loc", metadata=_choices("loc", "glob"))
+    r_c: float = field(default=6.0, metadata=_range(0, lo_open=True))
+    line_of_sight: bool = False
+    profile: LinkProfile = LinkProfile()
+    links: tuple[LinkOverride, ...] = ()
+
+
+@dataclass(frozen=True)
+class Scenario:
+    run: RunSettings = RunSettings()
+    world: WorldSettings = WorldSettings()
+    agent: AgentSettings = AgentSettings()
+    netem: NetemSettings = NetemSettings()
+    zenoh: ZenohSettings = ZenohSettings()
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Load a scenario TOML file, apply dotted overrides (``{"agent.method": "kmedoids"}``)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(str(path), "no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(str(path), f"not valid TOML: {exc}") from None
+    return from_dict(data, overrides)
+
+
+def from_dict(data: dict[str, Any], overrides: dict[str, Any] | None = None) -> Scenario:
+    data = _deep_copy(data)
+    for dotted, value in (overrides or {}).items():
+        _set_dotted(data, dotted, value)
+    return _build(Scenario, data, "")
+
+
+def replace(scenario: Scenario, overrides: dict[str, Any]) -> Scenario:
+    """A validated copy of ``scenario`` with dotted overrides applied."""
+    return from_dict(to_dict(scenario), overrides)
+
+
+def to_dict(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple):
+        return [to_dict(x) for x in obj]
+    return obj
+
+
+def _deep_copy(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {k: _deep_copy(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_deep_copy(x) for x in v]
+    return v
+
+
+def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
+    *parents, leaf = dotted.split(".")
+    node = data
+    for name in parents:
+        node = node.setdefault(name, {})
+        if not isinstance(node, dict):
+            raise ConfigError(dotted, "is not inside a table")
+    node[leaf] = value
+
+
+def _build(cls: type, data: Any, where: str) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigError(where or "<top>", f"expected a table, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        path = _join(where, unknown[0])
+        raise ConfigError(path, f"unknown key; allowed: {', '.join(fields)}")
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for name, value in data.items():
+        path = _join(where, name)
+        kwargs[name] = _convert(hints[name], value, path)
+        _validate(fields[name], kwargs[name], path)
+    return cls(**kwargs)
+
+
+def _join(where: str, name: str) -> str:
+    return f"{where}.{name}" if where else name
+
+
+def _convert(tp: Any, v: Any, where: str) -> Any:
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (Union, types.UnionType):
+        if v is None:
+            return None
+        return _convert(next(a for a in args if a is not type(None)), v, where)
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, v, where)
+    if tp is bool:
+        if not isinstance(v, bool):
+            raise ConfigError(where, f"expected true or false, got {v!r}")
+        return v
+    if tp is int:
+        if not isinstance(v, int) or isinstance(v, bool):
+            raise ConfigError(where, f"expected an integer, got {v!r}")
+        return v
+    if tp is float:
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            raise ConfigError(where, f"expected a finite number, got {v!r}")
+        return float(v)
+    if tp is str:
+        if not isinstance(v, str):
+            raise ConfigError(where, f"expected a string, got {v!r}")
+        return v
+    if origin is tuple:
+        if not isinstance(v, (list, tuple)):
+            raise ConfigError(where, f"expected a list, got {v!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], x, f"{where}[{i}]") for i, x in enumerate(v))
+        if len(v) != len(args):
+            raise ConfigError(where, f"expected {len(args)} values, got {len(v)}")
+        return tuple(_convert(a, x, f"{where}[{i}]")
+                     for i, (a, x) in enumerate(zip(args, v, strict=True)))
+    raise ConfigError(where, f"unsupported type {tp!r}")  # pragma: no cover - schema bug
+
+
+def _validate(f: dataclasses.Field, value: Any, where: str) -> None:
+    choices = list(f.metadata.get("choices", ())) + _CHOICES.get(where.split("[")[0], [])
+    if choices and value not in choices:
+        raise ConfigError(where, f"{value!r} is not one of {', '.join(choices)}")
+    if "range" in f.metadata:
+        lo, hi, lo_open = f.metadata["range"]
+        if lo is not None and (value < lo or (lo_open and value == lo)):
+            bound = f"> {lo}" if lo_open else f">= {lo}"
+            raise ConfigError(where, f"must be {bound}, got {value}")
+        if hi is not None and value > hi:
+            raise ConfigError(where, f"must be <= {hi}, got {value}")
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def to_toml(scenario: Scenario) -> str:
+    """The resolved scenario as TOML that ``load`` reads back to an equal Scenario."""
+    lines: list[str] = []
+    _emit_table(lines, "", to_dict(scenario))
+    return "\n".join(lines).strip() + "\n"
+
+
+def _emit_table(lines: list[str], name: str, table: dict[str, Any]) -> None:
+    scalars = {k: v for k, v in table.items() if not _is_table(v) and not _is_table_array(v)}
+    if name and (scalars or not table):
+        lines.append(f"\n[{name}]")
+    for k, v in scalars.items():
+        lines.append(f"{k} = {_toml_value(v)}")
+    for k, v in table.items():
+        sub = _join(name, k)
+        if _is_table(v):
+            _emit_table(lines, sub, v)
+        elif _is_table_array(v):
+            for item in v:
+                lines.append(f"\n[[{sub}]]")
+                _emit_array_item(lines, sub, item)
+
+
+def _emit_array_item(lines: list[str], name: str, item: dict[str, Any]) -> None:
+    for k, v in item.items():
+        if not _is_table(v):
+            lines.append(f"{k} = {_toml_value(v)}")
+    for k, v in item.items():
+        if _is_table(v):
+            _emit_table(lines, f"{name}.{k}", v)
+
+
+def _is_table(v: Any) -> bool:
+    return isinstance(v, dict)
+
+
+def _is_table_array(v: Any) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        escaped = v.replace("\\", "\\\\").replace('"', '\\"')
+        return f'"{escaped}"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")

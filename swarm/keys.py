@@ -1,0 +1,97 @@
+"""Every Zenoh key expression of a run. Nothing else in the project spells a key.
+
+All keys live under ``swarm/<run>/`` so that two swarms can share one Zenoh network.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+_RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+ROLES = ("world", "netem", "agent", "launch", "replay")
+
+
+def check_run_id(run: str) -> str:
+    if not _RUN_ID.match(run):
+        raise ValueError(f"run id {run!r} must be 1-64 characters of A-Z a-z 0-9 _ -")
+    return run
+
+
+@dataclass(frozen=True)
+class Keys:
+    run: str
+
+    def __post_init__(self) -> None:
+        check_run_id(self.run)
+
+    @property
+    def root(self) -> str:
+        return f"swarm/{self.run}"
+
+    # world
+    @property
+    def clock(self) -> str:
+        return f"{self.root}/world/clock"
+
+    @property
+    def poses(self) -> str:
+        return f"{self.root}/world/poses"
+
+    @property
+    def coverage(self) -> str:
+        return f"{self.root}/world/coverage"
+
+    # per UAV
+    def scan(self, uav: int | str) -> str:
+        return f"{self.root}/uav/{uav}/scan"
+
+    def cmd(self, uav: int | str) -> str:
+        return f"{self.root}/uav/{uav}/cmd"
+
+    def status(self, uav: int | str) -> str:
+        return f"{self.root}/uav/{uav}/status"
+
+    # network emulation
+    def tx(self, uav: int | str) -> str:
+        return f"{self.root}/net/tx/{uav}"
+
+    def rx(self, uav: int | str) -> str:
+        return f"{self.root}/net/rx/{uav}"
+
+    @property
+    def net_done(self) -> str:
+        return f"{self.root}/net/done"
+
+    # control and liveness
+    @property
+    def stop(self) -> str:
+        return f"{self.root}/ctl/stop"
+
+    def alive(self, role: str, instance: str | int = "*") -> str:
+        """One liveliness token key per process instance (same-key tokens would merge)."""
+        if role not in ROLES and role != "*":
+            raise ValueError(f"unknown role {role!r}")
+        return f"{self.root}/ctl/alive/{role}/{instance}"
+
+    def alive_all(self) -> str:
+        return f"{self.root}/ctl/alive/**"
+
+    # parsing
+    def uav_of(self, key: str) -> int:
+        """The UAV id in a per-UAV key (``.../uav/3/scan``, ``.../net/tx/3``)."""
+        tail = key[len(self.root) + 1:] if key.startswith(self.root + "/") else ""
+        parts = tail.split("/")
+        if len(parts) == 3 and parts[0] == "uav":
+            return int(parts[1])
+        if len(parts) == 3 and parts[0] == "net" and parts[1] in ("tx", "rx"):
+            return int(parts[2])
+        raise ValueError(f"not a per-UAV key of run {self.run}: {key!r}")
+
+    def alive_of(self, key: str) -> tuple[str, str]:
+        """(role, instance) of a liveliness key."""
+        prefix = f"{self.root}/ctl/alive/"
+        if not key.startswith(prefix):
+            raise ValueError(f"not a liveliness key of run {self.run}: {key!r}")
+        role, _, instance = key[len(prefix):].partition("/")
+        return role, instance

@@ -1,0 +1,199 @@
+"""MCAP logs: JSON + JSON-schema channels, so Foxglove opens them as they are.
+
+Log times are simulated time in nanoseconds. A writer flushes a chunk at least every
+``flush_every`` simulated seconds, so a killed process leaves a file readable up to its last
+flush; the reader reads such a truncated file up to the damage and says it was interrupted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mcap.exceptions import McapError
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+ANY_OBJECT: dict[str, Any] = {"type": "object"}
+
+
+def ns(t: float) -> int:
+    return max(0, int(round(t * 1e9)))
+
+
+def foxglove_time(t: float) -> dict[str, int]:
+    sec = math.floor(t)
+    return {"sec": int(sec), "nsec": int(round((t - sec) * 1e9)) % 1_000_000_000}
+
+
+class McapLog:
+    """An MCAP file of JSON messages; one channel per topic, registered on first use."""
+
+    def __init__(self, path: str | Path, *, flush_every: float = 2.0,
+                 metadata: dict[str, str] | None = None) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        self._writer = Writer(self._file, compression=CompressionType.ZSTD,
+                              chunk_size=512 * 1024)
+        self._writer.start(profile="", library="swarm-explore")
+        if metadata:
+            self._writer.add_metadata("run", {k: str(v) for k, v in metadata.items()})
+        self._channels: dict[str, int] = {}
+        self._flush_every = flush_every
+        self._last_flush = 0.0
+        self._seq = 0
+        self.closed = False
+
+    def channel(self, topic: str, schema_name: str = "", schema: dict[str, Any] | None = None,
+                ) -> int:
+        cid = self._channels.get(topic)
+        if cid is None:
+            sid = self._writer.register_schema(
+                name=schema_name or topic.strip("/").replace("/", "."),
+                encoding="jsonschema",
+                data=json.dumps(schema or ANY_OBJECT).encode(),
+            )
+            cid = self._writer.register_channel(topic=topic, message_encoding="json",
+                                                schema_id=sid)
+            self._channels[topic] = cid
+        return cid
+
+    def write(self, topic: str, t: float, obj: dict[str, Any], schema_name: str = "",
+              schema: dict[str, Any] | None = None) -> None:
+        if self.closed:
+            return
+        cid = self.channel(topic, schema_name, schema)
+        self._seq += 1
+        self._writer.add_message(channel_id=cid, log_time=ns(t), publish_time=ns(t),
+                                 data=json.dumps(obj, separators=(",", ":")).encode(),
+                                 sequence=self._seq)
+        if t - self._last_flush >= self._flush_every:
+            self.flush()
+            self._last_flush = t
+
+    def flush(self) -> None:
+        if not self.closed:
+            self._writer.flush()
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        self._writer.finish()
+        self._file.close()
+
+    def __enter__(self) -> McapLog:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@dataclass(frozen=True)
+class Record:
+    topic: str
+    t: float
+    data: dict[str, Any]
+
+
+class LogReader:
+    """Reads every JSON message of a file in order; tolerates a truncated tail."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.interrupted = False
+        """True when the file ended without its footer (the writer did not finish)."""
+        self.error: str | None = None
+
+    def records(self, topics: Iterable[str] | None = None) -> Iterator[Record]:
+        wanted = set(topics) if topics is not None else None
+        channels: dict[int, str] = {}
+        finished = False
+        with open(self.path, "rb") as f:
+            reader = StreamReader(f, skip_magic=False)
+            try:
+                for rec in reader.records:
+                    if isinstance(rec, Channel):
+                        channels[rec.id] = rec.topic
+                    elif isinstance(rec, Message):
+                        topic = channels.get(rec.channel_id, "")
+                        if wanted is None or topic in wanted:
+                            yield Record(topic, rec.log_time / 1e9, json.loads(rec.data))
+                    elif isinstance(rec, Schema):
+                        continue
+                    elif type(rec).__name__ == "Footer":
+                        finished = True
+            except (McapError, EOFError, ValueError, OSError) as exc:
+                self.error = f"{type(exc).__name__}: {exc}"
+        self.interrupted = not finished
+
+    def metadata(self) -> dict[str, str]:
+        out: dict[str, str] = {}
+        with open(self.path, "rb") as f:
+            try:
+                for rec in StreamReader(f).records:
+                    if type(rec).__name__ == "Metadata":
+                        out.update(rec.metadata)  # type: ignore[attr-defined]
+            except (McapError, EOFError, ValueError, OSError):
+                pass
+        return out
+
+
+# --------------------------------------------------------------------------- Foxglove helpers
+# Foxglove's 3D panel recognises these schema names; the JSON layouts follow its schemas.
+
+SCENE_UPDATE = "foxglove.SceneUpdate"
+POSES_IN_FRAME = "foxglove.PosesInFrame"
+
+
+def color(r: float, g: float, b: float, a: float = 1.0) -> dict[str, float]:
+    return {"r": r, "g": g, "b": b, "a": a}
+
+
+def pose(position: Iterable[float], yaw: float = 0.0) -> dict[str, Any]:
+    x, y, z = (float(v) for v in position)
+    return {"position": {"x": x, "y": y, "z": z},
+            "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)}}
+
+
+def cube(position: Iterable[float], size: Iterable[float], rgba: dict[str, float],
+         yaw: float = 0.0) -> dict[str, Any]:
+    sx, sy, sz = (float(v) for v in size)
+    return {"pose": pose(position, yaw), "size": {"x": sx, "y": sy, "z": sz}, "color": rgba}
+
+
+def sphere(position: Iterable[float], diameter: float, rgba: dict[str, float]) -> dict[str, Any]:
+    d = float(diameter)
+    return {"pose": pose(position), "size": {"x": d, "y": d, "z": d}, "color": rgba}
+
+
+def line_list(points: Iterable[Iterable[float]], rgba: dict[str, float], thickness: float = 0.05,
+              ) -> dict[str, Any]:
+    """Pairs of points, each pair one segment (foxglove LineType LINE_LIST = 2)."""
+    pts = [{"x": float(p[0]), "y": float(p[1]), "z": float(p[2])} for p in points]  # type: ignore[index]
+    return {"type": 2, "pose": pose((0, 0, 0)), "thickness": thickness, "scale_invariant": False,
+            "points": pts, "color": rgba, "colors": [], "indices": []}
+
+
+def entity(entity_id: str, t: float, *, frame: str = "world", cubes: list | None = None,
+           spheres: list | None = None, lines: list | None = None) -> dict[str, Any]:
+    return {"timestamp": foxglove_time(t), "frame_id": frame, "id": entity_id,
+            "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False, "metadata": [],
+            "arrows": [], "cubes": cubes or [], "spheres": spheres or [], "cylinders": [],
+            "lines": lines or [], "triangles": [], "texts": [], "models": []}
+
+
+def scene_update(entities: list[dict[str, Any]]) -> dict[str, Any]:
+    return {"deletions": [], "entities": entities}
+
+
+def poses_in_frame(t: float, positions: Iterable[Iterable[float]], frame: str = "world",
+                   ) -> dict[str, Any]:
+    return {"timestamp": foxglove_time(t), "frame_id": frame,
+            "poses": [pose(p) for p in positions]}

@@ -1,0 +1,153 @@
+"""The one place that opens Zenoh sessions.
+
+Facts measured on this machine drive the defaults: multicast scouting on the default interface
+reaches off the machine, so it is always off and endpoints are explicit; CongestionControl.DROP
+lost 60% of a burst, so everything that must arrive is published with BLOCK; a subscriber gets
+its own session's puts unless told otherwise.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from swarm import wire
+from swarm.config import ZenohSettings
+from swarm.keys import Keys
+
+Handler = Callable[[str, Any], None]
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that is free right now on ``host`` (the OS picks it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def loopback(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", json.dumps(settings.mode))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
+    cfg.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
+    for key, value in settings.extra:
+        cfg.insert_json5(key, value)
+    return cfg
+
+
+def open_session(settings: ZenohSettings) -> zenoh.Session:
+    return zenoh.open(zenoh_config(settings))
+
+
+class Bus:
+    """A Zenoh session that speaks wire messages and counts every frame it drops.
+
+    Handlers run on Zenoh's threads: processes hand messages to their own queue there.
+    """
+
+    def __init__(self, settings: ZenohSettings, keys: Keys) -> None:
+        self.keys = keys
+        self.session = open_session(settings)
+        self.drops: Counter[str] = Counter()
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._subscribers: list[Any] = []
+        self._tokens: list[Any] = []
+        self._lock = threading.Lock()
+
+    # publishing
+    def publish(self, key: str, msg: Any) -> int:
+        """Encode and publish; returns the frame size in bytes."""
+        data = wire.encode(msg)
+        self.publish_raw(key, data)
+        return len(data)
+
+    def publish_raw(self, key: str, data: bytes) -> None:
+        pub = self._publishers.get(key)
+        if pub is None:
+            with self._lock:
+                pub = self._publishers.get(key)
+                if pub is None:
+                    pub = self.session.declare_publisher(
+                        key, congestion_control=zenoh.CongestionControl.BLOCK
+                    )
+                    self._publishers[key] = pub
+        pub.put(data)
+
+    # subscribing
+    def subscribe(self, key: str, handler: Handler, *, expect: type | None = None) -> None:
+        """Call ``handler(key, message)`` for every valid frame on ``key``; count the rest."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            data = sample.payload.to_bytes()
+            try:
+                msg = wire.decode(data, expect)
+            except wire.WireError:
+                self.drops["oversize" if len(data) > wire.MAX_MESSAGE_BYTES else "malformed"] += 1
+                return
+            handler(str(sample.key_expr), msg)
+
+        self._subscribers.append(
+            self.session.declare_subscriber(key, on_sample, allowed_origin=zenoh.Locality.REMOTE)
+        )
+
+    def subscribe_raw(self, key: str, handler: Callable[[str, bytes], None]) -> None:
+        self._subscribers.append(
+            self.session.declare_subscriber(
+                key, lambda s: handler(str(s.key_expr), s.payload.to_bytes()),
+                allowed_origin=zenoh.Locality.REMOTE,
+            )
+        )
+
+    # liveness
+    def announce(self, role: str, instance: str | int) -> None:
+        """Declare this process alive until the session closes (or the process dies)."""
+        self._tokens.append(self.session.liveliness().declare_token(self.keys.alive(role,
+                                                                                    instance)))
+
+    def watch_alive(self, handler: Callable[[str, str, bool], None]) -> None:
+        """``handler(role, instance, alive)`` for every token of the run, past and future."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                role, instance = self.keys.alive_of(str(sample.key_expr))
+            except ValueError:
+                return
+            handler(role, instance, sample.kind == zenoh.SampleKind.PUT)
+
+        self._subscribers.append(
+            self.session.liveliness().declare_subscriber(
+                self.keys.alive_all(), on_sample, history=True
+            )
+        )
+
+    def close(self) -> None:
+        for token in self._tokens:
+            try:
+                token.undeclare()
+            except zenoh.ZError:
+                pass
+        try:
+            self.session.close()
+        except zenoh.ZError:
+            pass
+
+
+def run_router(listen: tuple[str, ...], stop: threading.Event,
+               extra: tuple[tuple[str, str], ...] = ()) -> None:
+    """Run a Zenoh router on ``listen`` until ``stop`` is set."""
+    session = open_session(ZenohSettings(mode="router", listen=listen, extra=extra))
+    try:
+        stop.wait()
+    finally:
+        session.close()

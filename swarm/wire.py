@@ -1,0 +1,452 @@
+"""Every message on the wire: typed dataclasses, msgpack-encoded, schema-versioned.
+
+A frame is the msgpack array ``[SCHEMA_VERSION, tag, field_0, field_1, ...]``; fields go in
+declaration order. numpy arrays travel as msgpack ext type 1 holding ``[dtype, shape, bytes]``.
+Decoding checks the version, the tag, the field count and every field's type against the
+dataclass annotations, so a receiver gets a well-typed message or one :class:`WireError`;
+it never has to guess. The size limit bounds memory before anything is parsed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass
+from typing import Any, TypeVar, Union
+
+import msgpack
+import numpy as np
+
+SCHEMA_VERSION = 1
+MAX_MESSAGE_BYTES = 4 * 1024 * 1024
+"""Frames above this are refused on both sides (a large share is chunked by its sender)."""
+
+_ND_EXT = 1
+_ALLOWED_DTYPES = frozenset(
+    {"bool", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64",
+     "float32", "float64"}
+)
+_MAX_NDIM = 4
+
+Vec3 = tuple[float, float, float]
+
+
+class WireError(ValueError):
+    """Any reason a frame cannot be encoded or decoded."""
+
+
+_REGISTRY: dict[str, type] = {}
+_HINTS: dict[type, dict[str, Any]] = {}
+M = TypeVar("M")
+
+
+def message(tag: str):
+    """Register a frozen dataclass as a wire message under a short unique tag."""
+
+    def wrap(cls: type[M]) -> type[M]:
+        if tag in _REGISTRY:
+            raise ValueError(f"duplicate wire tag {tag!r}")
+        cls = dataclass(frozen=True, eq=False)(cls)
+        cls.TAG = tag  # type: ignore[attr-defined]
+        cls.__eq__ = _message_eq  # type: ignore[method-assign]
+        _REGISTRY[tag] = cls
+        return cls
+
+    return wrap
+
+
+def _struct(cls: type[M]) -> type[M]:
+    """A nested record: a frozen dataclass encoded as a plain array, without a tag."""
+    cls = dataclass(frozen=True, eq=False)(cls)
+    cls.__eq__ = _message_eq  # type: ignore[method-assign]
+    return cls
+
+
+def _message_eq(a: Any, b: Any) -> bool:
+    if type(a) is not type(b):
+        return NotImplemented
+    return all(_value_eq(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
+
+
+def _value_eq(x: Any, y: Any) -> bool:
+    if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+        return (
+            isinstance(x, np.ndarray) and isinstance(y, np.ndarray)
+            and x.dtype == y.dtype and x.shape == y.shape
+            and bool(np.array_equal(x, y, equal_nan=x.dtype.kind == "f"))
+        )
+    if isinstance(x, (list, tuple)) and isinstance(y, (list, tuple)):
+        return len(x) == len(y) and all(_value_eq(a, b) for a, b in zip(x, y, strict=True))
+    if isinstance(x, dict) and isinstance(y, dict):
+        return x.keys() == y.keys() and all(_value_eq(x[k], y[k]) for k in x)
+    return x == y
+
+
+def empty(dtype: str, *tail: int) -> np.ndarray:
+    """An empty array with a given trailing shape, e.g. ``empty("float32", 3)`` is (0, 3)."""
+    return np.zeros((0, *tail), dtype=dtype)
+
+
+# --------------------------------------------------------------------------- messages
+# Simulation clock and world state (worldsim -> everyone).
+
+
+@message("tick")
+class Tick:
+    """Start of tick ``k``: who takes part, who has a scan, and how many Rx each must await.
+
+    ``agents`` are the live UAVs the world waits for; ``sensed`` those with a Scan of tick k;
+    ``expect[i]`` the number of Rx due at k for agent i (from netem's NetDone of tick k-1).
+    """
+
+    run: str
+    k: int
+    t: float
+    agents: list[int]
+    sensed: list[int]
+    expect: dict[int, int]
+    stop: bool = False
+
+
+@_struct
+class UavState:
+    uav: int
+    position: Vec3
+    velocity: Vec3
+    yaw: float
+    distance: float
+    collisions: int
+    lost: bool = False
+
+
+@message("poses")
+class Poses:
+    """Ground-truth poses at tick ``k`` (netem gates links with these; metrics log them)."""
+
+    k: int
+    t: float
+    uavs: list[UavState]
+
+
+@message("scan")
+class Scan:
+    """One UAV's depth rays at tick ``k``: end points (n, 3) float32 and hit flags (n,) bool."""
+
+    k: int
+    t: float
+    uav: int
+    origin: Vec3
+    yaw: float
+    ends: np.ndarray
+    hits: np.ndarray
+
+
+@message("coverage")
+class Coverage:
+    k: int
+    t: float
+    fraction: float
+    seen_m3: float
+    free_m3: float
+
+
+# Agent -> world.
+
+
+@message("cmd")
+class Cmd:
+    """The command of tick ``k``: a path (m, 3) float32 to follow; empty means hold position."""
+
+    k: int
+    uav: int
+    path: np.ndarray
+
+
+@_struct
+class GraphSummary:
+    nodes: int
+    edges: int
+    frontiers: int
+    extended: int
+
+
+@message("status")
+class Status:
+    """What an agent decided, for logs, metrics and viewers (not used by other agents)."""
+
+    k: int
+    t: float
+    uav: int
+    goal: Vec3 | None
+    medoids: dict[int, Vec3]
+    part_sizes: dict[int, int]
+    tau_ms: float
+    graph: GraphSummary
+    drops: dict[str, int]
+    allocated: bool = False
+
+
+# Agent <-> netem <-> agent.
+
+
+BROADCAST = -1
+
+
+@_struct
+class Packet:
+    """One payload an agent hands to its radio: to ``dst`` or to everyone in range."""
+
+    dst: int
+    payload: bytes
+
+
+@message("tx")
+class Tx:
+    """Exactly one per agent per tick (possibly with no packets), so netem knows it is done."""
+
+    k: int
+    src: int
+    packets: list[Packet]
+
+
+@message("rx")
+class Rx:
+    """A delivery: sent by ``src`` at tick ``k_sent``, due at ``dst`` at tick ``k_due``."""
+
+    k_sent: int
+    k_due: int
+    src: int
+    dst: int
+    payload: bytes
+
+
+@message("netdone")
+class NetDone:
+    """netem has handled tick ``k``; ``due[i]`` deliveries for agent i are out for tick k+1."""
+
+    k: int
+    due: dict[int, int]
+
+
+# What agents share (the payload of a Packet; paper III-A).
+
+
+@_struct
+class UavRecord:
+    """The latest a sender holds about one UAV (its own, or relayed)."""
+
+    uav: int
+    t: float
+    position: Vec3
+    goal: Vec3 | None
+
+
+@message("share")
+class Share:
+    """Knowledge from one agent: poses, GES stages, History nodes, and map deltas.
+
+    ``ges_index`` (g, 3) int16 with ``ges_stage`` (g,) uint8 and ``ges_t`` (g,) float32;
+    ``history`` (h, 3) float32 with ``history_t`` (h,) float32; ``map_delta`` is compressed
+    voxel updates (format owned by ``agent.mapping``). ``part``/``parts`` number the chunks
+    of a share too large for one frame.
+    """
+
+    src: int
+    k: int
+    t: float
+    uavs: list[UavRecord]
+    ges_index: np.ndarray
+    ges_stage: np.ndarray
+    ges_t: np.ndarray
+    history: np.ndarray
+    history_t: np.ndarray
+    map_delta: bytes
+    part: int = 0
+    parts: int = 1
+
+
+# Control.
+
+
+@message("stop")
+class Stop:
+    reason: str
+
+
+ALL_MESSAGES: dict[str, type] = _REGISTRY
+
+
+# --------------------------------------------------------------------------- codec
+
+
+def encode(msg: Any) -> bytes:
+    """Encode a registered message; raises WireError if it is not one or is too large."""
+    tag = getattr(type(msg), "TAG", None)
+    if tag is None or _REGISTRY.get(tag) is not type(msg):
+        raise WireError(f"not a wire message: {type(msg).__name__}")
+    try:
+        body = [SCHEMA_VERSION, tag, *_fields_out(msg)]
+        data = msgpack.packb(body, default=_pack_default, use_bin_type=True)
+    except WireError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - anything msgpack raises becomes one error type
+        raise WireError(f"cannot encode {tag}: {exc}") from exc
+    if len(data) > MAX_MESSAGE_BYTES:
+        raise WireError(f"{tag} is {len(data)} bytes, over the {MAX_MESSAGE_BYTES} limit")
+    return data
+
+
+def decode(data: bytes | bytearray | memoryview, expect: type[M] | None = None) -> M:
+    """Decode one frame; with ``expect``, also require that message type."""
+    if len(data) > MAX_MESSAGE_BYTES:
+        raise WireError(f"frame of {len(data)} bytes is over the {MAX_MESSAGE_BYTES} limit")
+    try:
+        body = msgpack.unpackb(
+            bytes(data), ext_hook=_unpack_ext, raw=False, strict_map_key=False
+        )
+    except WireError:
+        raise
+    except Exception as exc:  # noqa: BLE001
+        raise WireError(f"not msgpack: {exc}") from exc
+    if not isinstance(body, list) or len(body) < 2:
+        raise WireError("frame is not [version, tag, ...]")
+    version, tag, *values = body
+    if version != SCHEMA_VERSION:
+        raise WireError(f"schema version {version!r}, expected {SCHEMA_VERSION}")
+    cls = _REGISTRY.get(tag) if isinstance(tag, str) else None
+    if cls is None:
+        raise WireError(f"unknown message tag {tag!r}")
+    if expect is not None and cls is not expect:
+        raise WireError(f"got {tag}, expected {expect.TAG}")  # type: ignore[attr-defined]
+    return _build(cls, values, tag)
+
+
+def _fields_out(obj: Any) -> list[Any]:
+    return [_value_out(getattr(obj, f.name)) for f in dataclasses.fields(obj)]
+
+
+def _value_out(v: Any) -> Any:
+    if dataclasses.is_dataclass(v):
+        return _fields_out(v)
+    if isinstance(v, (list, tuple)):
+        return [_value_out(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _value_out(x) for k, x in v.items()}
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def _pack_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        if obj.dtype.name not in _ALLOWED_DTYPES:
+            raise WireError(f"dtype {obj.dtype} is not allowed on the wire")
+        arr = np.ascontiguousarray(obj)
+        inner = msgpack.packb([arr.dtype.str, list(arr.shape), arr.tobytes()], use_bin_type=True)
+        return msgpack.ExtType(_ND_EXT, inner)
+    raise WireError(f"cannot encode a {type(obj).__name__}")
+
+
+def _unpack_ext(code: int, data: bytes) -> Any:
+    if code != _ND_EXT:
+        raise WireError(f"unknown ext type {code}")
+    try:
+        dtype_str, shape, raw = msgpack.unpackb(data, raw=False)
+        dtype = np.dtype(dtype_str)
+    except Exception as exc:  # noqa: BLE001
+        raise WireError(f"bad array header: {exc}") from exc
+    if dtype.name not in _ALLOWED_DTYPES or not isinstance(raw, bytes):
+        raise WireError(f"array dtype {dtype_str!r} not allowed")
+    if (not isinstance(shape, list) or len(shape) > _MAX_NDIM
+            or not all(isinstance(n, int) and 0 <= n <= MAX_MESSAGE_BYTES for n in shape)):
+        raise WireError(f"bad array shape {shape!r}")
+    if int(np.prod(shape, dtype=np.int64)) * dtype.itemsize != len(raw):
+        raise WireError(f"array of shape {shape} and dtype {dtype} needs another byte count")
+    return np.frombuffer(raw, dtype=dtype).reshape(shape).copy()
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    hints = _HINTS.get(cls)
+    if hints is None:
+        hints = _HINTS[cls] = typing.get_type_hints(cls)
+    return hints
+
+
+def _build(cls: type[M], values: list[Any], where: str) -> M:
+    fields = dataclasses.fields(cls)
+    required = sum(
+        1 for f in fields
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    )
+    if not required <= len(values) <= len(fields):
+        raise WireError(f"{where}: {len(values)} fields, expected {required}..{len(fields)}")
+    hints = _hints(cls)
+    kwargs = {
+        f.name: _check(hints[f.name], v, f"{where}.{f.name}")
+        for f, v in zip(fields, values, strict=False)
+    }
+    return cls(**kwargs)
+
+
+def _check(tp: Any, v: Any, where: str) -> Any:
+    """Validate ``v`` against annotation ``tp`` and convert it to its Python form."""
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (Union, types.UnionType):
+        if v is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        if len(inner) == 1:
+            return _check(inner[0], v, where)
+        raise WireError(f"{where}: unsupported union")
+    if tp is np.ndarray:
+        if not isinstance(v, np.ndarray):
+            raise WireError(f"{where}: expected an array")
+        return v
+    if tp is bool:
+        if not isinstance(v, bool):
+            raise WireError(f"{where}: expected bool")
+        return v
+    if tp is int:
+        if not isinstance(v, int) or isinstance(v, bool):
+            raise WireError(f"{where}: expected int")
+        return v
+    if tp is float:
+        if not isinstance(v, (int, float)) or isinstance(v, bool):
+            raise WireError(f"{where}: expected float")
+        return float(v)
+    if tp is str:
+        if not isinstance(v, str):
+            raise WireError(f"{where}: expected str")
+        return v
+    if tp is bytes:
+        if not isinstance(v, bytes):
+            raise WireError(f"{where}: expected bytes")
+        return v
+    if origin is tuple:
+        if not isinstance(v, list) or len(v) != len(args):
+            raise WireError(f"{where}: expected {len(args)} values")
+        return tuple(_check(a, x, f"{where}[{i}]") for i, (a, x) in enumerate(zip(args, v,
+                                                                                  strict=True)))
+    if origin is list:
+        if not isinstance(v, list):
+            raise WireError(f"{where}: expected a list")
+        return [_check(args[0], x, f"{where}[{i}]") for i, x in enumerate(v)]
+    if origin is dict:
+        if not isinstance(v, dict):
+            raise WireError(f"{where}: expected a map")
+        return {_check(args[0], k, f"{where}.key"): _check(args[1], x, f"{where}[{k!r}]")
+                for k, x in v.items()}
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(v, list):
+            raise WireError(f"{where}: expected a record")
+        return _build(tp, v, where)
+    raise WireError(f"{where}: unsupported type {tp!r}")
+
+
+__all__ = [
+    "ALL_MESSAGES", "BROADCAST", "MAX_MESSAGE_BYTES", "SCHEMA_VERSION", "Cmd", "Coverage",
+    "GraphSummary", "NetDone", "Packet", "Poses", "Rx", "Scan", "Share", "Status", "Stop",
+    "Tick", "Tx", "UavRecord", "UavState", "WireError", "decode", "empty", "encode",
+]
