@@ -1,0 +1,162 @@
+"""Property tests of the wire schema: round trips, and nothing but WireError on bad bytes."""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from typing import Any, Union
+
+import msgpack
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swarm import wire
+
+_finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+_ints = st.integers(min_value=-(2**40), max_value=2**40)
+_dtypes = st.sampled_from(["float32", "float64", "int16", "int32", "uint8", "bool"])
+
+
+@st.composite
+def _arrays(draw: st.DrawFn) -> np.ndarray:
+    dtype = np.dtype(draw(_dtypes))
+    shape = tuple(draw(st.lists(st.integers(0, 5), min_size=1, max_size=3)))
+    size = int(np.prod(shape))
+    raw = draw(st.binary(min_size=size * dtype.itemsize, max_size=size * dtype.itemsize))
+    return np.frombuffer(raw, dtype=dtype).reshape(shape).copy()
+
+
+def strategy_for(tp: Any) -> st.SearchStrategy:
+    """A hypothesis strategy derived from a wire annotation (mirrors the decoder's types)."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (Union, types.UnionType):
+        inner = [a for a in args if a is not type(None)]
+        return st.one_of(st.none(), strategy_for(inner[0]))
+    if tp is np.ndarray:
+        return _arrays()
+    if tp is bool:
+        return st.booleans()
+    if tp is int:
+        return _ints
+    if tp is float:
+        return _finite
+    if tp is str:
+        return st.text(max_size=20)
+    if tp is bytes:
+        return st.binary(max_size=64)
+    if origin is tuple:
+        return st.tuples(*(strategy_for(a) for a in args))
+    if origin is list:
+        return st.lists(strategy_for(args[0]), max_size=4)
+    if origin is dict:
+        return st.dictionaries(strategy_for(args[0]), strategy_for(args[1]), max_size=4)
+    if dataclasses.is_dataclass(tp):
+        hints = typing.get_type_hints(tp)
+        return st.builds(tp, **{f.name: strategy_for(hints[f.name])
+                                for f in dataclasses.fields(tp)})
+    raise AssertionError(f"no strategy for {tp!r}")
+
+
+ANY_MESSAGE = st.one_of(*(strategy_for(cls) for cls in wire.ALL_MESSAGES.values()))
+
+
+@settings(max_examples=300, deadline=None)
+@given(ANY_MESSAGE)
+def test_every_message_type_round_trips(msg: Any) -> None:
+    data = wire.encode(msg)
+    back = wire.decode(data)
+    assert type(back) is type(msg)
+    assert back == msg
+    assert wire.encode(back) == data
+
+
+@pytest.mark.parametrize("cls", list(wire.ALL_MESSAGES.values()), ids=lambda c: c.TAG)
+@settings(max_examples=20, deadline=None)
+@given(data=st.data())
+def test_each_type_decodes_only_as_itself(cls: type, data: st.DataObject) -> None:
+    msg = data.draw(strategy_for(cls))
+    assert wire.decode(wire.encode(msg), cls) == msg
+    other = next(c for c in wire.ALL_MESSAGES.values() if c is not cls)
+    with pytest.raises(wire.WireError):
+        wire.decode(wire.encode(msg), other)
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.binary(max_size=512))
+def test_random_bytes_raise_only_wire_error(data: bytes) -> None:
+    try:
+        wire.decode(data)
+    except wire.WireError:
+        pass
+
+
+@settings(max_examples=300, deadline=None)
+@given(ANY_MESSAGE, st.data())
+def test_truncated_frames_raise_only_wire_error(msg: Any, data: st.DataObject) -> None:
+    frame = wire.encode(msg)
+    cut = data.draw(st.integers(0, len(frame) - 1))
+    with pytest.raises(wire.WireError):
+        wire.decode(frame[:cut])
+
+
+@settings(max_examples=300, deadline=None)
+@given(ANY_MESSAGE, st.data())
+def test_corrupted_frames_raise_only_wire_error(msg: Any, data: st.DataObject) -> None:
+    frame = bytearray(wire.encode(msg))
+    i = data.draw(st.integers(0, len(frame) - 1))
+    frame[i] ^= data.draw(st.integers(1, 255))
+    try:
+        wire.decode(bytes(frame))
+    except wire.WireError:
+        pass
+
+
+def test_wrong_schema_version_is_refused() -> None:
+    frame = msgpack.packb([wire.SCHEMA_VERSION + 1, "stop", "x"])
+    with pytest.raises(wire.WireError, match="schema version"):
+        wire.decode(frame)
+
+
+def test_wrong_field_types_are_refused() -> None:
+    with pytest.raises(wire.WireError, match="rx.src"):
+        wire.decode(msgpack.packb([wire.SCHEMA_VERSION, "rx", 1, 2, "three", 4, b""]))
+    with pytest.raises(wire.WireError, match="fields"):
+        wire.decode(msgpack.packb([wire.SCHEMA_VERSION, "rx", 1, 2]))
+
+
+def test_array_header_must_match_its_bytes() -> None:
+    bad = msgpack.ExtType(1, msgpack.packb(["<f4", [2, 3], b"\0" * 8]))
+    frame = msgpack.packb([wire.SCHEMA_VERSION, "cmd", 1, 0, bad])
+    with pytest.raises(wire.WireError, match="byte count"):
+        wire.decode(frame)
+    pickled = msgpack.ExtType(1, msgpack.packb(["|O", [1], b"\0" * 8]))
+    with pytest.raises(wire.WireError):
+        wire.decode(msgpack.packb([wire.SCHEMA_VERSION, "cmd", 1, 0, pickled]))
+
+
+def test_size_limit_applies_both_ways() -> None:
+    big = wire.Rx(k_sent=0, k_due=1, src=0, dst=1, payload=b"x" * (wire.MAX_MESSAGE_BYTES + 1))
+    with pytest.raises(wire.WireError, match="limit"):
+        wire.encode(big)
+    with pytest.raises(wire.WireError, match="limit"):
+        wire.decode(b"\0" * (wire.MAX_MESSAGE_BYTES + 1))
+
+
+def test_non_messages_are_refused() -> None:
+    with pytest.raises(wire.WireError):
+        wire.encode({"k": 1})
+    with pytest.raises(wire.WireError):
+        wire.encode(wire.UavRecord(uav=1, t=0.0, position=(0.0, 0.0, 0.0), goal=None))
+
+
+def test_scan_arrays_keep_dtype_and_shape() -> None:
+    ends = np.arange(12, dtype=np.float32).reshape(4, 3)
+    hits = np.array([True, False, True, True])
+    scan = wire.Scan(k=3, t=0.3, uav=1, origin=(1.0, 2.0, 1.25), yaw=0.0, ends=ends, hits=hits)
+    back = wire.decode(wire.encode(scan), wire.Scan)
+    assert back.ends.dtype == np.float32 and back.ends.shape == (4, 3)
+    assert back.hits.dtype == np.bool_
+    np.testing.assert_array_equal(back.ends, ends)
