@@ -1,0 +1,456 @@
+"""Voxel map, ray integration, GES grid and GES stages (paper Sec. III-A).
+
+Voxel states form a lattice UNKNOWN < FREE < OCCUPIED and every update is a ``max``: the world
+is static, so a hit is definitive evidence and a voxel seen occupied stays occupied even if a
+later ray grazes it (a ray through the corner of a voxel holding a wall surface would otherwise
+erase the wall). Because ``max`` is commutative and idempotent, peers that exchange deltas
+converge to the same map whatever the order of delivery.
+
+GES stages only move forward: UNDISCOVERED -> FRONTIER -> EXPLORED | INFEASIBLE (the paper's
+stage 3 "fully explored or deemed infeasible"; both are terminal).
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from dataclasses import dataclass, field
+from typing import Final
+
+import numpy as np
+
+UNKNOWN: Final = 0
+FREE: Final = 1
+OCCUPIED: Final = 2
+
+UNDISCOVERED: Final = 0
+FRONTIER: Final = 1
+EXPLORED: Final = 2
+INFEASIBLE: Final = 3
+
+Ges = tuple[int, int, int]
+
+
+@dataclass(frozen=True)
+class MapParams:
+    """Geometry of the map. ``ges_size`` must be a whole number of voxels."""
+
+    box_min: tuple[float, float, float]
+    box_max: tuple[float, float, float]
+    voxel: float = 0.1
+    ges_size: float = 2.0
+    explored_fraction: float = 0.85  # Dong et al.'s default
+
+    def __post_init__(self) -> None:
+        lo, hi = np.asarray(self.box_min, float), np.asarray(self.box_max, float)
+        if lo.shape != (3,) or hi.shape != (3,) or not np.all(hi > lo):
+            raise ValueError("box_max must exceed box_min on every axis")
+        if self.voxel <= 0:
+            raise ValueError("voxel must be positive")
+        ratio = self.ges_size / self.voxel
+        if ratio < 1 or abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError("ges_size must be a whole multiple of voxel")
+        if not 0.0 < self.explored_fraction <= 1.0:
+            raise ValueError("explored_fraction must be in (0, 1]")
+
+
+@dataclass(frozen=True)
+class ScanDelta:
+    """What one integration changed: sorted unique flat voxel indices and their new states."""
+
+    indices: np.ndarray
+    states: np.ndarray
+    changed_ges: frozenset[Ges] = frozenset()
+    stage_changes: dict[Ges, int] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.indices.size)
+
+    @property
+    def newly_occupied(self) -> np.ndarray:
+        return self.indices[self.states == OCCUPIED]
+
+    @staticmethod
+    def empty() -> ScanDelta:
+        return ScanDelta(np.zeros(0, np.int64), np.zeros(0, np.uint8))
+
+
+class VoxelMap:
+    """One byte per voxel over the exploration box, plus per-GES state counters and stages."""
+
+    def __init__(self, params: MapParams) -> None:
+        self.params = params
+        self.voxel = float(params.voxel)
+        self.origin = np.asarray(params.box_min, np.float64)
+        self.box_max = np.asarray(params.box_max, np.float64)
+        extent = (self.box_max - self.origin) / self.voxel
+        self.shape: tuple[int, int, int] = tuple(int(np.ceil(e - 1e-6)) for e in extent)
+        self.grid = np.zeros(self.shape, np.uint8)
+        self._flat = self.grid.reshape(-1)
+        self.size = int(self._flat.size)
+        self.vpg = int(round(params.ges_size / self.voxel))  # voxels per GES edge
+        self.ges_size = float(params.ges_size)
+        self.ges_shape: tuple[int, int, int] = tuple(-(-n // self.vpg) for n in self.shape)
+        self.n_ges = int(np.prod(self.ges_shape))
+        self._ges_total = self._in_box_counts()
+        self._n_free = np.zeros(self.n_ges, np.int64)
+        self._n_occ = np.zeros(self.n_ges, np.int64)
+        self._stages = np.zeros(self.ges_shape, np.int8)
+        self._stages_flat = self._stages.reshape(-1)
+
+    # ----------------------------------------------------------------- geometry
+    def _in_box_counts(self) -> np.ndarray:
+        """Voxels of each GES inside the box: a clipped top layer counts only what it holds."""
+        per_axis = []
+        for n, g in zip(self.shape, self.ges_shape, strict=True):
+            starts = np.arange(g) * self.vpg
+            per_axis.append(np.minimum(starts + self.vpg, n) - starts)
+        return np.einsum("i,j,k->ijk", *per_axis).reshape(-1).astype(np.int64)
+
+    def voxel_of_points(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flat voxel index of each point and a mask of the points inside the box."""
+        v = np.floor((np.asarray(points, np.float64) - self.origin) / self.voxel).astype(np.int64)
+        inside = np.all((v >= 0) & (v < np.asarray(self.shape)), axis=-1)
+        v = np.where(inside[..., None], v, 0)
+        return np.ravel_multi_index(tuple(np.moveaxis(v, -1, 0)), self.shape), inside
+
+    def voxel_center(self, flat: np.ndarray) -> np.ndarray:
+        ijk = np.stack(np.unravel_index(np.asarray(flat), self.shape), axis=-1)
+        return self.origin + (ijk + 0.5) * self.voxel
+
+    def ges_of_flat(self, flat: np.ndarray) -> np.ndarray:
+        """Flat GES index of flat voxel indices."""
+        nx, ny, nz = self.shape
+        _, gy, gz = self.ges_shape
+        ix, rem = np.divmod(flat, ny * nz)
+        iy, iz = np.divmod(rem, nz)
+        v = self.vpg
+        return ((ix // v) * gy + iy // v) * gz + iz // v
+
+    def ges_of_point(self, point: np.ndarray) -> Ges | None:
+        """GES holding ``point``, None outside the box."""
+        flat, inside = self.voxel_of_points(np.asarray(point, np.float64).reshape(1, 3))
+        if not inside[0]:
+            return None
+        g = np.unravel_index(int(self.ges_of_flat(flat)[0]), self.ges_shape)
+        return (int(g[0]), int(g[1]), int(g[2]))
+
+    def in_grid(self, ges: Ges) -> bool:
+        return all(0 <= int(a) < n for a, n in zip(ges, self.ges_shape, strict=True))
+
+    def ges_bounds(self, ges: Ges) -> tuple[np.ndarray, np.ndarray]:
+        """Min and max corner of the in-box part of a GES (metres)."""
+        g = np.asarray(ges, np.int64)
+        lo = g * self.vpg
+        hi = np.minimum(lo + self.vpg, self.shape)
+        return self.origin + lo * self.voxel, self.origin + hi * self.voxel
+
+    def ges_center(self, ges: Ges) -> np.ndarray:
+        """Centre of the in-box part of the GES: the cube centre unless the box clips it, so a
+        clipped top-layer GES keeps its node inside the exploration box."""
+        lo, hi = self.ges_bounds(ges)
+        return (lo + hi) / 2.0
+
+    def ges_voxel_slices(self, ges: Ges) -> tuple[slice, slice, slice]:
+        lo = np.asarray(ges, np.int64) * self.vpg
+        hi = np.minimum(lo + self.vpg, self.shape)
+        return tuple(slice(int(a), int(b)) for a, b in zip(lo, hi, strict=True))
+
+    # ---------------------------------------------------------------- integrate
+    def integrate(self, origin: np.ndarray, ends: np.ndarray, hits: np.ndarray) -> ScanDelta:
+        """Integrate one scan; returns what changed.
+
+        Every voxel a ray passes through is marked free (exact voxel traversal, so no voxel is
+        skipped, which is stricter than half-voxel sampling) and the end voxel of a hit ray is
+        marked occupied. Parts of rays outside the box and hits outside it are ignored.
+        """
+        o = np.asarray(origin, np.float64).reshape(3)
+        e = np.asarray(ends, np.float64).reshape(-1, 3)
+        h = np.asarray(hits, bool).reshape(-1)
+        if h.size != e.shape[0]:
+            raise ValueError("hits and ends differ in length")
+        if e.shape[0] == 0:
+            return ScanDelta.empty()
+        p0 = (o - self.origin) / self.voxel
+        p1 = (e - self.origin) / self.voxel
+        free_flat = _traverse(p0, p1, self.shape)
+        hit_flat, inside = self.voxel_of_points(e[h])
+        hit_flat = hit_flat[inside]
+        flat = np.concatenate([free_flat, hit_flat])
+        obs = np.full(flat.size, FREE, np.uint8)
+        obs[free_flat.size :] = OCCUPIED
+        return self._commit(flat, obs)
+
+    def apply(self, indices: np.ndarray, states: np.ndarray) -> ScanDelta:
+        """Merge voxel states from a peer with the same max rule; returns only local changes."""
+        idx = np.asarray(indices).reshape(-1)
+        st = np.asarray(states).reshape(-1)
+        if idx.size != st.size:
+            raise ValueError("indices and states differ in length")
+        if idx.size == 0:
+            return ScanDelta.empty()
+        if not np.issubdtype(idx.dtype, np.integer) or idx.min() < 0 or idx.max() >= self.size:
+            raise ValueError("voxel index out of range")
+        if st.min() < UNKNOWN or st.max() > OCCUPIED:
+            raise ValueError("invalid voxel state")
+        return self._commit(idx.astype(np.int64), st.astype(np.uint8))
+
+    def known_voxels(self) -> tuple[np.ndarray, np.ndarray]:
+        """All known voxels as (indices, states): a full snapshot for a peer that has nothing."""
+        idx = np.flatnonzero(self._flat)
+        return idx, self._flat[idx].copy()
+
+    def _commit(self, flat: np.ndarray, obs: np.ndarray) -> ScanDelta:
+        """Apply candidate (index, state) pairs with duplicates, max rule, and update GES."""
+        keep = obs > self._flat[flat]
+        idx, st = flat[keep], obs[keep]
+        if idx.size == 0:
+            return ScanDelta.empty()
+        order = np.lexsort((st, idx))
+        idx, st = idx[order], st[order]
+        last = np.ones(idx.size, bool)
+        last[:-1] = idx[1:] != idx[:-1]
+        idx, st = idx[last], st[last]
+        old = self._flat[idx]
+        self._flat[idx] = st
+        ges = self.ges_of_flat(idx)
+        n = self.n_ges
+        self._n_free += np.bincount(ges[st == FREE], minlength=n)
+        self._n_free -= np.bincount(ges[old == FREE], minlength=n)
+        self._n_occ += np.bincount(ges[st == OCCUPIED], minlength=n)
+        touched = np.unique(ges)
+        changes = self._update_stages(touched)
+        return ScanDelta(idx, st, frozenset(self._ges_tuples(touched)), changes)
+
+    # ------------------------------------------------------------------- stages
+    def _ges_tuples(self, flat_ges: np.ndarray) -> list[Ges]:
+        coords = np.unravel_index(flat_ges, self.ges_shape)
+        return [(int(a), int(b), int(c)) for a, b, c in zip(*coords, strict=True)]
+
+    def _update_stages(self, touched: np.ndarray) -> dict[Ges, int]:
+        """Re-evaluate the stages of the touched GES only (counters are already updated)."""
+        st = self._stages_flat[touched]
+        new = st.copy()
+        known = self._n_free[touched] + self._n_occ[touched]
+        new[(st == UNDISCOVERED) & (known > 0)] = FRONTIER
+        explored = (new == FRONTIER) & (
+            known >= self.params.explored_fraction * self._ges_total[touched] - 1e-9
+        )
+        new[explored] = EXPLORED
+        check = np.flatnonzero((new == FRONTIER) & (self._n_free[touched] > 0))
+        for i in check:
+            if self._sealed(int(touched[i])):
+                new[i] = INFEASIBLE
+        moved = np.flatnonzero(new != st)
+        self._stages_flat[touched[moved]] = new[moved]
+        return dict(zip(self._ges_tuples(touched[moved]), new[moved].tolist(), strict=True))
+
+    def _sealed(self, g: int) -> bool:
+        """True when no unknown voxel of GES ``g`` has a FREE 6-neighbour (possibly in another
+        GES): what is left unknown cannot be seen or reached from known free space now.
+
+        Reading of the paper's "deemed infeasible": this is only asked of a FRONTIER GES that
+        already holds FREE voxels, so a GES first seen as a bare wall surface (all its observed
+        voxels occupied) is not condemned before anyone has looked into it.
+        """
+        sl = self.ges_voxel_slices(tuple(int(a) for a in np.unravel_index(g, self.ges_shape)))
+        lo = np.array([s.start for s in sl])
+        hi = np.array([s.stop for s in sl])
+        unknown = self.grid[sl] == UNKNOWN
+        if not unknown.any():
+            return False
+        plo = np.maximum(lo - 1, 0)
+        phi = np.minimum(hi + 1, self.shape)
+        free = np.zeros(tuple(hi - lo + 2), bool)
+        off = plo - (lo - 1)
+        block = self.grid[plo[0] : phi[0], plo[1] : phi[1], plo[2] : phi[2]] == FREE
+        free[
+            off[0] : off[0] + block.shape[0],
+            off[1] : off[1] + block.shape[1],
+            off[2] : off[2] + block.shape[2],
+        ] = block
+        near_free = (
+            free[:-2, 1:-1, 1:-1]
+            | free[2:, 1:-1, 1:-1]
+            | free[1:-1, :-2, 1:-1]
+            | free[1:-1, 2:, 1:-1]
+            | free[1:-1, 1:-1, :-2]
+            | free[1:-1, 1:-1, 2:]
+        )
+        return not bool(np.any(unknown & near_free))
+
+    def stage(self, ges: Ges) -> int:
+        return int(self._stages[tuple(ges)])
+
+    def stages(self) -> np.ndarray:
+        """Read-only view of the stage array (shape ``ges_shape``)."""
+        view = self._stages.view()
+        view.flags.writeable = False
+        return view
+
+    def set_stage(self, ges: Ges, stage: int) -> bool:
+        """Merge a peer's stage, forward only; terminal stages never change. True if it moved."""
+        if not self.in_grid(ges) or stage not in (UNDISCOVERED, FRONTIER, EXPLORED, INFEASIBLE):
+            raise ValueError(f"bad GES {ges} or stage {stage}")
+        key = tuple(int(a) for a in ges)
+        cur = int(self._stages[key])
+        if cur in (EXPLORED, INFEASIBLE) or stage <= cur:
+            return False
+        self._stages[key] = stage
+        return True
+
+    def undiscovered(self, ges: Ges) -> bool:
+        """Callback for graph extension: in the grid and still UNDISCOVERED."""
+        return self.in_grid(ges) and int(self._stages[tuple(ges)]) == UNDISCOVERED
+
+    def frontiers(self) -> list[Ges]:
+        return [(int(a), int(b), int(c)) for a, b, c in np.argwhere(self._stages == FRONTIER)]
+
+    def known_fraction(self, ges: Ges) -> float:
+        g = int(np.ravel_multi_index(tuple(ges), self.ges_shape))
+        return float(self._n_free[g] + self._n_occ[g]) / float(self._ges_total[g])
+
+    def ges_counts(self, ges: Ges) -> tuple[int, int, int]:
+        """(free, occupied, in-box total) voxel counts of a GES."""
+        g = int(np.ravel_multi_index(tuple(ges), self.ges_shape))
+        return int(self._n_free[g]), int(self._n_occ[g]), int(self._ges_total[g])
+
+
+def _traverse(p0: np.ndarray, p1: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
+    """Flat indices of the in-box voxels crossed by segments p0 -> p1[i] (voxel units), with
+    repeats.
+
+    Each boundary crossing enters exactly one voxel: on the crossing axis its index is known
+    exactly and on the two others it is the floor of the crossing point. With the origin voxel
+    this lists every traversed voxel without sorting the crossings along each ray.
+    """
+    d = p1 - p0
+    v0 = np.floor(p0).astype(np.int64)
+    counts = np.abs(np.floor(p1).astype(np.int64) - v0)
+    strides = (shape[1] * shape[2], shape[2], 1)
+    out = []
+    if all(0 <= v0[a] < shape[a] for a in range(3)):
+        out.append(np.array([int(np.dot(v0, strides))], np.int64))
+    for a in range(3):
+        c = counts[:, a]
+        total = int(c.sum())
+        if total == 0:
+            continue
+        first = np.repeat(np.cumsum(c) - c, c)
+        k = np.arange(1, total + 1) - first
+        da = np.repeat(d[:, a], c)
+        neg = da < 0
+        entered = np.where(neg, v0[a] - k, v0[a] + k)
+        t = (entered + neg - p0[a]) / da
+        flat = entered * strides[a]
+        ok = (entered >= 0) & (entered < shape[a])
+        for b in range(3):
+            if b == a:
+                continue
+            ib = np.floor(p0[b] + t * np.repeat(d[:, b], c)).astype(np.int64)
+            ok &= (ib >= 0) & (ib < shape[b])
+            flat += ib * strides[b]
+        out.append(flat[ok])
+    return np.concatenate(out) if out else np.zeros(0, np.int64)
+
+
+# ------------------------------------------------------------------ delta wire format
+_MAGIC: Final = b"SXD1"
+_HEADER: Final = struct.Struct("<QQ")  # voxel count, varint byte length
+MAX_DELTA_VOXELS: Final = 1 << 26
+
+
+def _varint_encode(values: np.ndarray) -> np.ndarray:
+    """LEB128 of non-negative int64 values, vectorized over values."""
+    v = values.astype(np.uint64)
+    nbytes = np.ones(v.size, np.int64)
+    for j in range(1, 10):
+        nbytes += v >= np.uint64(1) << np.uint64(7 * j)
+    ends = np.cumsum(nbytes)
+    starts = ends - nbytes
+    out = np.zeros(int(ends[-1]) if v.size else 0, np.uint8)
+    for j in range(int(nbytes.max()) if v.size else 0):
+        sel = nbytes > j
+        byte = (v[sel] >> np.uint64(7 * j)) & np.uint64(0x7F)
+        more = (nbytes[sel] - 1 > j).astype(np.uint64) << np.uint64(7)
+        out[starts[sel] + j] = (byte | more).astype(np.uint8)
+    return out
+
+
+def _varint_decode(buf: np.ndarray, count: int) -> np.ndarray:
+    if buf.size == 0:
+        if count:
+            raise ValueError("varint stream too short")
+        return np.zeros(0, np.int64)
+    last = buf < 0x80
+    if not last[-1]:
+        raise ValueError("truncated varint")
+    ends = np.flatnonzero(last)
+    if ends.size != count:
+        raise ValueError("varint count mismatch")
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    if np.any(ends - starts >= 9):
+        raise ValueError("varint too long")
+    group = np.repeat(np.arange(count), ends - starts + 1)
+    pos = np.arange(buf.size) - starts[group]
+    parts = (buf & 0x7F).astype(np.uint64) << (7 * pos).astype(np.uint64)
+    return np.bitwise_or.reduceat(parts, starts).astype(np.int64)
+
+
+def encode_delta(indices: np.ndarray, states: np.ndarray) -> bytes:
+    """Compact bytes for a voxel delta: sorted indices as varint gaps, 2-bit states, zlib."""
+    idx = np.asarray(indices, np.int64).reshape(-1)
+    st = np.asarray(states, np.int64).reshape(-1)
+    if idx.size != st.size:
+        raise ValueError("indices and states differ in length")
+    if idx.size > MAX_DELTA_VOXELS:
+        raise ValueError("delta too large")
+    if idx.size and (idx.min() < 0 or st.min() < 0 or st.max() > OCCUPIED):
+        raise ValueError("negative index or invalid state")
+    order = np.argsort(idx, kind="stable")
+    idx, st = idx[order], st[order].astype(np.uint8)
+    if idx.size > 1 and np.any(idx[1:] == idx[:-1]):
+        raise ValueError("duplicate voxel index")
+    gaps = np.diff(idx, prepend=0)
+    var = _varint_encode(gaps)
+    padded = np.zeros(-(-idx.size // 4) * 4, np.uint8)
+    padded[: idx.size] = st
+    quad = padded.reshape(-1, 4)
+    packed = quad[:, 0] | (quad[:, 1] << 2) | (quad[:, 2] << 4) | (quad[:, 3] << 6)
+    body = _HEADER.pack(idx.size, var.size) + var.tobytes() + packed.astype(np.uint8).tobytes()
+    return _MAGIC + zlib.compress(body, 6)
+
+
+def decode_delta(data: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse of ``encode_delta``; raises ValueError on anything malformed."""
+    if not isinstance(data, bytes | bytearray | memoryview):
+        raise ValueError("delta must be bytes")
+    data = bytes(data)
+    if data[:4] != _MAGIC:
+        raise ValueError("bad delta magic")
+    limit = _HEADER.size + MAX_DELTA_VOXELS * 10 + MAX_DELTA_VOXELS // 4 + 1
+    dec = zlib.decompressobj()
+    try:
+        body = dec.decompress(data[4:], limit)
+    except zlib.error as exc:
+        raise ValueError(f"corrupt delta: {exc}") from exc
+    if dec.unconsumed_tail or not dec.eof or dec.unused_data:
+        raise ValueError("delta truncated, oversized or with trailing bytes")
+    if len(body) < _HEADER.size:
+        raise ValueError("delta header missing")
+    count, nvar = _HEADER.unpack_from(body)
+    if count > MAX_DELTA_VOXELS or len(body) != _HEADER.size + nvar + -(-count // 4):
+        raise ValueError("delta length mismatch")
+    var = np.frombuffer(body, np.uint8, nvar, _HEADER.size)
+    gaps = _varint_decode(var, int(count))
+    if count > 1 and np.any(gaps[1:] <= 0):
+        raise ValueError("indices not strictly increasing")
+    idx = np.cumsum(gaps)
+    if count and idx[-1] < 0:
+        raise ValueError("index overflow")
+    packed = np.frombuffer(body, np.uint8, offset=_HEADER.size + nvar)
+    quad = np.stack([(packed >> s) & 3 for s in (0, 2, 4, 6)], axis=1).reshape(-1)
+    st = quad[:count].astype(np.uint8)
+    if np.any(quad[count:]) or (count and st.max() > OCCUPIED):
+        raise ValueError("invalid voxel state")
+    return idx, st
