@@ -242,28 +242,40 @@ class UavRecord:
     goal: Vec3 | None
 
 
+@_struct
+class Batch:
+    """What one origin UAV observed in one share period: an immutable, numbered event.
+
+    ``map_delta`` is compressed voxel updates (format owned by ``agent.mapping``);
+    ``ges_index`` (g, 3) int16 with ``ges_stage`` (g,) uint8 the GES stages it changed;
+    ``history`` (h, 3) float32 the History nodes it added. Batches of an origin are numbered
+    1, 2, ... so that a version vector says exactly which ones a peer holds.
+    """
+
+    origin: int
+    seq: int
+    t: float
+    map_delta: bytes
+    ges_index: np.ndarray
+    ges_stage: np.ndarray
+    history: np.ndarray
+
+
 @message("share")
 class Share:
-    """Knowledge from one agent: poses, GES stages, History nodes, and map deltas.
+    """Knowledge from one agent (paper III-A), relayed knowledge included.
 
-    ``ges_index`` (g, 3) int16 with ``ges_stage`` (g,) uint8 and ``ges_t`` (g,) float32;
-    ``history`` (h, 3) float32 with ``history_t`` (h,) float32; ``map_delta`` is compressed
-    voxel updates (format owned by ``agent.mapping``). ``part``/``parts`` number the chunks
-    of a share too large for one frame.
+    ``uavs``: the latest pose and goal it holds of every UAV; ``have``: its version vector
+    (origin -> highest contiguous batch seq held), which tells peers what not to resend;
+    ``batches``: the observation batches the addressee lacks (empty in a beacon).
     """
 
     src: int
     k: int
     t: float
     uavs: list[UavRecord]
-    ges_index: np.ndarray
-    ges_stage: np.ndarray
-    ges_t: np.ndarray
-    history: np.ndarray
-    history_t: np.ndarray
-    map_delta: bytes
-    part: int = 0
-    parts: int = 1
+    have: dict[int, int]
+    batches: list[Batch]
 
 
 # Control.
@@ -446,7 +458,7 @@ def _check(tp: Any, v: Any, where: str) -> Any:
 
 
 __all__ = [
-    "ALL_MESSAGES", "BROADCAST", "MAX_MESSAGE_BYTES", "SCHEMA_VERSION", "Cmd", "Coverage",
+    "ALL_MESSAGES", "BROADCAST", "Batch", "MAX_MESSAGE_BYTES", "SCHEMA_VERSION", "Cmd", "Coverage",
     "GraphSummary", "NetDone", "Packet", "Poses", "Rx", "Scan", "Share", "Status", "Stop",
     "Tick", "Tx", "UavRecord", "UavState", "WireError", "decode", "empty", "encode",
 ]

@@ -1,0 +1,185 @@
+"""What an agent knows of the swarm, and what it tells whom (paper III-A), pure.
+
+Knowledge comes in two kinds:
+
+* **UAV records** (pose, goal, time stamp): small, latest wins, always sent in full;
+* **observation batches**: what one origin UAV observed in one share period (voxel deltas,
+  GES stage changes, new History nodes). Batches are immutable and numbered per origin, so
+  a version vector (origin -> highest contiguous seq held) says exactly what a peer holds.
+
+An agent broadcasts a small beacon (records + version vector) every share period. Hearing a
+peer's share proves the peer is in range; the agent then sends that peer, by unicast, the
+batches it lacks according to the peer's version vector, its own and relayed ones alike.
+Nothing is sent twice to the same peer unless the peer's vector shows it did not arrive after
+``resend_after`` ticks; so when nothing changed, only beacons are sent. This keeps B_tot low
+without assuming anything about who is in range, which agents cannot know.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarm import wire
+from swarm.wire import BROADCAST, Batch, Packet, Share, UavRecord
+
+Vec = tuple[float, float, float]
+FRAME_BUDGET = 1024 * 1024
+"""Bytes of batches per Share frame (well below the wire limit, so frames never fail)."""
+
+
+@dataclass
+class PeerState:
+    heard_k: int = -(10**9)
+    have: dict[int, int] = field(default_factory=dict)
+    sent: dict[int, tuple[int, int]] = field(default_factory=dict)
+    """origin -> (highest seq sent to the peer, tick of that send)."""
+
+
+@dataclass(frozen=True)
+class ShareParams:
+    beacon_ticks: int = 10
+    """Ticks between two beacons (the share period)."""
+    resend_after: int = 30
+    """Ticks before batches a peer has not acknowledged are sent to it again."""
+    contact_ticks: int = 15
+    """A peer heard this recently is taken to be in range."""
+
+
+class Knowledge:
+    """One agent's knowledge base and its per-peer sharing state."""
+
+    def __init__(self, me: int, params: ShareParams | None = None) -> None:
+        self.me = me
+        self.params = params or ShareParams()
+        self.uavs: dict[int, UavRecord] = {}
+        self.batches: dict[int, dict[int, Batch]] = {}
+        self.have: dict[int, int] = {}
+        self._pending: dict[int, dict[int, Batch]] = {}
+        self.peers: dict[int, PeerState] = {}
+        self.bytes_sent = 0
+
+    # ------------------------------------------------------------------ own observations
+    def update_self(self, t: float, position: Vec, goal: Vec | None) -> None:
+        self.uavs[self.me] = UavRecord(uav=self.me, t=t, position=_vec(position),
+                                       goal=None if goal is None else _vec(goal))
+
+    def record_own(self, t: float, map_delta: bytes, ges_index: np.ndarray,
+                   ges_stage: np.ndarray, history: np.ndarray) -> Batch | None:
+        """Number and keep this period's own observations; None when there is nothing new."""
+        if not map_delta and len(ges_index) == 0 and len(history) == 0:
+            return None
+        seq = self.have.get(self.me, 0) + 1
+        batch = Batch(origin=self.me, seq=seq, t=t, map_delta=map_delta,
+                      ges_index=np.asarray(ges_index, np.int16).reshape(-1, 3),
+                      ges_stage=np.asarray(ges_stage, np.uint8).reshape(-1),
+                      history=np.asarray(history, np.float32).reshape(-1, 3))
+        self._keep(batch)
+        return batch
+
+    # ------------------------------------------------------------------ receiving
+    def receive(self, share: Share, k: int) -> list[Batch]:
+        """Merge a peer's share; returns the batches new to us, in per-origin order."""
+        if share.src == self.me:
+            return []
+        peer = self.peers.setdefault(share.src, PeerState())
+        peer.heard_k = max(peer.heard_k, k)
+        peer.have = _merge_vv(peer.have, share.have)
+        for rec in share.uavs:
+            if rec.uav == self.me:
+                continue
+            old = self.uavs.get(rec.uav)
+            if old is None or rec.t > old.t:
+                self.uavs[rec.uav] = rec
+        fresh: list[Batch] = []
+        for batch in share.batches:
+            if batch.origin == self.me or batch.seq <= self.have.get(batch.origin, 0):
+                continue
+            self._pending.setdefault(batch.origin, {})[batch.seq] = batch
+            fresh.extend(self._drain(batch.origin))
+        return fresh
+
+    def _drain(self, origin: int) -> list[Batch]:
+        pending = self._pending.get(origin, {})
+        out = []
+        while (nxt := self.have.get(origin, 0) + 1) in pending:
+            batch = pending.pop(nxt)
+            self._keep(batch)
+            out.append(batch)
+        return out
+
+    def _keep(self, batch: Batch) -> None:
+        self.batches.setdefault(batch.origin, {})[batch.seq] = batch
+        self.have[batch.origin] = batch.seq
+
+    # ------------------------------------------------------------------ sending
+    def outgoing(self, k: int, t: float) -> list[Packet]:
+        """The packets of tick ``k``: a beacon on share ticks, and what peers in contact lack."""
+        packets: list[Packet] = []
+        if k % self.params.beacon_ticks == 0:
+            packets.append(Packet(dst=BROADCAST, payload=wire.encode(self._share(k, t, []))))
+        for peer_id in sorted(self.peers):
+            peer = self.peers[peer_id]
+            if k - peer.heard_k > self.params.contact_ticks:
+                continue
+            missing = self._missing_for(peer, k)
+            for frame in _frames(missing):
+                packets.append(Packet(dst=peer_id, payload=wire.encode(self._share(k, t, frame))))
+        self.bytes_sent += sum(len(p.payload) for p in packets)
+        return packets
+
+    def _missing_for(self, peer: PeerState, k: int) -> list[Batch]:
+        out: list[Batch] = []
+        for origin in sorted(self.batches):
+            held = self.have.get(origin, 0)
+            floor = peer.have.get(origin, 0)
+            sent_seq, sent_k = peer.sent.get(origin, (0, -(10**9)))
+            if sent_seq > floor and k - sent_k < self.params.resend_after:
+                floor = sent_seq  # sent recently: give it time to be acknowledged
+            if held > floor:
+                out.extend(self.batches[origin][s] for s in range(floor + 1, held + 1))
+                peer.sent[origin] = (held, k)
+        return out
+
+    def _share(self, k: int, t: float, batches: list[Batch]) -> Share:
+        return Share(src=self.me, k=k, t=t, uavs=[self.uavs[u] for u in sorted(self.uavs)],
+                     have=dict(self.have), batches=batches)
+
+    # ------------------------------------------------------------------ queries
+    def known_uavs(self, t: float, timeout: float) -> dict[int, UavRecord]:
+        """Records no older than ``timeout``: the UAVs still worth allocating work to."""
+        return {u: r for u, r in self.uavs.items() if u == self.me or t - r.t <= timeout}
+
+
+def _vec(v: Vec | np.ndarray) -> Vec:
+    x, y, z = (float(c) for c in v)
+    return (x, y, z)
+
+
+def _merge_vv(a: dict[int, int], b: dict[int, int]) -> dict[int, int]:
+    out = dict(a)
+    for o, s in b.items():
+        out[o] = max(out.get(o, 0), s)
+    return out
+
+
+def _batch_bytes(b: Batch) -> int:
+    return len(b.map_delta) + b.ges_index.nbytes + b.ges_stage.nbytes + b.history.nbytes + 64
+
+
+def _frames(batches: list[Batch]) -> list[list[Batch]]:
+    """Split batches into frames of at most FRAME_BUDGET bytes (one oversized batch alone)."""
+    frames: list[list[Batch]] = []
+    current: list[Batch] = []
+    size = 0
+    for b in batches:
+        n = _batch_bytes(b)
+        if current and size + n > FRAME_BUDGET:
+            frames.append(current)
+            current, size = [], 0
+        current.append(b)
+        size += n
+    if current:
+        frames.append(current)
+    return frames
