@@ -1,0 +1,302 @@
+"""Exploration graph of one UAV (paper III-A): F, H and M nodes with undirected weighted edges.
+
+Storage is a dict of dicts (cheap local edits while the map grows); the scipy CSR export used by
+every shortest-path computation is built on demand and cached until the topology changes, so a
+burst of allocations on an unchanged graph pays for the export once.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import ItemsView, Iterable, Iterator
+
+import numpy as np
+import numpy.typing as npt
+from scipy.sparse import csr_matrix
+
+GES = tuple[int, int, int]
+KINDS = frozenset({"H", "F", "M"})
+_instances = itertools.count()
+
+
+def _as_position(pos: npt.ArrayLike) -> tuple[float, float, float]:
+    arr = np.asarray(pos, dtype=float).reshape(-1)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"position must be 3 finite numbers, got {pos!r}")
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
+
+
+def _as_ges(ges: Iterable[int]) -> GES:
+    t = tuple(int(c) for c in ges)
+    if len(t) != 3:
+        raise ValueError(f"GES index must be (i, j, k), got {ges!r}")
+    return (t[0], t[1], t[2])
+
+
+def ges_of_position(
+    pos: npt.ArrayLike, ges_size: float, origin: npt.ArrayLike = (0.0, 0.0, 0.0)
+) -> GES:
+    """GES (i, j, k) containing `pos`: cell i spans [i, i+1) * ges_size from the origin."""
+    p = (np.asarray(pos, dtype=float) - np.asarray(origin, dtype=float)) / ges_size
+    f = np.floor(p).astype(int)
+    return (int(f[0]), int(f[1]), int(f[2]))
+
+
+def ges_center(
+    ges: Iterable[int], ges_size: float, origin: npt.ArrayLike = (0.0, 0.0, 0.0)
+) -> np.ndarray:
+    """Centre of a GES: the position the paper gives to a GES node."""
+    return np.asarray(origin, dtype=float) + (np.asarray(tuple(ges), dtype=float) + 0.5) * ges_size
+
+
+class ExplorationGraph:
+    """Undirected graph of Frontier (F), History (H) and UAV (M) nodes.
+
+    M nodes are mobile H nodes (paper III-A): they keep a UAV id and may move with
+    `set_position`. Edge kinds are not policed here: the paper's base graph holds HH and HF
+    edges only, extensions add FF edges, and both are the same structure.
+    """
+
+    def __init__(self) -> None:
+        self._kind: dict[int, str] = {}
+        self._pos: dict[int, tuple[float, float, float]] = {}
+        self._adj: dict[int, dict[int, float]] = {}
+        self._ges_to_id: dict[GES, int] = {}
+        self._id_to_ges: dict[int, GES] = {}
+        self._uav_to_id: dict[int, int] = {}
+        self._id_to_uav: dict[int, int] = {}
+        self._extension: set[int] = set()
+        self._next_id = 0
+        self._uid = next(_instances)
+        self._version = 0
+        self._csr: tuple[np.ndarray, csr_matrix, dict[int, int]] | None = None
+        self._coords: np.ndarray | None = None
+
+    # ----------------------------------------------------------------- construction
+    def _new_node(self, kind: str, pos: npt.ArrayLike, node_id: int | None) -> int:
+        if node_id is None:
+            node_id = self._next_id
+        node_id = int(node_id)
+        if node_id in self._kind:
+            raise ValueError(f"node {node_id} already exists")
+        p = _as_position(pos)
+        self._kind[node_id] = kind
+        self._pos[node_id] = p
+        self._adj[node_id] = {}
+        self._next_id = max(self._next_id, node_id + 1)
+        self._touch(topology=True)
+        return node_id
+
+    def add_history(self, pos: npt.ArrayLike, *, node_id: int | None = None) -> int:
+        """Add an H node (a free-space waypoint some UAV reached) and return its id."""
+        return self._new_node("H", pos, node_id)
+
+    def add_frontier(
+        self,
+        ges: Iterable[int],
+        pos: npt.ArrayLike,
+        *,
+        node_id: int | None = None,
+        extension: bool = False,
+    ) -> int:
+        """Add the F node of GES `ges`; one F node per GES.
+
+        `extension=True` marks a node added by a graph extension (an undiscovered GES rather
+        than a sensed frontier), so planners can tell the two apart.
+        """
+        key = _as_ges(ges)
+        if key in self._ges_to_id:
+            raise ValueError(f"GES {key} already has node {self._ges_to_id[key]}")
+        nid = self._new_node("F", pos, node_id)
+        self._ges_to_id[key] = nid
+        self._id_to_ges[nid] = key
+        if extension:
+            self._extension.add(nid)
+        return nid
+
+    def add_uav(self, uav: int, pos: npt.ArrayLike, *, node_id: int | None = None) -> int:
+        """Add the M node of UAV `uav`; one M node per UAV."""
+        uav = int(uav)
+        if uav in self._uav_to_id:
+            raise ValueError(f"UAV {uav} already has node {self._uav_to_id[uav]}")
+        nid = self._new_node("M", pos, node_id)
+        self._uav_to_id[uav] = nid
+        self._id_to_uav[nid] = uav
+        return nid
+
+    def add_edge(self, a: int, b: int, length: float) -> None:
+        """Add or overwrite the undirected edge a-b; lengths are finite and >= 0."""
+        if a == b:
+            raise ValueError(f"self-loop on node {a}")
+        if a not in self._kind or b not in self._kind:
+            raise KeyError(f"edge {a}-{b}: unknown node")
+        length = float(length)
+        if not math.isfinite(length) or length < 0.0:
+            raise ValueError(f"edge {a}-{b}: length must be finite and >= 0, got {length}")
+        self._adj[a][b] = length
+        self._adj[b][a] = length
+        self._touch(topology=True, coords=False)
+
+    def remove_edge(self, a: int, b: int) -> None:
+        """Remove the edge a-b (KeyError if absent)."""
+        del self._adj[a][b]
+        del self._adj[b][a]
+        self._touch(topology=True, coords=False)
+
+    def remove_node(self, node: int) -> None:
+        """Remove a node, its edges and its GES / UAV bookkeeping."""
+        for other in self._adj.pop(node):
+            del self._adj[other][node]
+        del self._kind[node]
+        del self._pos[node]
+        ges = self._id_to_ges.pop(node, None)
+        if ges is not None:
+            del self._ges_to_id[ges]
+        uav = self._id_to_uav.pop(node, None)
+        if uav is not None:
+            del self._uav_to_id[uav]
+        self._extension.discard(node)
+        self._touch(topology=True)
+
+    def set_position(self, node: int, pos: npt.ArrayLike) -> None:
+        """Move a node (UAV nodes move every tick); edge lengths are the caller's business."""
+        if node not in self._pos:
+            raise KeyError(node)
+        self._pos[node] = _as_position(pos)
+        self._touch(topology=False)
+
+    def _touch(self, *, topology: bool, coords: bool = True) -> None:
+        self._version += 1
+        if topology:
+            self._csr = None
+        if coords:
+            self._coords = None
+
+    # ----------------------------------------------------------------- queries
+    def kind(self, node: int) -> str:
+        return self._kind[node]
+
+    def position(self, node: int) -> np.ndarray:
+        return np.array(self._pos[node], dtype=float)
+
+    def has_node(self, node: int) -> bool:
+        return node in self._kind
+
+    def nodes(self) -> list[int]:
+        """Node ids in insertion order."""
+        return list(self._kind)
+
+    def nodes_of_kind(self, kind: str) -> list[int]:
+        return [n for n, k in self._kind.items() if k == kind]
+
+    def edges(self) -> list[tuple[int, int, float]]:
+        """Each undirected edge once, as (a, b, length) with a < b."""
+        return [(a, b, w) for a, nbrs in self._adj.items() for b, w in nbrs.items() if a < b]
+
+    def neighbors(self, node: int) -> dict[int, float]:
+        """Copy of the neighbour -> edge length map of `node`."""
+        return dict(self._adj[node])
+
+    def iter_neighbors(self, node: int) -> ItemsView[int, float]:
+        """Read-only (neighbour, length) view, without the copy `neighbors` makes."""
+        return self._adj[node].items()
+
+    def degree(self, node: int) -> int:
+        return len(self._adj[node])
+
+    def has_edge(self, a: int, b: int) -> bool:
+        return a in self._adj and b in self._adj[a]
+
+    def edge_length(self, a: int, b: int) -> float:
+        return self._adj[a][b]
+
+    def frontier_of(self, ges: Iterable[int]) -> int | None:
+        return self._ges_to_id.get(_as_ges(ges))
+
+    def ges_of(self, node: int) -> GES | None:
+        return self._id_to_ges.get(node)
+
+    def frontier_ges(self) -> dict[GES, int]:
+        """Copy of the GES -> F node map."""
+        return dict(self._ges_to_id)
+
+    def uav_node(self, uav: int) -> int | None:
+        return self._uav_to_id.get(int(uav))
+
+    def uav_of(self, node: int) -> int | None:
+        return self._id_to_uav.get(node)
+
+    def uavs(self) -> dict[int, int]:
+        """UAV id -> M node id, sorted by UAV id."""
+        return dict(sorted(self._uav_to_id.items()))
+
+    def is_extension(self, node: int) -> bool:
+        return node in self._extension
+
+    def revision(self) -> tuple[int, int]:
+        """(instance, version): equal only for the same graph object in the same state."""
+        return (self._uid, self._version)
+
+    def __len__(self) -> int:
+        return len(self._kind)
+
+    def __contains__(self, node: object) -> bool:
+        return node in self._kind
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(list(self._kind))
+
+    def copy(self) -> ExplorationGraph:
+        """Independent copy (same ids); the CSR cache is shared until either side changes."""
+        g = ExplorationGraph.__new__(ExplorationGraph)
+        g._kind = dict(self._kind)
+        g._pos = dict(self._pos)
+        g._adj = {n: dict(nbrs) for n, nbrs in self._adj.items()}
+        g._ges_to_id = dict(self._ges_to_id)
+        g._id_to_ges = dict(self._id_to_ges)
+        g._uav_to_id = dict(self._uav_to_id)
+        g._id_to_uav = dict(self._id_to_uav)
+        g._extension = set(self._extension)
+        g._next_id = self._next_id
+        g._uid = next(_instances)
+        g._version = 0
+        g._csr = self._csr
+        g._coords = self._coords
+        return g
+
+    # ----------------------------------------------------------------- exports
+    def to_csr(self) -> tuple[np.ndarray, csr_matrix, dict[int, int]]:
+        """(ids, symmetric CSR matrix of edge lengths, id -> row), cached until edited.
+
+        Rows follow insertion order. Zero-length edges are stored as explicit zeros, which
+        scipy.sparse.csgraph treats as edges. Treat the returned objects as read-only.
+        """
+        if self._csr is None:
+            ids = np.fromiter(self._kind, dtype=np.int64, count=len(self._kind))
+            index = {int(n): i for i, n in enumerate(ids)}
+            n = len(ids)
+            counts = np.fromiter((len(self._adj[int(a)]) for a in ids), dtype=np.int64, count=n)
+            indptr = np.zeros(n + 1, dtype=np.int64)
+            np.cumsum(counts, out=indptr[1:])
+            cols = np.empty(int(indptr[-1]), dtype=np.int32)
+            data = np.empty(int(indptr[-1]), dtype=float)
+            k = 0
+            for a in ids:
+                nbrs = self._adj[int(a)]
+                m = len(nbrs)
+                if m:
+                    cols[k : k + m] = [index[b] for b in nbrs]
+                    data[k : k + m] = list(nbrs.values())
+                    k += m
+            matrix = csr_matrix((data, cols, indptr), shape=(n, n))
+            self._csr = (ids, matrix, index)
+        return self._csr
+
+    def coords(self) -> np.ndarray:
+        """(n, 3) node positions, rows aligned with `to_csr()` ids; cached, read-only."""
+        if self._coords is None:
+            arr = np.array(list(self._pos.values()), dtype=float).reshape(-1, 3)
+            arr.setflags(write=False)
+            self._coords = arr
+        return self._coords
