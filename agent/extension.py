@@ -1,0 +1,265 @@
+"""Graph extensions run before each allocation (paper III-D): Std, Ext (Algorithm 2) and Samp.
+
+An extension returns a new graph and never edits its input: the extended graph lives for one
+allocation only and is never shared (paper III-B).
+
+Readings of steps the paper leaves open:
+
+* Ext candidates are undiscovered GES (stage 1) in the 18-neighbourhood of a frontier GES of the
+  input graph (sharing a face or an edge; corners excluded) that have no node in the graph.
+* P_F(c) is every frontier GES-adjacent to c; P_H(c) is every H or M graph-neighbour of those
+  frontiers (M nodes are mobile H nodes, III-A). "LargestConnectedComponent(U) = U" is read as:
+  the subgraph of the input graph induced by U = P_F | P_H is connected, i.e. the parents meet
+  through parents, never through nodes outside U. A lone parent is trivially connected.
+* Every decision is taken on the input graph, so candidate order cannot matter: a node added for
+  one candidate is never a parent of, nor a path for, another. The extension is therefore one GES
+  ring deep; new nodes are added in sorted GES order so ids are deterministic too.
+* FF edge length is penalty * Euclidean distance between the parent's position and the new
+  node's GES centre; the paper asks penalty > 1, we accept >= 1 (1 is the neutral ablation).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from agent.graph import GES, ExplorationGraph, ges_center
+from agent.registry import Registry
+
+Undiscovered = Callable[[GES], bool]
+
+#: 18-neighbourhood offsets: one or two non-zero coordinates (faces and edges, no corners).
+NEIGHBOURS_18: tuple[GES, ...] = tuple(
+    (di, dj, dk)
+    for di, dj, dk in itertools.product((-1, 0, 1), repeat=3)
+    if 1 <= abs(di) + abs(dj) + abs(dk) <= 2
+)
+
+#: Default number of GES sampled per UAV window in `samp`: a 4 m window holds about 33 GES
+#: centres of 2 m, and quasi-planar worlds use one or two layers of them, so 8 samples cover a
+#: good share of a window without flooding the graph with unverified nodes.
+DEFAULT_SAMPLES = 8
+
+
+class ExtensionFn(Protocol):
+    def __call__(self, graph: ExplorationGraph, **options: Any) -> ExplorationGraph: ...
+
+
+def _check_penalty(penalty: float) -> float:
+    penalty = float(penalty)
+    if not math.isfinite(penalty) or penalty < 1.0:
+        raise ValueError(f"penalty (rho_FF) must be finite and >= 1, got {penalty}")
+    return penalty
+
+
+def _ges_add(a: GES, b: GES) -> GES:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def candidate_parents(graph: ExplorationGraph, undiscovered: Undiscovered) -> dict[GES, list[int]]:
+    """Candidate GES -> its F parents (sorted by GES), from the frontiers of `graph` only."""
+    frontiers = graph.frontier_ges()
+    verdict: dict[GES, bool] = {}
+    parents: dict[GES, list[int]] = {}
+    for ges in sorted(frontiers):
+        fid = frontiers[ges]
+        for off in NEIGHBOURS_18:
+            cand = _ges_add(ges, off)
+            if cand in frontiers:
+                continue
+            ok = verdict.get(cand)
+            if ok is None:
+                ok = verdict[cand] = bool(undiscovered(cand))
+            if ok:
+                parents.setdefault(cand, []).append(fid)
+    return parents
+
+
+def _history_parents(graph: ExplorationGraph, frontier: int) -> list[int]:
+    return [n for n, _ in graph.iter_neighbors(frontier) if graph.kind(n) != "F"]
+
+
+def induced_connected(graph: ExplorationGraph, members: Iterable[int]) -> bool:
+    """True when the subgraph of `graph` induced by `members` is connected (empty: True)."""
+    todo = set(members)
+    if not todo:
+        return True
+    stack = [todo.pop()]
+    while stack:
+        node = stack.pop()
+        for nbr, _ in graph.iter_neighbors(node):
+            if nbr in todo:
+                todo.remove(nbr)
+                stack.append(nbr)
+    return not todo
+
+
+def _std(graph: ExplorationGraph, **_: Any) -> ExplorationGraph:
+    """Std: the graph as it is (a copy, so callers may edit the result freely)."""
+    return graph.copy()
+
+
+def _ext(
+    graph: ExplorationGraph,
+    *,
+    undiscovered: Undiscovered,
+    penalty: float,
+    ges_size: float = 2.0,
+    origin: npt.ArrayLike = (0.0, 0.0, 0.0),
+    **_: Any,
+) -> ExplorationGraph:
+    """Ext (Algorithm 2): add a candidate only when its parent set U is connected on its own."""
+    penalty = _check_penalty(penalty)
+    parents = candidate_parents(graph, undiscovered)
+    verdict: dict[frozenset[int], bool] = {}
+    accepted: list[tuple[GES, list[int]]] = []
+    for ges in sorted(parents):
+        pf = parents[ges]
+        key = frozenset(pf)
+        ok = verdict.get(key)
+        if ok is None:
+            members = set(pf)
+            for f in pf:
+                members.update(_history_parents(graph, f))
+            ok = verdict[key] = induced_connected(graph, members)
+        if ok:
+            accepted.append((ges, pf))
+    out = graph.copy()
+    for ges, pf in accepted:
+        centre = ges_center(ges, ges_size, origin)
+        nid = out.add_frontier(ges, centre, extension=True)
+        for f in pf:
+            out.add_edge(nid, f, penalty * float(np.linalg.norm(graph.position(f) - centre)))
+    return out
+
+
+def _window_ges(
+    centre: np.ndarray, radius: float, ges_size: float, origin: np.ndarray
+) -> list[GES]:
+    """GES whose centres lie within `radius` of `centre`, in sorted order."""
+    lo = np.floor((centre - radius - origin) / ges_size).astype(int)
+    hi = np.floor((centre + radius - origin) / ges_size).astype(int)
+    axes = [np.arange(lo[d], hi[d] + 1) for d in range(3)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    centres = origin + (grid + 0.5) * ges_size
+    inside = np.linalg.norm(centres - centre, axis=1) <= radius
+    return [(int(a), int(b), int(c)) for a, b, c in grid[inside]]
+
+
+def _nearest_node(coords: np.ndarray, point: np.ndarray) -> int:
+    """Row of the node nearest to `point`; ties go to the lexicographically smallest position."""
+    d = np.linalg.norm(coords - point, axis=1)
+    ties = np.flatnonzero(d <= d.min())
+    if len(ties) == 1:
+        return int(ties[0])
+    order = np.lexsort(coords[ties].T[::-1])
+    return int(ties[order[0]])
+
+
+def _uav_points(
+    graph: ExplorationGraph, uav_positions: Mapping[int, npt.ArrayLike] | Iterable | None
+) -> list[np.ndarray]:
+    if uav_positions is None:
+        return [graph.position(n) for n in graph.uavs().values()]
+    if isinstance(uav_positions, Mapping):
+        return [np.asarray(uav_positions[k], dtype=float) for k in sorted(uav_positions)]
+    return [np.asarray(p, dtype=float) for p in uav_positions]
+
+
+def _samp(
+    graph: ExplorationGraph,
+    *,
+    undiscovered: Undiscovered,
+    penalty: float,
+    ges_size: float = 2.0,
+    origin: npt.ArrayLike = (0.0, 0.0, 0.0),
+    uav_positions: Mapping[int, npt.ArrayLike] | Iterable | None = None,
+    rng: np.random.Generator | None = None,
+    window: float = 4.0,
+    samples: int = DEFAULT_SAMPLES,
+    **_: Any,
+) -> ExplorationGraph:
+    """Samp (Ding et al. 2025 as the paper describes it): sensing-window sampling, no topology.
+
+    Per UAV position (by UAV id when given as a mapping or taken from the M nodes), the pool is
+    the undiscovered GES with centre within `window` metres that have no graph node and were not
+    sampled by an earlier window; `samples` of them are drawn uniformly without replacement.
+    Each drawn GES gets an F node at its centre and one edge to its Euclidean-nearest node of the
+    input graph (any kind), of length penalty * distance.
+    """
+    penalty = _check_penalty(penalty)
+    if rng is None:
+        raise ValueError("samp needs a numpy.random.Generator (rng=...) for reproducibility")
+    if samples < 0:
+        raise ValueError(f"samples must be >= 0, got {samples}")
+    out = graph.copy()
+    if len(graph) == 0:
+        return out
+    org = np.asarray(origin, dtype=float)
+    coords = graph.coords()
+    ids, _, _ = graph.to_csr()
+    taken: set[GES] = set()
+    for point in _uav_points(graph, uav_positions):
+        pool = [
+            g
+            for g in _window_ges(point, window, ges_size, org)
+            if g not in taken and graph.frontier_of(g) is None and undiscovered(g)
+        ]
+        if not pool or samples == 0:
+            continue
+        picks = rng.choice(len(pool), size=min(samples, len(pool)), replace=False)
+        for i in sorted(int(p) for p in picks):
+            ges = pool[i]
+            taken.add(ges)
+            centre = ges_center(ges, ges_size, org)
+            row = _nearest_node(coords, centre)
+            nid = out.add_frontier(ges, centre, extension=True)
+            out.add_edge(nid, int(ids[row]), penalty * float(np.linalg.norm(coords[row] - centre)))
+    return out
+
+
+EXTENSIONS: Registry[ExtensionFn] = Registry("extension")
+EXTENSIONS.register("std", _std)
+EXTENSIONS.register("ext", _ext)
+EXTENSIONS.register("samp", _samp)
+
+
+def register_extension(name: str, fn: ExtensionFn, *, replace: bool = False) -> ExtensionFn:
+    """Make `extend(graph, name, ...)` call `fn(graph, **options)`; `fn` must not edit `graph`."""
+    return EXTENSIONS.register(name, fn, replace=replace)
+
+
+def extend(
+    graph: ExplorationGraph,
+    mode: str,
+    *,
+    undiscovered: Undiscovered,
+    penalty: float,
+    ges_size: float = 2.0,
+    uav_positions: Mapping[int, npt.ArrayLike] | Iterable | None = None,
+    rng: np.random.Generator | None = None,
+    origin: npt.ArrayLike = (0.0, 0.0, 0.0),
+    window: float = 4.0,
+    samples: int = DEFAULT_SAMPLES,
+) -> ExplorationGraph:
+    """Return the extended graph G_ext of `graph` for mode std | ext | samp (or a registered one).
+
+    `undiscovered(ges)` tells whether a GES is in stage 1. `rng` is used by `samp` only.
+    """
+    fn = EXTENSIONS[mode]
+    return fn(
+        graph,
+        undiscovered=undiscovered,
+        penalty=penalty,
+        ges_size=ges_size,
+        uav_positions=uav_positions,
+        rng=rng,
+        origin=origin,
+        window=window,
+        samples=samples,
+    )
