@@ -1,0 +1,597 @@
+"""Graph partition and assignment (paper III-C-1): Voronoi / K-medoids x geodesic / Euclidean.
+
+No all-pairs shortest paths: every method asks a `Distances` cache for the rows it needs
+(Dijkstra from a few sources), so one allocation costs O(sources * E log V) instead of the
+paper's O(V^2). `allocate_reference` is the plain all-pairs version the fast path is tested
+against.
+
+Readings of steps the paper leaves open:
+
+* M nodes are the UAVs. Each M node is owned by its own UAV. Voronoi seeds are the M nodes, so a
+  UAV's medoid is its own M node. Distance ties between UAVs go to the smaller UAV id.
+* K-medoids clusters the non-M nodes only (III-C-1). With the geodesic metric, nodes no UAV can
+  reach (other components) are left out of the clustering and stay unowned: no UAV could fly
+  there through the graph anyway, and keeping them would waste medoids on fragments. Inside that
+  domain distances between components are inf and handled as "farther than anything".
+* Farthest-first initialisation, deterministic and id-free: the reference node is the domain
+  node nearest to the domain's centroid; seed 1 is the node farthest from it, seed j the node
+  farthest from its nearest chosen seed. Every tie (here and in the assignment of nodes to
+  medoids) is broken by node position, lexicographic (x, y, z), so two agents holding the same
+  nodes under other ids pick the same medoids.
+* Medoid update: in each cluster, the member minimising the sum of metric distances (distances in
+  the whole extended graph, not the cluster's subgraph) to the cluster's members, i.e. maximum
+  closeness centrality; ties keep the current medoid, then go by position. Stop when no medoid
+  moves or after `max_iter` updates.
+* Hungarian: cost = metric distance medoid -> UAV node; an inf cost becomes a large finite one so
+  a UAV in another component is used only when nothing else is left.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from agent.graph import ExplorationGraph
+from agent.registry import Registry
+
+DEFAULT_MAX_ITER = 30
+_BATCH = 8
+_MAX_ANCHORS = 64
+_TIE_RTOL = 1e-9  # bounds come from other float sums: never prune a candidate that may tie
+_TIE_ATOL = 1e-9
+
+
+# --------------------------------------------------------------------------- metric space
+@dataclass(frozen=True)
+class Space:
+    """A graph frozen as arrays: ids, CSR edge lengths, positions (rows aligned)."""
+
+    graph: ExplorationGraph
+    ids: np.ndarray
+    index: dict[int, int]
+    csr: csr_matrix
+    coords: np.ndarray
+
+    @staticmethod
+    def of(graph: ExplorationGraph) -> Space:
+        ids, csr, index = graph.to_csr()
+        return Space(graph, ids, index, csr, graph.coords())
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+class Metric(Protocol):
+    def rows(self, space: Space, sources: np.ndarray) -> np.ndarray:
+        """Distances (len(sources), n) from the source rows to every row; inf = unreachable."""
+        ...
+
+    def median_lower_bound(self, space: Space, members: np.ndarray) -> np.ndarray | None:
+        """Optional lower bound on sum_u d(v, u) over `members`, per member v; None if none."""
+        ...
+
+
+class GeodesicMetric:
+    """Shortest paths through the graph (scipy Dijkstra; the CSR is symmetric)."""
+
+    graph_metric = True  # distances are path lengths in `space.csr` (enables pendant pruning)
+
+    def rows(self, space: Space, sources: np.ndarray) -> np.ndarray:
+        out = dijkstra(space.csr, directed=True, indices=np.asarray(sources, dtype=np.int64))
+        return np.atleast_2d(out)
+
+    def median_lower_bound(self, space: Space, members: np.ndarray) -> np.ndarray | None:
+        return None
+
+
+class EuclideanMetric:
+    """Straight-line distances between node positions."""
+
+    def rows(self, space: Space, sources: np.ndarray) -> np.ndarray:
+        src = space.coords[np.asarray(sources, dtype=np.int64)]
+        diff = src[:, None, :] - space.coords[None, :, :]
+        return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+
+    def median_lower_bound(self, space: Space, members: np.ndarray) -> np.ndarray | None:
+        # sum_u |u - v| >= |sum_u (u - v)| = m |centroid - v|
+        pts = space.coords[members]
+        return len(members) * np.linalg.norm(pts - pts.mean(axis=0), axis=1)
+
+
+class Distances:
+    """Row cache: each source row is computed once per allocation, in batches."""
+
+    def __init__(self, space: Space, metric: Metric) -> None:
+        self.space = space
+        self.metric = metric
+        self._rows: dict[int, np.ndarray] = {}
+
+    def rows(self, cols: Sequence[int] | np.ndarray) -> np.ndarray:
+        cols = [int(c) for c in cols]
+        missing = list(dict.fromkeys(c for c in cols if c not in self._rows))
+        if missing:
+            block = self.metric.rows(self.space, np.asarray(missing, dtype=np.int64))
+            for c, r in zip(missing, block, strict=True):
+                r.setflags(write=False)
+                self._rows[c] = r
+        if not cols:
+            return np.empty((0, len(self.space)))
+        return np.stack([self._rows[c] for c in cols])
+
+    def row(self, col: int) -> np.ndarray:
+        return self.rows([col])[0]
+
+    def has(self, col: int) -> bool:
+        return int(col) in self._rows
+
+    def cached(self) -> dict[int, np.ndarray]:
+        return dict(self._rows)
+
+    def cached_cols(self) -> list[int]:
+        """Rows already computed, oldest first."""
+        return list(self._rows)
+
+
+class FullDistances(Distances):
+    """All-pairs matrix up front: the reference the pruned path is checked against."""
+
+    def __init__(self, space: Space, metric: Metric) -> None:
+        super().__init__(space, metric)
+        n = len(space)
+        self.matrix = metric.rows(space, np.arange(n)) if n else np.empty((0, 0))
+        for c in range(n):
+            self._rows[c] = self.matrix[c]
+
+
+# --------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class Allocation:
+    """Result of one allocation on one (extended) graph.
+
+    owner: node id -> UAV id (nodes absent are unassigned); medoid: UAV id -> node id;
+    uav_node: UAV id -> its M node id.
+    ids / index: the graph's row order; uav_rows / medoid_rows: metric distances from each UAV's
+    M node / medoid to every row, for the planner to reuse. revision: the graph state these rows
+    belong to (`ExplorationGraph.revision()`).
+    """
+
+    method: str
+    metric: str
+    owner: dict[int, int]
+    medoid: dict[int, int]
+    uav_node: dict[int, int]
+    ids: np.ndarray
+    index: dict[int, int]
+    uav_rows: dict[int, np.ndarray] = field(default_factory=dict)
+    medoid_rows: dict[int, np.ndarray] = field(default_factory=dict)
+    medoid_pos: dict[int, np.ndarray] = field(default_factory=dict)
+    iterations: int = 0
+    revision: tuple[int, int] = (-1, -1)
+
+    def part(self, uav: int) -> list[int]:
+        """Node ids owned by `uav`, M nodes excluded."""
+        mobile = set(self.uav_node.values())
+        return [n for n, u in self.owner.items() if u == uav and n not in mobile]
+
+
+@dataclass(frozen=True)
+class Pendants:
+    """Trees hanging off the 2-core, peeled leaf by leaf, round by round.
+
+    Used for an exact pruning (shortest-path metrics only): if x was peeled with parent p, the
+    subtree T of x is cut from the rest by p, so for every y in T and a member set of size m
+    with k members in T: S(y) >= S(p) + (m - 2k) d(y, p). When p is a member, 2k < m and the
+    edge x-p is longer than 0, no node of T can be the medoid.
+    """
+
+    rounds: list[np.ndarray]  # rows peeled in each round (leaves first)
+    parent: np.ndarray  # per row: the neighbour it hung from when peeled, or -1
+    length: np.ndarray  # per row: length of the edge to `parent`
+
+    @staticmethod
+    def of(csr: csr_matrix) -> Pendants:
+        n = csr.shape[0]
+        indptr, indices, data = csr.indptr, csr.indices, csr.data
+        deg = np.diff(indptr).tolist()
+        alive = [True] * n
+        parent = np.full(n, -1, dtype=np.int64)
+        length = np.zeros(n)
+        rounds: list[np.ndarray] = []
+        leaves = [i for i in range(n) if deg[i] == 1]
+        while leaves:
+            peeled, nxt = [], []
+            for x in leaves:
+                if not alive[x] or deg[x] != 1:
+                    continue
+                alive[x] = False
+                peeled.append(x)
+                for j in range(indptr[x], indptr[x + 1]):
+                    y = int(indices[j])
+                    if alive[y]:
+                        parent[x], length[x] = y, data[j]
+                        deg[y] -= 1
+                        if deg[y] == 1:
+                            nxt.append(y)
+                        break
+            if peeled:
+                rounds.append(np.asarray(peeled, dtype=np.int64))
+            leaves = nxt
+        return Pendants(rounds, parent, length)
+
+    def dominated(self, member_mask: np.ndarray, m: int) -> np.ndarray:
+        """Per row: True when the rule above proves it is not the medoid of the members."""
+        count = member_mask.astype(np.int64)
+        for r in self.rounds:
+            np.add.at(count, self.parent[r], count[r])
+        peeled = np.zeros(len(count), dtype=bool)
+        for r in self.rounds:
+            peeled[r] = True
+        dom = np.zeros(len(count), dtype=bool)
+        for r in reversed(self.rounds):
+            p = self.parent[r]
+            own = member_mask[p] & (2 * count[r] < m) & (self.length[r] > 0)
+            dom[r] = own | (dom[p] & peeled[p])
+        return dom
+
+
+@dataclass
+class Context:
+    """What a partition method gets: the space, its row cache and the UAVs' M-node rows."""
+
+    space: Space
+    dist: Distances
+    uav_cols: dict[int, int]  # UAV id -> row, sorted by UAV id
+    mobile: np.ndarray  # bool per row: is an M node
+    rank: np.ndarray  # per row: rank in lexicographic (x, y, z) order, the id-free tie-break
+    medoid_update: Callable[[Context, np.ndarray, int], int]
+    memo: dict[tuple[int, bytes], int] = field(default_factory=dict)
+    _pendants: Pendants | None = None
+
+    @property
+    def pendants(self) -> Pendants | None:
+        """Pendant trees of the graph, when the metric is its shortest-path metric."""
+        if not getattr(self.dist.metric, "graph_metric", False):
+            return None
+        if self._pendants is None:
+            self._pendants = Pendants.of(self.space.csr)
+        return self._pendants
+
+    def member_mask(self, members: np.ndarray) -> np.ndarray:
+        mask = np.zeros(len(self.space), dtype=bool)
+        mask[members] = True
+        return mask
+
+
+@dataclass(frozen=True)
+class MethodResult:
+    owner: np.ndarray  # per row: UAV id or -1
+    medoid: dict[int, int]  # UAV id -> row
+    iterations: int = 0
+
+
+class Method(Protocol):
+    def __call__(
+        self, ctx: Context, *, rng: np.random.Generator | None, max_iter: int
+    ) -> MethodResult: ...
+
+
+def _position_rank(coords: np.ndarray) -> np.ndarray:
+    order = np.lexsort(coords.T[::-1]) if len(coords) else np.empty(0, dtype=np.int64)
+    rank = np.empty(len(coords), dtype=np.int64)
+    rank[order] = np.arange(len(coords))
+    return rank
+
+
+def _pick(values: np.ndarray, rank: np.ndarray, *, largest: bool) -> int:
+    """Index of the min (max) of `values`, ties to the smallest `rank`."""
+    target = values.max() if largest else values.min()
+    ties = np.flatnonzero(values == target)
+    return int(ties[np.argmin(rank[ties])])
+
+
+# --------------------------------------------------------------------------- voronoi
+def _voronoi(ctx: Context, *, rng: np.random.Generator | None, max_iter: int) -> MethodResult:
+    """Each row goes to the UAV whose M node is nearest; unreachable from all: unowned."""
+    uavs = list(ctx.uav_cols)
+    n = len(ctx.space)
+    owner = np.full(n, -1, dtype=np.int64)
+    if not uavs or n == 0:
+        return MethodResult(owner, {})
+    rows = ctx.dist.rows([ctx.uav_cols[u] for u in uavs])
+    best = np.argmin(rows, axis=0)  # first minimum: smallest UAV id
+    reach = np.isfinite(rows[best, np.arange(n)])
+    owner[reach] = np.asarray(uavs, dtype=np.int64)[best[reach]]
+    for u, c in ctx.uav_cols.items():
+        owner[c] = u
+    return MethodResult(owner, dict(ctx.uav_cols))
+
+
+# --------------------------------------------------------------------------- k-medoids
+def _domain(ctx: Context) -> np.ndarray:
+    """Rows K-medoids clusters: non-M rows reachable from at least one UAV."""
+    cand = ~ctx.mobile
+    if ctx.uav_cols:
+        rows = ctx.dist.rows(list(ctx.uav_cols.values()))
+        cand &= np.isfinite(rows.min(axis=0))
+    return np.flatnonzero(cand)
+
+
+def farthest_first(ctx: Context, domain: np.ndarray, k: int) -> list[int]:
+    """k seeds: farthest from the centroid-nearest node, then farthest from chosen seeds."""
+    coords = ctx.space.coords[domain]
+    rank = ctx.rank[domain]
+    centre = coords.mean(axis=0)
+    ref = int(domain[_pick(np.linalg.norm(coords - centre, axis=1), rank, largest=False)])
+    score = ctx.dist.row(ref)[domain].copy()
+    seeds: list[int] = []
+    for _ in range(k):
+        i = _pick(score, rank, largest=True)
+        seeds.append(int(domain[i]))
+        score = np.minimum(score, ctx.dist.row(seeds[-1])[domain])
+        score[[int(np.searchsorted(domain, s)) for s in seeds]] = -np.inf
+    return seeds
+
+
+def _assign_to_medoids(ctx: Context, domain: np.ndarray, medoids: list[int]) -> np.ndarray:
+    """Per domain row: index into `medoids` of the nearest one (ties by position), -1 if inf."""
+    order = sorted(range(len(medoids)), key=lambda i: ctx.rank[medoids[i]])
+    rows = ctx.dist.rows([medoids[i] for i in order])[:, domain]
+    best = np.argmin(rows, axis=0)
+    labels = np.asarray(order, dtype=np.int64)[best]
+    labels[~np.isfinite(rows[best, np.arange(len(domain))])] = -1
+    pos = {int(c): i for i, c in enumerate(domain)}
+    for i, m in enumerate(medoids):
+        labels[pos[m]] = i
+    return labels
+
+
+def abs_dev_sums(x: np.ndarray, at: np.ndarray | None = None) -> np.ndarray:
+    """out[r, i] = sum_j |x[r, j] - x[r, at[i]]| for a (rows, m) block (`at`: all columns).
+
+    Sort each row once; a query's sum is x_v (2i - m) + total - 2 prefix_i, with i the number
+    of entries below x_v, found by one searchsorted on the rows laid end to end.
+    """
+    x = np.atleast_2d(x)
+    rows, m = x.shape
+    q = x if at is None else x[:, at]
+    xs = np.sort(x, axis=1)
+    prefix = np.zeros((rows, m + 1))
+    np.cumsum(xs, axis=1, out=prefix[:, 1:])
+    lo, hi = float(xs[:, 0].min()), float(xs[:, -1].max())
+    step = (hi - lo) + 1.0
+    shift = (np.arange(rows) * step)[:, None]
+    i = np.searchsorted((xs - lo + shift).ravel(), (q - lo + shift).ravel()).reshape(q.shape)
+    i -= (np.arange(rows) * m)[:, None]
+    p_i = np.take_along_axis(prefix, i, axis=1)
+    return q * (2 * i - m) + prefix[:, -1:] - 2 * p_i
+
+
+def _tighten(bound: np.ndarray, block: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Raise bound[k] (candidate at[k]) with the abs-deviation bounds of finite rows."""
+    block = block[np.all(np.isfinite(block), axis=1)]
+    if len(block) == 0 or len(at) == 0:
+        return bound
+    return np.maximum(bound, abs_dev_sums(block, at).max(axis=0))
+
+
+def _best(cols: np.ndarray, sums: np.ndarray, current: int, rank: np.ndarray) -> tuple[int, float]:
+    """(col, sum) of the smallest sum; ties keep `current`, then the smallest position rank."""
+    target = sums.min()
+    ties = cols[sums == target]
+    if current in ties:
+        return current, float(target)
+    return int(ties[np.argmin(rank[ties])]), float(target)
+
+
+def pruned_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
+    """Exact argmin over members v of S(v) = sum_u d(v, u), computing few rows.
+
+    Members whose row is cached (earlier iterations, seeds) are summed exactly for free;
+    pendant-tree members proven worse than their parent (`Pendants`) are dropped. Any row a
+    bounds the rest: S(v) >= sum_u |d(a, u) - d(a, v)| (triangle inequality). The rest are
+    evaluated exactly (batched Dijkstra) in increasing bound order, each new row tightening the
+    others' bounds, until no bound is at or below the best exact sum; the result is the
+    brute-force argmin, tie rule included (bounds get a small slack so ties are never pruned).
+    """
+    key = (current, members.tobytes())
+    if key in ctx.memo:
+        return ctx.memo[key]
+    if len(members) <= _BATCH:
+        best = brute_medoid(ctx, members, current)
+        ctx.memo[key] = best
+        return best
+    ctx.dist.row(current)
+    mask = ctx.member_mask(members)
+    cached = np.fromiter(ctx.dist.cached_cols(), dtype=np.int64)
+    known = cached[mask[cached]]
+    others = cached[~mask[cached]]
+    block = ctx.dist.rows(known)[:, members]
+    cols_seen, sums_seen = [known], [block.sum(axis=1)]
+    best, best_sum = _best(known, sums_seen[0], current, ctx.rank)
+    # open candidates: not yet evaluated and not pruned by the pendant rule
+    todo = np.ones(len(members), dtype=bool)
+    local = np.full(len(ctx.space), -1, dtype=np.int64)
+    local[members] = np.arange(len(members))
+    todo[local[known]] = False
+    pend = ctx.pendants
+    if pend is not None:
+        todo &= ~pend.dominated(mask, len(members))[members]
+    cand = np.flatnonzero(todo)
+    if len(cand):
+        bound = np.zeros(len(cand))
+        extra = ctx.dist.metric.median_lower_bound(ctx.space, members)
+        if extra is not None:
+            bound = np.maximum(bound, extra[cand])
+        anchors = np.concatenate([known[-_MAX_ANCHORS:], others[: _MAX_ANCHORS // 4]])
+        bound = _tighten(bound, ctx.dist.rows(anchors)[:, members], cand)
+        while len(cand):
+            limit = best_sum * (1.0 + _TIE_RTOL) + _TIE_ATOL
+            keep = bound <= limit
+            cand, bound = cand[keep], bound[keep]
+            if len(cand) == 0:
+                break
+            order = np.argsort(bound, kind="stable")
+            take, rest = order[:_BATCH], order[_BATCH:]
+            cols = members[cand[take]]
+            block = ctx.dist.rows(cols)[:, members]
+            sums = block.sum(axis=1)
+            cols_seen.append(cols)
+            sums_seen.append(sums)
+            c, c_sum = _best(cols, sums, current, ctx.rank)
+            if c_sum < best_sum:
+                best, best_sum = c, c_sum
+            cand, bound = cand[rest], bound[rest]
+            if len(cand):
+                bound = _tighten(bound, block, cand)
+    best, _ = _best(np.concatenate(cols_seen), np.concatenate(sums_seen), current, ctx.rank)
+    ctx.memo[key] = best
+    return best
+
+
+def brute_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
+    """Reference medoid update: every member's exact distance sum, same tie rule."""
+    sums = ctx.dist.rows(members)[:, members].sum(axis=1)
+    return _best(members, sums, current, ctx.rank)[0]
+
+
+def _hungarian(ctx: Context, medoids: list[int]) -> dict[int, int]:
+    """Cluster index -> UAV id, minimising the total medoid-to-UAV distance."""
+    uavs = list(ctx.uav_cols)
+    if not medoids or not uavs:
+        return {}
+    order = sorted(range(len(medoids)), key=lambda i: ctx.rank[medoids[i]])
+    cost = ctx.dist.rows([medoids[i] for i in order])[:, [ctx.uav_cols[u] for u in uavs]]
+    finite = cost[np.isfinite(cost)]
+    big = 1e6 * (1.0 + (float(finite.max()) if finite.size else 1.0))
+    cost = np.where(np.isfinite(cost), cost, big)
+    r, c = linear_sum_assignment(cost)
+    return {order[int(i)]: uavs[int(j)] for i, j in zip(r, c, strict=True)}
+
+
+def _kmedoids(ctx: Context, *, rng: np.random.Generator | None, max_iter: int) -> MethodResult:
+    """K-medoids on the non-M nodes, then Hungarian assignment of clusters to UAVs."""
+    n = len(ctx.space)
+    owner = np.full(n, -1, dtype=np.int64)
+    for u, c in ctx.uav_cols.items():
+        owner[c] = u
+    domain = _domain(ctx)
+    k = min(len(ctx.uav_cols), len(domain))
+    if k == 0:
+        return MethodResult(owner, {})
+    medoids = farthest_first(ctx, domain, k)
+    labels = _assign_to_medoids(ctx, domain, medoids)
+    iterations = 0
+    for _ in range(max_iter):
+        new = [ctx.medoid_update(ctx, domain[labels == i], m) for i, m in enumerate(medoids)]
+        iterations += 1
+        if new == medoids:
+            break
+        medoids = new
+        labels = _assign_to_medoids(ctx, domain, medoids)
+    to_uav = _hungarian(ctx, medoids)
+    lab_uav = np.array([to_uav.get(i, -1) for i in range(k)] + [-1], dtype=np.int64)
+    owner[domain] = lab_uav[labels]  # label -1 picks the trailing -1
+    medoid = {to_uav[i]: medoids[i] for i in range(k) if i in to_uav}
+    return MethodResult(owner, dict(sorted(medoid.items())), iterations)
+
+
+# --------------------------------------------------------------------------- registries
+METHODS: Registry[Method] = Registry("partition method")
+METHODS.register("voronoi", _voronoi)
+METHODS.register("kmedoids", _kmedoids)
+
+METRICS: Registry[Metric] = Registry("metric")
+METRICS.register("geodesic", GeodesicMetric())
+METRICS.register("euclidean", EuclideanMetric())
+
+
+def register_method(name: str, fn: Method, *, replace: bool = False) -> Method:
+    """Add a partition method: `fn(ctx, rng=..., max_iter=...) -> MethodResult`."""
+    return METHODS.register(name, fn, replace=replace)
+
+
+def register_metric(name: str, metric: Metric, *, replace: bool = False) -> Metric:
+    """Add a metric: an object with `rows(space, sources)` and `median_lower_bound`."""
+    return METRICS.register(name, metric, replace=replace)
+
+
+# --------------------------------------------------------------------------- entry points
+def _run(
+    graph: ExplorationGraph,
+    method: str,
+    metric: str,
+    *,
+    rng: np.random.Generator | None,
+    max_iter: int,
+    full: bool,
+) -> Allocation:
+    fn = METHODS[method]
+    met = METRICS[metric]
+    if max_iter < 0:
+        raise ValueError(f"max_iter must be >= 0, got {max_iter}")
+    space = Space.of(graph)
+    dist: Distances = FullDistances(space, met) if full else Distances(space, met)
+    kinds = [graph.kind(int(i)) for i in space.ids]
+    mobile = np.fromiter((k == "M" for k in kinds), dtype=bool, count=len(kinds))
+    uav_cols = {u: space.index[nid] for u, nid in graph.uavs().items()}
+    ctx = Context(
+        space=space,
+        dist=dist,
+        uav_cols=uav_cols,
+        mobile=mobile,
+        rank=_position_rank(space.coords),
+        medoid_update=brute_medoid if full else pruned_medoid,
+    )
+    res: MethodResult = fn(ctx, rng=rng, max_iter=max_iter)
+    uav_rows = dict(zip(uav_cols, dist.rows(list(uav_cols.values())), strict=True))
+    medoid_rows = {u: dist.row(c) for u, c in res.medoid.items()}
+    ids = space.ids
+    has_owner = np.flatnonzero(res.owner >= 0)
+    owner = dict(zip(ids[has_owner].tolist(), res.owner[has_owner].tolist(), strict=True))
+    return Allocation(
+        method=method,
+        metric=metric,
+        owner=owner,
+        medoid={u: int(ids[c]) for u, c in res.medoid.items()},
+        uav_node=graph.uavs(),
+        ids=ids,
+        index=space.index,
+        uav_rows=uav_rows,
+        medoid_rows=medoid_rows,
+        medoid_pos={u: space.coords[c].copy() for u, c in res.medoid.items()},
+        iterations=res.iterations,
+        revision=graph.revision(),
+    )
+
+
+def allocate(
+    graph: ExplorationGraph,
+    method: str,
+    metric: str,
+    *,
+    rng: np.random.Generator | None = None,
+    max_iter: int = DEFAULT_MAX_ITER,
+) -> Allocation:
+    """Partition `graph` among its M nodes' UAVs; few-source Dijkstra, exact pruned medoids.
+
+    `rng` is passed to the method; the built-in methods are deterministic and ignore it.
+    """
+    return _run(graph, method, metric, rng=rng, max_iter=max_iter, full=False)
+
+
+def allocate_reference(
+    graph: ExplorationGraph,
+    method: str,
+    metric: str,
+    *,
+    rng: np.random.Generator | None = None,
+    max_iter: int = DEFAULT_MAX_ITER,
+) -> Allocation:
+    """Same as `allocate` from an all-pairs matrix and brute-force medoids (tests, O(V^2))."""
+    return _run(graph, method, metric, rng=rng, max_iter=max_iter, full=True)
