@@ -54,6 +54,46 @@ def scenario_show(
     typer.echo(config.to_toml(load_scenario(scenario)), nl=False)
 
 
+@app.command()
+def launch(
+    agents: int = typer.Option(None, "--agents", "-n", help="Number of UAVs (default 3)."),
+    world: str = typer.Option(None, "--world", help="maze | subt | small | PATH."),
+    method: str = typer.Option(None, "--method", help="voronoi | kmedoids."),
+    metric: str = typer.Option(None, "--metric", help="geodesic | euclidean."),
+    comm: str = typer.Option(None, "--comm", help="loc | glob."),
+    ext: str = typer.Option(None, "--ext", help="std | ext | samp."),
+    seed: int = typer.Option(None, "--seed", help="Run seed."),
+    out: str = typer.Option(None, "--out", help="Run directory (default runs/<run id>)."),
+    scenario: str = typer.Option(None, "--scenario", help="Scenario TOML (default: the world's)."),
+    realtime: float = typer.Option(None, "--realtime", help="Pace at RATE x wall clock."),
+    max_time: float = typer.Option(None, "--max-time", help="Simulated seconds at most."),
+    goal: float = typer.Option(None, "--goal", help="Coverage that ends the run (0.95)."),
+    keep_going: bool = typer.Option(False, "--keep-going",
+                                    help="Carry on when an agent dies (the world drops it)."),
+    wall_limit: float = typer.Option(None, "--wall-limit", help="Wall-clock seconds at most."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress display."),
+) -> None:
+    """Run a whole swarm on this machine: router, world, netem and N agents, each a process."""
+    from launch.console import run_with_progress
+
+    overrides = {"run.agents": agents, "world.name": world, "agent.method": method,
+                 "agent.metric": metric, "netem.comm": comm, "agent.ext": ext, "run.seed": seed,
+                 "run.realtime": realtime, "run.max_time": max_time, "run.goal": goal}
+    base = scenario or _shipped_or_default(world)
+    code = run_with_progress(load_scenario(base, overrides), out=out, keep_going=keep_going,
+                             wall_limit=wall_limit, quiet=quiet)
+    raise typer.Exit(code)
+
+
+def _shipped_or_default(world: str | None) -> str:
+    """The scenario file shipped for a named world (maze, subt, small), else maze's."""
+    from pathlib import Path
+
+    name = world or "maze"
+    shipped = Path(__file__).resolve().parent / "scenarios" / f"{name}.toml"
+    return str(shipped if shipped.exists() else shipped.with_name("maze.toml"))
+
+
 @bench_app.command("tau")
 def bench_tau(json_out: bool = typer.Option(False, "--json", help="One JSON object.")) -> None:
     """Time one allocation (extension + distances + partition + assignment), 12 combinations."""

@@ -1,0 +1,181 @@
+"""``swarm launch``: one whole run on this machine, each part its own OS process.
+
+The launcher starts a Zenoh router on a free loopback port, then netem, the agents and the
+world as clients of it, all reading one resolved ``config.toml`` written into the run
+directory (with the run id and endpoint used, so the run can be reproduced or joined). It
+watches coverage and poses over Zenoh for the progress bar, and ends the run when the world
+says so, on Ctrl-C, at a wall-clock limit, or when a process dies.
+"""
+
+from __future__ import annotations
+
+import json
+import secrets
+import socket
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from launch.supervise import Child, Supervisor, swarm_command
+from swarm import config, wire
+from swarm.config import Scenario
+from swarm.keys import Keys
+from swarm.transport import Bus, free_port, loopback
+
+
+@dataclass
+class Progress:
+    """What the launcher hears of a run, for the progress bar."""
+
+    k: int = 0
+    t: float = 0.0
+    coverage: float = 0.0
+    distance: dict[int, float] = field(default_factory=dict)
+    stop_reason: str | None = None
+
+
+@dataclass
+class LaunchResult:
+    run_dir: Path
+    goal_reached: bool
+    reason: str
+    failed: list[str]
+    metrics: dict
+
+
+def fresh_run_id(base: str) -> str:
+    return f"{base}-{secrets.token_hex(4)}"
+
+
+def resolve(scenario: Scenario, endpoint: str) -> Scenario:
+    """The run's scenario: a fresh run id, every process a client of this router."""
+    return config.replace(scenario, {
+        "run.id": fresh_run_id(scenario.run.id),
+        "zenoh.mode": "client", "zenoh.connect": [endpoint], "zenoh.listen": [],
+    })
+
+
+def wait_for_port(port: int, timeout: float = 10.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return True
+        time.sleep(0.05)
+    return False
+
+
+class Launch:
+    """One run: processes, monitoring, and the run directory."""
+
+    def __init__(self, scenario: Scenario, run_dir: Path | None = None, *,
+                 keep_going: bool = False, wall_limit: float | None = None) -> None:
+        self.port = free_port()
+        self.endpoint = loopback(self.port)
+        self.scenario = resolve(scenario, self.endpoint)
+        self.run_dir = run_dir or Path("runs") / self.scenario.run.id
+        self.keep_going = keep_going
+        self.wall_limit = wall_limit
+        self.keys = Keys(self.scenario.run.id)
+        self.progress = Progress()
+        self.sup = Supervisor(self.run_dir / "logs")
+        self._lock = threading.Lock()
+        self.bus: Bus | None = None
+        self.started = 0.0
+        self.lost: list[str] = []
+
+    # ------------------------------------------------------------------ processes
+    def start(self) -> None:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        cfg = self.run_dir / "config.toml"
+        cfg.write_text(config.to_toml(self.scenario))
+        self.sup.start("router", swarm_command("router", "--listen", self.endpoint))
+        if not wait_for_port(self.port):
+            raise RuntimeError(f"the Zenoh router did not open {self.endpoint}")
+        self.bus = Bus(self.scenario.zenoh, self.keys)
+        self.bus.subscribe(self.keys.coverage, self._on_coverage, expect=wire.Coverage)
+        self.bus.subscribe(self.keys.poses, self._on_poses, expect=wire.Poses)
+        self.bus.subscribe(self.keys.stop, self._on_stop, expect=wire.Stop)
+        common = ["--scenario", str(cfg), "--out", str(self.run_dir)]
+        self.sup.start("netem", swarm_command("netem", *common))
+        for i in range(self.scenario.run.agents):
+            self.sup.start(f"agent-{i}", swarm_command("agent", "--id", str(i), *common))
+        self.sup.start("world", swarm_command("world", *common))
+        self.started = time.monotonic()
+
+    def _on_coverage(self, _key: str, msg: wire.Coverage) -> None:
+        with self._lock:
+            self.progress.k, self.progress.t = msg.k, msg.t
+            self.progress.coverage = max(self.progress.coverage, msg.fraction)
+
+    def _on_poses(self, _key: str, msg: wire.Poses) -> None:
+        with self._lock:
+            self.progress.distance = {u.uav: u.distance for u in msg.uavs}
+
+    def _on_stop(self, _key: str, msg: wire.Stop) -> None:
+        with self._lock:
+            self.progress.stop_reason = msg.reason
+
+    def snapshot(self) -> Progress:
+        with self._lock:
+            p = self.progress
+            return Progress(p.k, p.t, p.coverage, dict(p.distance), p.stop_reason)
+
+    # ------------------------------------------------------------------ the watch loop
+    def watch(self, on_progress: Callable[[Progress, float], None] | None = None,
+              interrupted: threading.Event | None = None) -> tuple[str, list[Child]]:
+        """Until the run ends; returns why, and the processes that failed."""
+        world = next(c for c in self.sup.children if c.name == "world")
+        while True:
+            time.sleep(0.1)
+            wall = time.monotonic() - self.started
+            if on_progress is not None:
+                on_progress(self.snapshot(), wall)
+            if interrupted is not None and interrupted.is_set():
+                self._broadcast_stop("interrupted")
+                return "interrupted", []
+            if world.proc.poll() is not None:
+                failed = [world] if world.proc.returncode != 0 else []
+                return self.snapshot().stop_reason or "world exited", failed
+            failed = [c for c in self.sup.failed() if c.name != "world"]
+            if self.keep_going:
+                for c in failed:
+                    if c.name.startswith("agent-") and c.name not in self.lost:
+                        self.lost.append(c.name)
+                failed = [c for c in failed if not c.name.startswith("agent-")]
+            if failed:
+                self._broadcast_stop(f"{failed[0].name} died")
+                return f"{failed[0].name} died", failed
+            if self.wall_limit is not None and wall > self.wall_limit:
+                self._broadcast_stop("wall-clock limit")
+                return "wall-clock limit", []
+
+    def _broadcast_stop(self, reason: str) -> None:
+        if self.bus is not None:
+            self.bus.publish(self.keys.stop, wire.Stop(reason=reason))
+
+    def finish(self, grace: float = 15.0) -> None:
+        """Let every process finish its logs; then make sure none is left."""
+        others = [c.name for c in self.sup.children if c.name != "router"]
+        end = time.monotonic() + grace
+        while time.monotonic() < end and any(
+                c.proc.poll() is None for c in self.sup.children if c.name in others):
+            time.sleep(0.05)
+        self.sup.stop_all(grace=3.0, names=others)
+        if self.bus is not None:
+            self.bus.close()
+            self.bus = None
+        self.sup.stop_all(grace=3.0)
+
+
+def write_metrics(run_dir: Path, wall_time: float, extra: dict) -> dict:
+    from swarm.metrics import compute
+
+    metrics = compute(run_dir)
+    metrics["wall_time"] = wall_time
+    metrics["speedup"] = metrics["sim_time"] / wall_time if wall_time > 0 else 0.0
+    metrics.update(extra)
+    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    return metrics
