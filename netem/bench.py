@@ -1,0 +1,212 @@
+"""``swarm bench netem``: how fast a real netem process relays, so it never limits a run.
+
+:class:`Harness` is a Zenoh router (in this process), a real ``swarm netem`` subprocess, and
+scripted world and agent sessions that speak the lockstep protocol; the e2e tests use it too.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import defaultdict
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+
+from swarm import wire
+from swarm.config import ZenohSettings
+from swarm.keys import Keys
+from swarm.transport import Bus, free_port, loopback, run_router
+
+Vec3 = tuple[float, float, float]
+
+
+class Harness:
+    """Router + ``swarm netem`` + one scripted world and one session per agent, on loopback."""
+
+    def __init__(self, run: str, agents: Sequence[int], out: Path, *,
+                 netem_args: Sequence[str] = (), decode: bool = True,
+                 timeout: float = 20.0) -> None:
+        self.run, self.agents, self.out = run, list(agents), Path(out)
+        self.netem_args, self.decode, self.timeout = list(netem_args), decode, timeout
+        self.keys = Keys(run)
+        self.endpoint = loopback(free_port())
+        self.expect: dict[int, int] = dict.fromkeys(self.agents, 0)
+        self.received: dict[int, list[wire.Rx]] = defaultdict(list)
+        self.counts: dict[int, int] = defaultdict(int)
+        self.done: dict[int, wire.NetDone] = {}
+        self._target: dict[int, int] = {}
+        """Rx each agent must have received in all (the sum of its NetDone counts)."""
+        self.stderr = ""
+        self.alive: set[tuple[str, str]] = set()
+        self._cv = threading.Condition()
+        self._router_stop = threading.Event()
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.buses: dict[int, Bus] = {}
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> Harness:
+        threading.Thread(target=run_router, args=((self.endpoint,), self._router_stop),
+                         daemon=True).start()
+        time.sleep(0.3)
+        self.world = self._bus()
+        self.world.subscribe(self.keys.net_done, self._on_done, expect=wire.NetDone)
+        self.world.watch_alive(self._on_alive)
+        for a in self.agents:
+            self.add_agent(a)
+        cmd = [sys.executable, "-m", "launch.cli", "netem", "--run", self.run,
+               "--out", str(self.out), "--connect", self.endpoint, *self.netem_args]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        if not self._wait(lambda: ("netem", "0") in self.alive, self.timeout):
+            self.stop()
+            raise RuntimeError(f"netem did not come up: {self.stderr}")
+        time.sleep(0.2)
+        return self
+
+    def add_agent(self, a: int) -> None:
+        bus = self.buses[a] = self._bus()
+        if self.decode:
+            bus.subscribe(self.keys.rx(a), lambda _k, m, a=a: self._on_rx(a, m), expect=wire.Rx)
+        else:
+            bus.subscribe_raw(self.keys.rx(a), lambda _k, _d, a=a: self._on_raw(a))
+        bus.announce("agent", a)
+
+    def kill_agent(self, a: int) -> None:
+        """The agent's session goes, and with it its liveliness token."""
+        self.buses.pop(a).close()
+        self.agents.remove(a)
+        self.expect.pop(a, None)
+
+    def stop(self, reason: str = "done") -> int | None:
+        """Stop netem with a Stop message; returns its exit code."""
+        rc = None
+        if self.proc is not None:
+            self.world.publish(self.keys.stop, wire.Stop(reason=reason))
+            try:
+                rc = self.proc.wait(self.timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+            self.stderr = self.proc.stderr.read().decode() if self.proc.stderr else ""
+        for bus in [*self.buses.values(), self.world]:
+            bus.close()
+        self._router_stop.set()
+        return rc
+
+    # ------------------------------------------------------------------ one tick
+    def tick(self, k: int, positions: Mapping[int, Vec3],
+             packets: Mapping[int, list[wire.Packet]], *, wait_rx: bool = True,
+             ) -> wire.NetDone:
+        """World publishes Poses/Tick k, every agent its Tx k; waits for NetDone k (and the Rx)."""
+        t = round(k * 0.1, 9)
+        self.world.publish(self.keys.poses, wire.Poses(k=k, t=t, uavs=[
+            wire.UavState(uav=u, position=p, velocity=(0.0, 0.0, 0.0), yaw=0.0, distance=0.0,
+                          collisions=0) for u, p in sorted(positions.items())]))
+        self.world.publish(self.keys.clock, wire.Tick(
+            run=self.run, k=k, t=t, agents=list(self.agents), sensed=[], expect=self.expect))
+        for a in self.agents:
+            self.buses[a].publish(self.keys.tx(a), wire.Tx(k=k, src=a,
+                                                            packets=packets.get(a, [])))
+        if not self._wait(lambda: k in self.done, self.timeout):
+            raise TimeoutError(f"no NetDone for tick {k}")
+        done = self.done[k]
+        for a, n in done.due.items():
+            self.expect[a] = n
+            self._target[a] = self._target.get(a, 0) + n
+        if wait_rx and not self.wait_received():
+            raise TimeoutError(f"tick {k}: got {dict(self.counts)}, due {self._target}")
+        return done
+
+    def wait_received(self) -> bool:
+        return self._wait(lambda: all(self.counts[a] >= n for a, n in self._target.items()),
+                          self.timeout)
+
+    # ------------------------------------------------------------------ plumbing
+    def _bus(self) -> Bus:
+        return Bus(ZenohSettings(mode="client", connect=(self.endpoint,)), self.keys)
+
+    def _notify(self) -> None:
+        with self._cv:
+            self._cv.notify_all()
+
+    def _wait(self, cond: Callable[[], bool], timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        with self._cv:
+            while not cond():
+                left = end - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cv.wait(min(left, 0.05))
+        return True
+
+    def _on_done(self, _key: str, msg: wire.NetDone) -> None:
+        self.done.setdefault(msg.k, msg)
+        self._notify()
+
+    def _on_alive(self, role: str, inst: str, alive: bool) -> None:
+        (self.alive.add if alive else self.alive.discard)((role, inst))
+        self._notify()
+
+    def _on_rx(self, a: int, msg: wire.Rx) -> None:
+        self.received[a].append(msg)
+        self.counts[a] += 1
+        self._notify()
+
+    def _on_raw(self, a: int) -> None:
+        self.counts[a] += 1
+        if self.counts[a] >= self._target.get(a, 0):
+            self._notify()
+
+
+# ---------------------------------------------------------------------- the benchmark
+
+CASES = ((3, 200, 100, 40), (10, 200, 8, 40), (3, 10_000, 20, 30), (10, 10_000, 2, 30))
+"""(agents, message bytes, broadcast packets per agent per tick, timed ticks)."""
+
+
+def measure(agents: int, msg_bytes: int, per_tick: int, ticks: int, out: Path,
+            ) -> dict[str, float]:
+    """Relay rate of one case: deliveries and payload bytes per wall second, end to end."""
+    ids = list(range(agents))
+    h = Harness(f"bench{agents}x{msg_bytes}", ids, out, decode=False,
+                netem_args=["--comm", "glob"]).start()
+    try:
+        payload = bytes(range(256)) * (msg_bytes // 256) + bytes(msg_bytes % 256)
+        packets = {a: [wire.Packet(dst=wire.BROADCAST, payload=payload)] * per_tick for a in ids}
+        positions = {a: (float(a), 0.0, 1.0) for a in ids}
+        for k in range(2):  # warm-up: publishers declared, routes in place
+            h.tick(k, positions, packets)
+        base = sum(h.counts.values())
+        t0 = time.perf_counter()
+        for k in range(2, 2 + ticks):
+            h.tick(k, positions, packets, wait_rx=False)
+        if not h.wait_received():
+            raise TimeoutError("deliveries did not all arrive")
+        wall = time.perf_counter() - t0
+        n = sum(h.counts.values()) - base
+    finally:
+        h.stop()
+    return {"agents": agents, "msg_bytes": msg_bytes, "msgs_per_s": round(n / wall, 1),
+            "mb_per_s": round(n * msg_bytes / wall / 1e6, 2)}
+
+
+def netem_bench(json_out: bool = False) -> list[dict[str, float]]:
+    with tempfile.TemporaryDirectory() as tmp:
+        results = [measure(a, b, m, t, Path(tmp) / f"{a}x{b}") for a, b, m, t in CASES]
+    if json_out:
+        print(json.dumps({"results": results}))
+    else:
+        from rich.console import Console
+        from rich.table import Table
+
+        table = Table(title="netem relay (Glob, no loss; goal >= 5000 msg/s and >= 50 MB/s)")
+        for col in ("agents", "msg bytes", "msgs/s", "MB/s"):
+            table.add_column(col, justify="right")
+        for r in results:
+            table.add_row(str(r["agents"]), str(r["msg_bytes"]), f"{r['msgs_per_s']:.0f}",
+                          f"{r['mb_per_s']:.1f}")
+        Console().print(table)
+    return results
