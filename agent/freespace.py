@@ -1,0 +1,412 @@
+"""Planning grid over known free space and shortest paths on it ("Dijkstra 1", paper III-B).
+
+Resolution: a planning cell is ``cell_voxels`` voxels on an edge, 2 by default (0.2 m). That is
+the coarsest size that keeps cells aligned with voxels and still leaves the thinnest maze
+passages several cells wide (maze4's narrowest doorway is about 1.7 m), while cutting the node
+count 8x against voxels so that a 6 m Dijkstra window stays near 60k cells.
+
+Traversable cell: no OCCUPIED voxel in it, at least ``min_free_voxels`` FREE voxels (half by
+default: a few voxels missed between diverging rays do not punch holes in seen free space),
+and no occupied cell whose box comes closer than ``robot_radius`` to its centre. With
+r = 0.25 m and 0.2 m cells that is the 3x3x3 neighbourhood, so a cell centre keeps at least
+0.3 m from any occupied voxel. Cells within the same margin of the exploration box faces are
+never traversable (the box bounds the flight volume).
+
+Connectivity: 26-neighbour, edge length = centre distance (chamfer, within 8 % of Euclidean);
+paths are then shortcut by line of sight. A sample point is in line of sight when all 8 cells
+around it are traversable: any point inside that cube keeps 1.5 cells (0.3 m) from every
+occupied cell, so smoothed paths keep the radius too.
+
+Shortest paths use scipy.sparse.csgraph.dijkstra on a window around the source (a path of
+length <= L never leaves the source's L-box), with only traversable cells as nodes; the CSR is
+assembled row by row without sorting.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from agent.mapping import FREE, OCCUPIED, ScanDelta, VoxelMap
+
+_OFFSETS = np.array(
+    [o for o in itertools.product((-1, 0, 1), repeat=3) if o != (0, 0, 0)], np.int64
+)
+_OFFSET_LEN = np.linalg.norm(_OFFSETS, axis=1)
+_CUBE = np.array(list(itertools.product((0, 1), repeat=3)), np.int64)
+_AROUND = np.array(list(itertools.product((-1, 0, 1), repeat=3)), np.int64)
+
+
+@dataclass(frozen=True)
+class FreeSpaceParams:
+    """Planning-grid parameters; see the module docstring for the reasoning."""
+
+    cell_voxels: int = 2
+    robot_radius: float = 0.25
+    min_free_voxels: int | None = None  # None: half the voxels of a cell
+    snap_radius: float = 0.45  # how far a start point may sit from a traversable cell centre
+    los_step: float = 0.25  # line-of-sight sampling step, in cells
+
+    def __post_init__(self) -> None:
+        if self.cell_voxels < 1 or self.cell_voxels > 6:
+            raise ValueError("cell_voxels must be in 1..6")
+        if self.robot_radius < 0:
+            raise ValueError("robot_radius must be >= 0")
+
+
+@dataclass(frozen=True)
+class FreeChange:
+    """Planning cells whose traversability changed (global flat cell indices)."""
+
+    opened: np.ndarray
+    closed: np.ndarray
+
+    def __bool__(self) -> bool:
+        return bool(self.opened.size or self.closed.size)
+
+
+class DistanceField:
+    """Single-source free-space distances over a window; nodes are the window's traversable
+    cells, sorted by global flat cell index."""
+
+    def __init__(
+        self,
+        space: FreeSpace,
+        cells: np.ndarray,
+        dist: np.ndarray,
+        pred: np.ndarray,
+        source: int,
+        lo: np.ndarray,
+        hi: np.ndarray,
+    ) -> None:
+        self.space = space
+        self.cells = cells
+        self.dist = dist
+        self.pred = pred
+        self.source = source  # node index, -1 when the start had no traversable cell
+        self.lo = lo
+        self.hi = hi
+
+    def _nodes(self, flat_cells: np.ndarray) -> np.ndarray:
+        """Node index of each global cell, -1 where the cell is not a node."""
+        if self.cells.size == 0:
+            return np.full(np.shape(flat_cells), -1, np.int64)
+        pos = np.searchsorted(self.cells, flat_cells)
+        pos = np.minimum(pos, self.cells.size - 1)
+        return np.where(self.cells[pos] == flat_cells, pos, -1)
+
+    def cell_distance(self, flat_cells: np.ndarray) -> np.ndarray:
+        """Distance to global cells (inf if unreachable or outside the window)."""
+        node = self._nodes(np.asarray(flat_cells, np.int64))
+        return np.where(node >= 0, self.dist[np.maximum(node, 0)], np.inf)
+
+    def _best_cells(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For each point, the cell of its 3x3x3 neighbourhood minimising distance plus the
+        straight hop to the point; returns (that cost, global cell or -1)."""
+        sp = self.space
+        pts = np.asarray(points, np.float64).reshape(-1, 3)
+        base = np.floor((pts - sp.origin) / sp.cell).astype(np.int64)
+        ijk = base[:, None, :] + _AROUND[None, :, :]
+        ok = np.all((ijk >= 0) & (ijk < sp.shape_arr), axis=2)
+        flat = np.where(ok, sp.flat_of(np.where(ok[..., None], ijk, 0)), -1)
+        d = np.where(ok, self.cell_distance(np.maximum(flat, 0)), np.inf)
+        hop = np.linalg.norm(sp.origin + (ijk + 0.5) * sp.cell - pts[:, None, :], axis=2)
+        cost = d + hop
+        best = np.argmin(cost, axis=1)
+        rows = np.arange(pts.shape[0])
+        c = cost[rows, best]
+        return c, np.where(np.isfinite(c), flat[rows, best], -1)
+
+    def at(self, points: np.ndarray) -> np.ndarray:
+        """Free-space distance to each point, allowing a last straight hop of about a cell."""
+        return self._best_cells(points)[0]
+
+    def cell_path(self, flat_cell: int) -> np.ndarray:
+        """Global cells from the source to ``flat_cell`` (empty if unreachable)."""
+        node = int(self._nodes(np.array([flat_cell]))[0])
+        if node < 0 or not np.isfinite(self.dist[node]):
+            return np.zeros(0, np.int64)
+        chain = [node]
+        while chain[-1] != self.source:
+            chain.append(int(self.pred[chain[-1]]))
+        return self.cells[np.array(chain[::-1])]
+
+    def path_to(self, goal: np.ndarray, smooth: bool = True) -> np.ndarray | None:
+        """Waypoints from the source cell to ``goal`` (ending at the goal itself when its cell
+        is traversable, else at the best reachable cell next to it); None if unreachable."""
+        goal = np.asarray(goal, np.float64).reshape(3)
+        cost, cell = self._best_cells(goal[None, :])
+        if cell[0] < 0:
+            return None
+        sp = self.space
+        pts = sp.cell_centers(self.cell_path(int(cell[0])))
+        if sp.is_traversable(goal[None, :])[0]:
+            pts = np.vstack([pts, goal])
+        return sp.smooth(pts) if smooth else pts
+
+
+class FreeSpace:
+    """Coarse traversability grid derived from a VoxelMap, updated incrementally from deltas."""
+
+    def __init__(self, vmap: VoxelMap, params: FreeSpaceParams | None = None) -> None:
+        self.vmap = vmap
+        self.params = params or FreeSpaceParams()
+        cv = self.params.cell_voxels
+        self.cv = cv
+        self.cell = vmap.voxel * cv
+        self.origin = vmap.origin
+        self.shape: tuple[int, int, int] = tuple(-(-n // cv) for n in vmap.shape)
+        self.shape_arr = np.asarray(self.shape, np.int64)
+        self.strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1], np.int64)
+        self.min_free = (
+            self.params.min_free_voxels
+            if self.params.min_free_voxels is not None
+            else (cv**3 + 1) // 2
+        )
+        self.kernel = self._inflation_kernel()
+        self._cell_voxels = np.array(list(itertools.product(range(cv), repeat=3)), np.int64)
+        self.inner = self._inner_mask()
+        self.n_free = np.zeros(self.shape, np.uint8)
+        self.n_occ = np.zeros(self.shape, np.uint8)
+        self.occ_near = np.zeros(self.shape, np.uint16)
+        self.trav = np.zeros(self.shape, bool)
+        self._weights = np.zeros(0)
+        self._indptr = np.zeros(1, np.int32)
+        self.rebuild()
+
+    # ------------------------------------------------------------------ layout
+    def _inflation_kernel(self) -> np.ndarray:
+        """Cell offsets whose cell box comes closer than the robot radius to a cell centre."""
+        reach = int(np.ceil(self.params.robot_radius / self.cell + 0.5))
+        rng = range(-reach, reach + 1)
+        offs = np.array(list(itertools.product(rng, rng, rng)), np.int64)
+        gap = np.maximum(np.abs(offs) - 0.5, 0.0) * self.cell
+        return offs[np.linalg.norm(gap, axis=1) < self.params.robot_radius - 1e-9]
+
+    def _inner_mask(self) -> np.ndarray:
+        """Cells fully inside the box whose inflation neighbourhood stays inside too."""
+        reach = int(np.abs(self.kernel).max()) if self.kernel.size else 0
+        full = np.asarray(self.vmap.shape) // self.cv  # cells made only of in-box voxels
+        inner = np.zeros(self.shape, bool)
+        sl = tuple(slice(reach, int(f) - reach) for f in full)
+        inner[sl] = True
+        return inner
+
+    def flat_of(self, ijk: np.ndarray) -> np.ndarray:
+        return np.asarray(ijk, np.int64) @ self.strides
+
+    def cell_centers(self, flat: np.ndarray) -> np.ndarray:
+        ijk = np.stack(np.unravel_index(np.asarray(flat, np.int64), self.shape), axis=-1)
+        return self.origin + (ijk + 0.5) * self.cell
+
+    def cell_of_points(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Global flat cell of each point and an in-grid mask."""
+        ijk = np.floor((np.asarray(points, np.float64) - self.origin) / self.cell).astype(np.int64)
+        ok = np.all((ijk >= 0) & (ijk < self.shape_arr), axis=-1)
+        return self.flat_of(np.where(ok[..., None], ijk, 0)), ok
+
+    def is_traversable(self, points: np.ndarray) -> np.ndarray:
+        flat, ok = self.cell_of_points(np.asarray(points, np.float64).reshape(-1, 3))
+        return ok & self.trav.reshape(-1)[flat]
+
+    # ------------------------------------------------------------------ update
+    def rebuild(self) -> None:
+        """Recompute the whole grid from the voxel map (start-up, or after a bulk merge)."""
+        cv = self.cv
+        padded = np.zeros(tuple(int(s) * cv for s in self.shape), np.uint8)
+        g = self.vmap.grid
+        padded[: g.shape[0], : g.shape[1], : g.shape[2]] = g
+        blocks = padded.reshape(self.shape[0], cv, self.shape[1], cv, self.shape[2], cv)
+        self.n_free[...] = (blocks == FREE).sum(axis=(1, 3, 5))
+        self.n_occ[...] = (blocks == OCCUPIED).sum(axis=(1, 3, 5))
+        self.occ_near[...] = 0
+        occ_cells = np.flatnonzero(self.n_occ.reshape(-1) > 0)
+        self._add_occupied(occ_cells)
+        self.trav[...] = self._trav_of(np.arange(self.trav.size)).reshape(self.shape)
+
+    def _add_occupied(self, cells: np.ndarray) -> np.ndarray:
+        """Count newly occupied cells in their inflation neighbourhood; returns touched cells."""
+        if cells.size == 0:
+            return np.zeros(0, np.int64)
+        ijk = np.stack(np.unravel_index(cells, self.shape), axis=1)
+        around = (ijk[:, None, :] + self.kernel[None, :, :]).reshape(-1, 3)
+        ok = np.all((around >= 0) & (around < self.shape_arr), axis=1)
+        flat = self.flat_of(around[ok])
+        np.add.at(self.occ_near.reshape(-1), flat, 1)
+        return flat
+
+    def _trav_of(self, cells: np.ndarray) -> np.ndarray:
+        return (
+            (self.n_free.reshape(-1)[cells] >= self.min_free)
+            & (self.n_occ.reshape(-1)[cells] == 0)
+            & (self.occ_near.reshape(-1)[cells] == 0)
+            & self.inner.reshape(-1)[cells]
+        )
+
+    def update(self, delta: ScanDelta) -> FreeChange:
+        """Refresh the cells holding changed voxels and the neighbourhoods of new obstacles."""
+        if len(delta) == 0:
+            return FreeChange(np.zeros(0, np.int64), np.zeros(0, np.int64))
+        vm = self.vmap
+        vijk = np.stack(np.unravel_index(delta.indices, vm.shape), axis=1)
+        cells = np.unique(self.flat_of(vijk // self.cv))
+        was_occ = self.n_occ.reshape(-1)[cells] > 0
+        self._recount(cells)
+        now_occ = self.n_occ.reshape(-1)[cells] > 0
+        spread = self._add_occupied(cells[now_occ & ~was_occ])
+        touched = np.unique(np.concatenate([cells, spread]))
+        flat_trav = self.trav.reshape(-1)
+        before = flat_trav[touched]
+        after = self._trav_of(touched)
+        flat_trav[touched] = after
+        return FreeChange(touched[after & ~before], touched[before & ~after])
+
+    def _recount(self, cells: np.ndarray) -> None:
+        """Recount FREE / OCCUPIED voxels of the given cells from the voxel map."""
+        vm = self.vmap
+        ijk = np.stack(np.unravel_index(cells, self.shape), axis=1) * self.cv
+        vox = ijk[:, None, :] + self._cell_voxels[None, :, :]
+        ok = np.all(vox < np.asarray(vm.shape), axis=2)
+        vstr = np.array([vm.shape[1] * vm.shape[2], vm.shape[2], 1], np.int64)
+        flat = np.where(ok, np.where(ok[..., None], vox, 0) @ vstr, 0)
+        states = np.where(ok, vm.grid.reshape(-1)[flat], 0)
+        self.n_free.reshape(-1)[cells] = (states == FREE).sum(axis=1)
+        self.n_occ.reshape(-1)[cells] = (states == OCCUPIED).sum(axis=1)
+
+    # ---------------------------------------------------------------- dijkstra
+    def _snap(self, point: np.ndarray) -> int:
+        """Traversable cell nearest to ``point`` within the snap radius, or -1."""
+        reach = int(np.ceil(self.params.snap_radius / self.cell)) + 1
+        base = np.floor((point - self.origin) / self.cell).astype(np.int64)
+        r = np.arange(-reach, reach + 1)
+        offs = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
+        ijk = base + offs
+        ok = np.all((ijk >= 0) & (ijk < self.shape_arr), axis=1)
+        ijk = ijk[ok]
+        ijk = ijk[self.trav[tuple(ijk.T)]]
+        if ijk.size == 0:
+            return -1
+        d = np.linalg.norm(self.origin + (ijk + 0.5) * self.cell - point, axis=1)
+        best = int(np.argmin(d))
+        if d[best] > self.params.snap_radius + 1e-9:
+            return -1
+        return int(self.flat_of(ijk[best]))
+
+    def _window_graph(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, csr_matrix]:
+        """CSR over the traversable cells of window [lo, hi), 26 slots per row in node order, so
+        no sorting or compaction: a missing neighbour becomes a self-loop, which never relaxes."""
+        sub = self.trav[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
+        pad = np.pad(sub, 1)
+        where = np.flatnonzero(pad)
+        n = where.size
+        ids = np.full(pad.size, -1, np.int32)
+        node = np.arange(n, dtype=np.int32)
+        ids[where] = node
+        pstr = np.array([pad.shape[1] * pad.shape[2], pad.shape[2], 1], np.int64)
+        offs = (_OFFSETS @ pstr).astype(np.int32)
+        nbr = np.take(ids, where.astype(np.int32)[:, None] + offs[None, :])
+        nbr = np.where(nbr < 0, node[:, None], nbr)
+        if self._weights.size < 26 * n:
+            reps = max(n, 2 * self._weights.size // 26)
+            self._weights = np.tile(_OFFSET_LEN * self.cell, reps)
+            self._indptr = np.arange(0, 26 * reps + 1, 26, dtype=np.int32)
+        graph = csr_matrix(
+            (self._weights[: 26 * n], nbr.reshape(-1), self._indptr[: n + 1]), shape=(n, n)
+        )
+        wijk = np.stack(np.unravel_index(where, pad.shape), axis=1) - 1 + lo
+        return self.flat_of(wijk), graph
+
+    def _window(self, centers: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+        r = int(np.ceil(reach / self.cell)) + 1
+        ijk = np.floor((centers - self.origin) / self.cell).astype(np.int64)
+        lo = np.maximum(ijk.min(axis=0) - r, 0)
+        hi = np.minimum(ijk.max(axis=0) + r + 1, self.shape_arr)
+        return lo, np.maximum(hi, lo)
+
+    def shortest_paths(self, start: np.ndarray, max_dist: float | None = None) -> DistanceField:
+        """Distance field from ``start`` up to ``max_dist`` (None: the whole grid)."""
+        start = np.asarray(start, np.float64).reshape(3)
+        if max_dist is None:
+            lo, hi = np.zeros(3, np.int64), self.shape_arr.copy()
+            limit = np.inf
+        else:
+            lo, hi = self._window(start[None, :], float(max_dist))
+            limit = float(max_dist)
+        src_cell = self._snap(start)
+        cells, graph = self._window_graph(lo, hi)
+        empty = np.zeros(0, np.int64)
+        if src_cell < 0:
+            return DistanceField(self, empty, np.zeros(0), empty, -1, lo, hi)
+        src = int(np.searchsorted(cells, src_cell))
+        dist, pred = dijkstra(
+            graph, directed=True, indices=src, return_predecessors=True, limit=limit
+        )
+        return DistanceField(self, cells, dist.astype(np.float32), pred, src, lo, hi)
+
+    def distances(
+        self, start: np.ndarray, targets: np.ndarray, max_dist: float | None = None
+    ) -> np.ndarray:
+        """Free-space distance from one point to many (inf where unreachable), for edge weights."""
+        return self.shortest_paths(start, max_dist).at(np.asarray(targets).reshape(-1, 3))
+
+    def path(
+        self, start: np.ndarray, goal: np.ndarray, max_dist: float | None = None
+    ) -> np.ndarray | None:
+        """Smoothed collision-free waypoints (m, 3) from ``start`` to ``goal``, or None.
+
+        The first waypoint is ``start`` itself (where the UAV is, possibly a little off the
+        grid); the path then follows traversable cells only.
+        """
+        start = np.asarray(start, np.float64).reshape(3)
+        pts = self.shortest_paths(start, max_dist).path_to(goal, smooth=False)
+        if pts is None:
+            return None
+        return self.smooth(np.vstack([start, pts]))
+
+    # --------------------------------------------------------------- geometry
+    def line_of_sight(self, a: np.ndarray, b: np.ndarray) -> bool:
+        a = np.asarray(a, np.float64).reshape(3)
+        return bool(self._los_many(a, np.asarray(b, np.float64).reshape(1, 3))[0])
+
+    def _los_many(self, a: np.ndarray, bs: np.ndarray) -> np.ndarray:
+        """Line of sight from a to each b: every sample's 8 surrounding cells traversable."""
+        seg = bs - a
+        length = np.linalg.norm(seg, axis=1)
+        n = np.maximum(np.ceil(length / (self.params.los_step * self.cell)).astype(np.int64), 1)
+        n += 1
+        seg_id = np.repeat(np.arange(bs.shape[0]), n)
+        first = np.repeat(np.cumsum(n) - n, n)
+        frac = (np.arange(int(n.sum())) - first) / np.repeat(n - 1, n)
+        pts = a + seg[seg_id] * frac[:, None]
+        q = np.floor((pts - self.origin) / self.cell - 0.5).astype(np.int64)
+        corners = q[:, None, :] + _CUBE[None, :, :]
+        ok = np.all((corners >= 0) & (corners < self.shape_arr), axis=2)
+        flat = np.where(ok, self.flat_of(np.where(ok[..., None], corners, 0)), 0)
+        good = np.all(ok & self.trav.reshape(-1)[flat], axis=1)
+        return np.logical_and.reduceat(good, np.cumsum(n) - n)
+
+    def smooth(self, pts: np.ndarray) -> np.ndarray:
+        """Greedy shortcut: from each kept waypoint jump to the farthest one in line of sight."""
+        if len(pts) <= 2:
+            return pts
+        keep = [0]
+        i = 0
+        last = len(pts) - 1
+        while i < last:
+            ok = self._los_many(pts[i], pts[i + 1 :])
+            seen = np.flatnonzero(ok)
+            i = i + 1 + int(seen[-1]) if seen.size else i + 1
+            keep.append(i)
+        return pts[np.array(keep)]
+
+
+def path_length(path: np.ndarray | None) -> float:
+    """Length of a polyline; inf for no path."""
+    if path is None:
+        return float("inf")
+    p = np.asarray(path, np.float64)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0

@@ -1,0 +1,202 @@
+"""Planning grid: inflation, doors, thin walls (synthetic and maze4), paths, updates."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from agent.freespace import FreeSpace, FreeSpaceParams, path_length
+from agent.mapping import FREE, OCCUPIED, MapParams, VoxelMap
+
+MAZE = Path("/work/shared/worlds/maze4.json")
+RADIUS = 0.25
+
+
+def voxel_centers_2d(vm: VoxelMap) -> tuple[np.ndarray, np.ndarray]:
+    xs = vm.origin[0] + (np.arange(vm.shape[0]) + 0.5) * vm.voxel
+    ys = vm.origin[1] + (np.arange(vm.shape[1]) + 0.5) * vm.voxel
+    return np.meshgrid(xs, ys, indexing="ij")
+
+
+def rect_distance(px: np.ndarray, py: np.ndarray, wall: dict) -> np.ndarray:
+    """Exact 2D distance from points to a yawed wall footprint (0 inside)."""
+    cx, cy = wall["center"][:2]
+    sx, sy = wall["size"][:2]
+    c, s = np.cos(wall["yaw"]), np.sin(wall["yaw"])
+    lx = (px - cx) * c + (py - cy) * s
+    ly = -(px - cx) * s + (py - cy) * c
+    dx = np.maximum(np.abs(lx) - sx / 2, 0.0)
+    dy = np.maximum(np.abs(ly) - sy / 2, 0.0)
+    return np.hypot(dx, dy)
+
+
+def known_world(vm: VoxelMap, occupied_2d: np.ndarray, floor: bool = True) -> None:
+    """Fill the map as if fully observed: walls through the full height, floor occupied."""
+    grid = np.full(vm.shape, FREE, np.uint8)
+    grid[occupied_2d] = OCCUPIED
+    if floor:
+        grid[:, :, 0] = OCCUPIED
+    idx = np.flatnonzero(grid.reshape(-1))
+    vm.apply(idx, grid.reshape(-1)[idx])
+
+
+def door_walls(door_width: float) -> list[dict]:
+    """Two 0.2 m wall pieces at x in [2.9, 3.1] leaving a door centred at y = 2."""
+    half = door_width / 2
+    lower = 2.0 - half
+    upper = 4.0 - (2.0 + half)
+    return [
+        {"center": [3.0, lower / 2, 1.0], "size": [0.2, lower, 2.0], "yaw": 0.0},
+        {"center": [3.0, 4.0 - upper / 2, 1.0], "size": [0.2, upper, 2.0], "yaw": 0.0},
+    ]
+
+
+def door_world(door_width: float) -> tuple[VoxelMap, FreeSpace]:
+    """6 x 4 x 2 m box cut by a wall with a door; everything known."""
+    vm = VoxelMap(MapParams((0.0, 0.0, 0.0), (6.0, 4.0, 2.0)))
+    x, y = voxel_centers_2d(vm)
+    wall = (np.abs(x - 3.0) < 0.1) & ~(np.abs(y - 2.0) < door_width / 2)
+    known_world(vm, np.repeat(wall[:, :, None], vm.shape[2], axis=2))
+    return vm, FreeSpace(vm)
+
+
+def wall_clearance(points: np.ndarray, walls: list[dict]) -> np.ndarray:
+    return np.min([rect_distance(points[:, 0], points[:, 1], w) for w in walls], axis=0)
+
+
+def test_inflation_kernel_is_the_3x3x3_cube_for_default_sizes() -> None:
+    vm, fs = door_world(1.0)
+    assert fs.cell == pytest.approx(0.2) and fs.shape == (30, 20, 10)
+    assert len(fs.kernel) == 27 and np.abs(fs.kernel).max() == 1
+    fs_big = FreeSpace(vm, FreeSpaceParams(robot_radius=0.35))
+    assert np.abs(fs_big.kernel).max() == 2
+
+
+@pytest.mark.parametrize(("width", "passable"), [(0.0, False), (0.4, False), (0.9, True)])
+def test_door_opens_only_when_wide_enough_and_wall_never_leaks(
+    width: float, passable: bool
+) -> None:
+    vm, fs = door_world(width)
+    walls = door_walls(width)
+    a, b = np.array([1.0, 2.0, 1.0]), np.array([5.0, 2.0, 1.0])
+    path = fs.path(a, b)
+    assert (path is not None) == passable
+    centers = fs.cell_centers(np.flatnonzero(fs.trav))
+    assert wall_clearance(centers, walls).min() >= RADIUS
+    assert centers[:, 2].min() - 0.1 >= RADIUS  # the floor voxel layer tops at 0.1 m
+    if passable:
+        samples = dense(path)
+        assert wall_clearance(samples, walls).min() >= RADIUS
+        assert samples[:, 2].min() - 0.1 >= RADIUS
+        assert path_length(path) == pytest.approx(4.0, abs=0.3)
+
+
+def dense(path: np.ndarray, step: float = 0.02) -> np.ndarray:
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        n = max(int(np.ceil(np.linalg.norm(b - a) / step)), 1)
+        out.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+    return np.vstack(out)
+
+
+@pytest.fixture(scope="module")
+def maze() -> tuple[dict, VoxelMap, FreeSpace]:
+    world = json.loads(MAZE.read_text())
+    box = world["exploration_box"]
+    vm = VoxelMap(MapParams(tuple(box["min"]), tuple(box["max"])))
+    x, y = voxel_centers_2d(vm)
+    occ = np.zeros(x.shape, bool)
+    for wall in world["walls"]:
+        occ |= rect_distance(x, y, wall) <= vm.voxel / 2  # voxel touched by the wall
+    known_world(vm, np.repeat(occ[:, :, None], vm.shape[2], axis=2))
+    return world, vm, FreeSpace(vm)
+
+
+def test_maze_walls_never_leak(maze: tuple[dict, VoxelMap, FreeSpace]) -> None:
+    world, _, fs = maze
+    centers = fs.cell_centers(np.flatnonzero(fs.trav))
+    clearance = np.full(len(centers), np.inf)
+    for wall in world["walls"]:
+        clearance = np.minimum(clearance, rect_distance(centers[:, 0], centers[:, 1], wall))
+    assert clearance.min() >= RADIUS
+
+
+def test_maze_doorways_stay_open(maze: tuple[dict, VoxelMap, FreeSpace]) -> None:
+    world, vm, fs = maze
+    labels, _ = ndimage.label(fs.trav, structure=np.ones((3, 3, 3)))
+    # every point of flight height with 0.5 m true clearance is in one traversable component
+    res = 0.1
+    xs = np.arange(-10 + res / 2, 10, res)
+    ys = np.arange(-20 + res / 2, 20, res)
+    px, py = np.meshgrid(xs, ys, indexing="ij")
+    clear = np.full(px.shape, np.inf)
+    for wall in world["walls"]:
+        clear = np.minimum(clear, rect_distance(px, py, wall))
+    inside = (np.abs(px) < 10 - 0.5) & (np.abs(py) < 20 - 0.5)
+    pts = np.stack([px, py, np.full(px.shape, 1.25)], axis=-1)[(clear >= 0.5) & inside]
+    flat, ok = fs.cell_of_points(pts)
+    assert ok.all()
+    assert fs.trav.reshape(-1)[flat].all()
+    comps = np.unique(labels.reshape(-1)[flat])
+    assert comps.size == 1
+    for start in world["starts"]:
+        assert fs.trav.reshape(-1)[fs.cell_of_points(np.array(start))[0]]
+    far = fs.distances(np.array(world["starts"][0]), np.array([[8.5, 18.5, 1.25]]), None)
+    assert np.isfinite(far[0]) and far[0] > 20.0
+
+
+def test_maze_path_is_collision_free_and_smoothed(maze: tuple[dict, VoxelMap, FreeSpace]) -> None:
+    world, _, fs = maze
+    a, b = np.array([0.0, 0.0, 1.25]), np.array([8.5, 18.5, 1.25])
+    raw = fs.shortest_paths(a).path_to(b, smooth=False)
+    path = fs.path(a, b)
+    assert raw is not None and path is not None
+    assert len(path) < len(raw) / 3
+    np.testing.assert_allclose(path[0], a)
+    np.testing.assert_allclose(path[-1], b)
+    assert path_length(path) <= path_length(raw)
+    samples = dense(path[1:])  # from the first grid waypoint on
+    for wall in world["walls"]:
+        assert rect_distance(samples[:, 0], samples[:, 1], wall).min() >= RADIUS
+
+
+def test_straight_line_in_open_space_and_unreachable_targets() -> None:
+    vm, fs = door_world(0.0)
+    a = np.array([0.7, 0.7, 1.0])
+    b = np.array([2.3, 3.3, 1.3])
+    path = fs.path(a, b)
+    assert path is not None and len(path) == 2
+    assert path_length(path) == pytest.approx(np.linalg.norm(b - a))
+    d = fs.distances(a, np.array([b, [5.0, 2.0, 1.0], [0.7, 0.7, 1.0]]), max_dist=6.0)
+    assert np.isfinite(d[0]) and d[0] >= np.linalg.norm(b - a) - 0.35
+    assert d[1] == np.inf
+    assert d[2] < 0.2
+    limited = fs.distances(a, np.array([b]), max_dist=1.0)
+    assert limited[0] == np.inf
+
+
+def test_incremental_update_matches_rebuild() -> None:
+    rng = np.random.default_rng(5)
+    vm = VoxelMap(MapParams((0.0, 0.0, 0.0), (6.0, 4.0, 2.0)))
+    fs = FreeSpace(vm)
+    origin = np.array([1.5, 2.0, 1.0])
+    for step in range(4):
+        n = 1500
+        dirs = rng.normal(size=(n, 3))
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        rng_ = rng.uniform(0.5, 3.0, n)
+        ends = origin + dirs * rng_[:, None]
+        hits = rng.random(n) < 0.05 * (step + 1)
+        delta = vm.integrate(origin, ends.astype(np.float32), hits)
+        change = fs.update(delta)
+        ref = FreeSpace(vm)
+        np.testing.assert_array_equal(fs.trav, ref.trav)
+        np.testing.assert_array_equal(fs.occ_near, ref.occ_near)
+        assert np.all(ref.trav.reshape(-1)[change.opened])
+        assert not np.any(ref.trav.reshape(-1)[change.closed])
+        origin = origin + np.array([0.8, 0.0, 0.0])
+    assert fs.trav.any()
