@@ -157,8 +157,8 @@ class Allocation:
     owner: node id -> UAV id (nodes absent are unassigned); medoid: UAV id -> node id;
     uav_node: UAV id -> its M node id.
     ids / index: the graph's row order; uav_rows / medoid_rows: metric distances from each UAV's
-    M node / medoid to every row, for the planner to reuse. revision: the graph state these rows
-    belong to (`ExplorationGraph.revision()`).
+    M node / medoid to every row, for the planner to reuse; rows: the same, keyed by source node
+    id. revision: the graph state these rows belong to (`ExplorationGraph.revision()`).
     """
 
     method: str
@@ -171,6 +171,7 @@ class Allocation:
     uav_rows: dict[int, np.ndarray] = field(default_factory=dict)
     medoid_rows: dict[int, np.ndarray] = field(default_factory=dict)
     medoid_pos: dict[int, np.ndarray] = field(default_factory=dict)
+    rows: dict[int, np.ndarray] = field(default_factory=dict)
     iterations: int = 0
     revision: tuple[int, int] = (-1, -1)
 
@@ -565,6 +566,7 @@ def _run(
         uav_rows=uav_rows,
         medoid_rows=medoid_rows,
         medoid_pos={u: space.coords[c].copy() for u, c in res.medoid.items()},
+        rows={int(ids[c]): dist.row(c) for c in [*uav_cols.values(), *res.medoid.values()]},
         iterations=res.iterations,
         revision=graph.revision(),
     )

@@ -35,6 +35,11 @@ class Registry(Mapping[str, T], Generic[T]):
         self._items[name] = item
         return item
 
+    def unregister(self, name: str) -> None:
+        """Remove a name (tests and plugins that clean up after themselves)."""
+        self[name]
+        del self._items[name]
+
     def names(self) -> tuple[str, ...]:
         return tuple(self._items)
 

@@ -1,0 +1,141 @@
+"""Target selection inside a UAV's part (paper III-C-2).
+
+Readings of steps the paper leaves open:
+
+* Targets are sensed frontiers: F nodes added by an extension are undiscovered GES of unknown
+  reachability that shape the partition, so they are skipped unless `include_extension=True`.
+* Score of a target v: w_uav * d(M node, v) + w_medoid * d(medoid, v) in the allocation's
+  metric; defaults 1.0 and 0.5 (the UAV's own distance dominates, the medoid keeps it from
+  drifting to the rim of its part). A target at inf distance is not a target. Ties go to the
+  lexicographically smallest position. If the medoid left the graph since the allocation, its
+  term is dropped.
+* Empty part fallback: the frontier of other UAVs' parts (then, if none, unassigned ones)
+  nearest to the part's centroid (mean position of the part's non-M nodes; the M node position
+  when the part holds none). Euclidean metric: straight-line distance from the centroid point;
+  geodesic: path distance from the part node nearest to the centroid (the M node if empty).
+* New frontiers (between allocations) go to the discovering UAV when a graph neighbour is in
+  its part, or when they are strictly closer to its medoid than to every other medoid;
+  otherwise they stay unowned until the next allocation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable
+
+import numpy as np
+from scipy.sparse.csgraph import dijkstra
+
+from agent.graph import ExplorationGraph
+from agent.partition import Allocation
+
+W_UAV = 1.0
+W_MEDOID = 0.5
+
+
+class _Dist:
+    """Metric distances on the graph the planner is given, reusing allocation rows if valid."""
+
+    def __init__(self, graph: ExplorationGraph, allocation: Allocation) -> None:
+        self.graph = graph
+        self.alloc = allocation
+        self.ids, self.csr, self.index = graph.to_csr()
+        self.fresh = allocation.revision == graph.revision()
+        self._rows: dict[int, np.ndarray] = {}
+
+    def from_node(self, node: int) -> np.ndarray:
+        """Distance from `node` to every row of `graph` (rows in `graph.to_csr()` order)."""
+        if node in self._rows:
+            return self._rows[node]
+        if self.alloc.metric == "euclidean":
+            coords = self.graph.coords()
+            row = np.linalg.norm(coords - self.graph.position(node), axis=1)
+        elif self.fresh and node in self.alloc.rows:
+            row = self.alloc.rows[node]
+        else:
+            row = dijkstra(self.csr, directed=True, indices=self.index[node])
+        self._rows[node] = row
+        return row
+
+    def from_point(self, point: np.ndarray, anchor_nodes: list[int]) -> np.ndarray:
+        """Distance from a point: Euclidean, or geodesic from the anchor node nearest to it."""
+        if self.alloc.metric == "euclidean":
+            return np.linalg.norm(self.graph.coords() - point, axis=1)
+        pts = np.array([self.graph.position(n) for n in anchor_nodes])
+        near = anchor_nodes[int(np.argmin(np.linalg.norm(pts - point, axis=1)))]
+        return self.from_node(near)
+
+
+def _pick(graph: ExplorationGraph, nodes: list[int], scores: np.ndarray) -> int | None:
+    ok = np.isfinite(scores)
+    if not ok.any():
+        return None
+    nodes = [n for n, k in zip(nodes, ok, strict=True) if k]
+    scores = scores[ok]
+    ties = [n for n, s in zip(nodes, scores, strict=True) if s == scores.min()]
+    return min(ties, key=lambda n: tuple(graph.position(n)))
+
+
+def _targets(graph: ExplorationGraph, include_extension: bool) -> list[int]:
+    return [n for n in graph.nodes_of_kind("F") if include_extension or not graph.is_extension(n)]
+
+
+def choose_target(
+    graph: ExplorationGraph,
+    allocation: Allocation,
+    uav: int,
+    *,
+    w_uav: float = W_UAV,
+    w_medoid: float = W_MEDOID,
+    include_extension: bool = False,
+) -> int | None:
+    """F node `uav` should fly to next, or None when no frontier is reachable or left."""
+    me = graph.uav_node(uav)
+    if me is None:
+        raise KeyError(f"UAV {uav} has no node in the graph")
+    dist = _Dist(graph, allocation)
+    frontiers = _targets(graph, include_extension)
+    own = [n for n in frontiers if allocation.owner.get(n) == uav]
+    if own:
+        rows = [dist.index[n] for n in own]
+        score = w_uav * dist.from_node(me)[rows]
+        medoid = allocation.medoid.get(uav)
+        if medoid is not None and graph.has_node(medoid) and w_medoid != 0.0:
+            score = score + w_medoid * dist.from_node(medoid)[rows]
+        target = _pick(graph, own, score)
+        if target is not None:
+            return target
+    part = [n for n in allocation.part(uav) if graph.has_node(n)]
+    centre = np.mean([graph.position(n) for n in part], axis=0) if part else graph.position(me)
+    row = dist.from_point(centre, part or [me])
+    others = [n for n in frontiers if allocation.owner.get(n, uav) != uav]
+    unowned = [n for n in frontiers if n not in allocation.owner]
+    for pool in (others, unowned):
+        target = _pick(graph, pool, row[[dist.index[n] for n in pool]]) if pool else None
+        if target is not None:
+            return target
+    return None
+
+
+def assign_new_frontiers(
+    graph: ExplorationGraph, allocation: Allocation, uav: int, new_ids: Iterable[int]
+) -> Allocation:
+    """Allocation with the frontiers `uav` just discovered given to it where the paper says."""
+    new = [n for n in new_ids if graph.has_node(n) and n not in allocation.owner]
+    if not new:
+        return allocation
+    owner = dict(allocation.owner)
+    mine = allocation.medoid.get(uav)
+    others = [m for u, m in allocation.medoid.items() if u != uav and graph.has_node(m)]
+    dist = _Dist(graph, allocation)
+    for n in new:
+        if any(owner.get(nbr) == uav for nbr, _ in graph.iter_neighbors(n)):
+            owner[n] = uav
+            continue
+        if mine is None or not graph.has_node(mine):
+            continue
+        col = dist.index[n]
+        d_mine = dist.from_node(mine)[col]
+        if np.isfinite(d_mine) and all(d_mine < dist.from_node(m)[col] for m in others):
+            owner[n] = uav
+    return dataclasses.replace(allocation, owner=owner)

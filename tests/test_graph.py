@@ -1,0 +1,99 @@
+"""ExplorationGraph: bookkeeping, edges, copies and the cached CSR export."""
+
+import numpy as np
+import pytest
+from scipy.sparse.csgraph import dijkstra
+
+from agent.graph import ExplorationGraph, ges_center, ges_of_position
+
+
+def small() -> tuple[ExplorationGraph, int, int, int, int]:
+    g = ExplorationGraph()
+    h1 = g.add_history((1.0, 1.0, 1.0))
+    h2 = g.add_history((5.0, 1.0, 1.0))
+    f = g.add_frontier((3, 1, 0), ges_center((3, 1, 0), 2.0))
+    m = g.add_uav(7, (1.5, 1.0, 1.0))
+    g.add_edge(h1, h2, 4.0)
+    g.add_edge(h2, f, 2.5)
+    g.add_edge(m, h1, 0.5)
+    return g, h1, h2, f, m
+
+
+def test_kinds_positions_and_lookups() -> None:
+    g, h1, h2, f, m = small()
+    assert [g.kind(n) for n in (h1, h2, f, m)] == ["H", "H", "F", "M"]
+    assert np.allclose(g.position(f), (7.0, 3.0, 1.0))
+    assert g.frontier_of((3, 1, 0)) == f and g.frontier_of((0, 0, 0)) is None
+    assert g.ges_of(f) == (3, 1, 0) and g.ges_of(h1) is None
+    assert g.uav_node(7) == m and g.uav_of(m) == 7 and g.uav_of(h1) is None
+    assert len(g) == 4 and g.has_node(f) and not g.has_node(99)
+    assert g.neighbors(h2) == {h1: 4.0, f: 2.5}
+
+
+def test_edges_listed_once_and_removal_cleans_up() -> None:
+    g, h1, h2, f, m = small()
+    assert sorted(g.edges()) == sorted([(h1, h2, 4.0), (h2, f, 2.5), (h1, m, 0.5)])
+    g.remove_edge(h2, h1)
+    assert not g.has_edge(h1, h2)
+    g.remove_node(f)
+    assert g.frontier_of((3, 1, 0)) is None and g.neighbors(h2) == {}
+    g.remove_node(m)
+    assert g.uav_node(7) is None
+    g.add_frontier((3, 1, 0), (7.0, 3.0, 1.0))  # the GES is free again
+    with pytest.raises(ValueError):
+        g.add_frontier((3, 1, 0), (7.0, 3.0, 1.0))
+
+
+def test_invalid_input_rejected() -> None:
+    g, h1, h2, f, m = small()
+    with pytest.raises(ValueError):
+        g.add_edge(h1, h1, 1.0)
+    with pytest.raises(ValueError):
+        g.add_edge(h1, f, -1.0)
+    with pytest.raises(KeyError):
+        g.add_edge(h1, 1234, 1.0)
+    with pytest.raises(ValueError):
+        g.add_uav(7, (0, 0, 0))
+    with pytest.raises(ValueError):
+        g.add_history((0.0, np.nan, 0.0))
+
+
+def test_csr_matches_edges_and_cache_follows_changes() -> None:
+    g, h1, h2, f, m = small()
+    ids, mat, index = g.to_csr()
+    assert list(ids) == g.nodes() and g.to_csr()[1] is mat
+    d = dijkstra(mat, indices=index[m])
+    assert d[index[f]] == pytest.approx(0.5 + 4.0 + 2.5)
+    g.set_position(m, (2.0, 1.0, 1.0))
+    assert g.to_csr()[1] is mat  # moving a node keeps the topology cache
+    assert np.allclose(g.coords()[index[m]], (2.0, 1.0, 1.0))
+    g.add_edge(h1, f, 1.0)
+    ids2, mat2, index2 = g.to_csr()
+    assert mat2 is not mat
+    assert dijkstra(mat2, indices=index2[m])[index2[f]] == pytest.approx(1.5)
+
+
+def test_zero_length_edges_survive_export() -> None:
+    g = ExplorationGraph()
+    a, b, c = g.add_history((0, 0, 0)), g.add_history((0, 0, 0)), g.add_history((1, 0, 0))
+    g.add_edge(a, b, 0.0)
+    g.add_edge(b, c, 1.0)
+    ids, mat, index = g.to_csr()
+    assert dijkstra(mat, indices=index[a])[index[c]] == pytest.approx(1.0)
+
+
+def test_copy_is_independent() -> None:
+    g, h1, h2, f, m = small()
+    c = g.copy()
+    c.remove_node(f)
+    c.set_position(m, (9, 9, 9))
+    c.add_edge(h2, m, 1.0)
+    assert g.has_node(f) and g.frontier_of((3, 1, 0)) == f
+    assert np.allclose(g.position(m), (1.5, 1.0, 1.0)) and not g.has_edge(h2, m)
+    assert c.revision() != g.revision()
+
+
+def test_ges_helpers() -> None:
+    assert ges_of_position((3.9, -0.1, 0.0), 2.0) == (1, -1, 0)
+    assert ges_of_position((3.0, 3.0, 3.0), 2.0, origin=(1.0, 1.0, 1.0)) == (1, 1, 1)
+    assert np.allclose(ges_center((1, -1, 0), 2.0), (3.0, -1.0, 1.0))

@@ -1,0 +1,134 @@
+"""Planner rules: weighted target in the own part, fallbacks, and new-frontier assignment."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from agent.graph import ExplorationGraph
+from agent.partition import Allocation, allocate
+from agent.planner import assign_new_frontiers, choose_target
+
+
+def corridor() -> tuple[ExplorationGraph, dict[str, int]]:
+    """H chain along x (0..16 m); UAV 0 at x=0, UAV 1 at x=16; F leaves at chosen x."""
+    g = ExplorationGraph()
+    hs = [g.add_history((2.0 * i, 0.0, 1.0)) for i in range(9)]
+    for a, b in zip(hs, hs[1:], strict=False):
+        g.add_edge(a, b, 2.0)
+    n = {f"h{i}": h for i, h in enumerate(hs)}
+    for name, i in (("near", 1), ("mid", 3), ("far", 7)):
+        f = g.add_frontier((i, 1, 0), (2.0 * i, 2.0, 1.0))
+        g.add_edge(f, hs[i], 2.0)
+        n[name] = f
+    n["m0"] = g.add_uav(0, (0.0, 0.0, 1.0))
+    n["m1"] = g.add_uav(1, (16.0, 0.0, 1.0))
+    g.add_edge(n["m0"], hs[0], 0.0)
+    g.add_edge(n["m1"], hs[8], 0.0)
+    return g, n
+
+
+def with_parts(alloc: Allocation, owner: dict[int, int], medoid: dict[int, int]) -> Allocation:
+    return dataclasses.replace(alloc, owner=owner, medoid=medoid)
+
+
+def test_target_minimises_weighted_uav_and_medoid_distance() -> None:
+    g, n = corridor()
+    base = allocate(g, "voronoi", "geodesic")
+    own = {v: 0 for v in g.nodes()} | {n["m1"]: 1}
+    # medoid at h4: near = 4 + 0.5 * 8 = 8 (w 0.5), mid = 8 + 0.5 * 4 = 10
+    alloc = with_parts(base, own, {0: n["h4"], 1: n["m1"]})
+    assert choose_target(g, alloc, 0) == n["near"]
+    # heavier medoid weight pulls the UAV toward the medoid side: near 4+2*8=20, mid 8+2*4=16
+    assert choose_target(g, alloc, 0, w_medoid=2.0) == n["mid"]
+    assert choose_target(g, alloc, 0, w_uav=1.0, w_medoid=0.0) == n["near"]
+
+
+def test_target_is_taken_from_the_own_part_only() -> None:
+    g, n = corridor()
+    alloc = allocate(g, "voronoi", "geodesic")
+    assert alloc.owner[n["far"]] == 1 and alloc.owner[n["near"]] == 0
+    assert choose_target(g, alloc, 1) == n["far"]
+    assert choose_target(g, alloc, 0) == n["near"]
+
+
+def test_euclidean_allocation_plans_with_euclidean_distances() -> None:
+    g, n = corridor()
+    # a shortcut edge makes "far" geodesically close to UAV 0, not in straight line
+    g.add_edge(n["m0"], n["far"], 1.0)
+    owner = {v: 0 for v in g.nodes()} | {n["m1"]: 1}
+    geo = with_parts(allocate(g, "voronoi", "geodesic"), owner, {0: n["m0"], 1: n["m1"]})
+    euc = with_parts(allocate(g, "voronoi", "euclidean"), owner, {0: n["m0"], 1: n["m1"]})
+    assert choose_target(g, geo, 0) == n["far"]
+    assert choose_target(g, euc, 0) == n["near"]
+
+
+def test_extension_nodes_are_not_targets_by_default() -> None:
+    g, n = corridor()
+    ext = g.add_frontier((0, 2, 0), (0.0, 4.0, 1.0), extension=True)
+    g.add_edge(ext, n["h0"], 0.5)
+    owner = {v: 0 for v in g.nodes()} | {n["m1"]: 1}
+    alloc = with_parts(allocate(g, "voronoi", "geodesic"), owner, {0: n["m0"], 1: n["m1"]})
+    assert choose_target(g, alloc, 0) == n["near"]
+    assert choose_target(g, alloc, 0, include_extension=True) == ext
+
+
+def test_empty_part_goes_to_the_other_frontier_nearest_its_centroid() -> None:
+    g, n = corridor()
+    base = allocate(g, "voronoi", "euclidean")
+    # UAV 0 owns h2..h4 and no frontier: centroid x=6; mid (x=6) beats far (x=14)
+    owner = {n["h2"]: 0, n["h3"]: 0, n["h4"]: 0, n["m0"]: 0, n["m1"]: 1}
+    owner |= {n["near"]: 1, n["mid"]: 1, n["far"]: 1}
+    alloc = with_parts(base, owner, {0: n["h3"], 1: n["m1"]})
+    assert choose_target(g, alloc, 0) == n["mid"]
+    # empty part: from its own position (x=0): near
+    alloc = with_parts(base, {n["m0"]: 0, n["m1"]: 1, n["near"]: 1, n["far"]: 1}, {1: n["m1"]})
+    assert choose_target(g, alloc, 0) == n["near"]
+    # nothing owned by others: unassigned frontiers are the last resort, none left -> None
+    alloc = with_parts(base, {n["m0"]: 0, n["m1"]: 1}, {})
+    assert choose_target(g, alloc, 0) == n["near"]
+    for f in ("near", "mid", "far"):
+        g.remove_node(n[f])
+    assert choose_target(g, alloc, 0) is None
+
+
+def test_geodesic_fallback_measures_along_the_graph() -> None:
+    g, n = corridor()
+    base = allocate(g, "voronoi", "geodesic")
+    owner = {n["m0"]: 0, n["m1"]: 1, n["h1"]: 0, n["near"]: 1, n["far"]: 1}
+    alloc = with_parts(base, owner, {0: n["h1"], 1: n["m1"]})
+    g.remove_node(n["mid"])
+    assert choose_target(g, alloc, 0) == n["near"]
+
+
+def test_new_frontier_adjacent_to_the_part_goes_to_the_discoverer() -> None:
+    g, n = corridor()
+    alloc = allocate(g, "voronoi", "geodesic")
+    f = g.add_frontier((2, -1, 0), (4.0, -2.0, 1.0))
+    g.add_edge(f, n["h2"], 2.0)
+    assert alloc.owner[n["h2"]] == 0
+    out = assign_new_frontiers(g, alloc, 0, [f])
+    assert out.owner[f] == 0 and f not in alloc.owner
+    # discovered by UAV 1 but hanging from UAV 0's part and nearer UAV 0's medoid: unassigned
+    assert f not in assign_new_frontiers(g, alloc, 1, [f]).owner
+
+
+def test_new_frontier_nearer_the_own_medoid_goes_to_the_discoverer() -> None:
+    g, n = corridor()
+    alloc = allocate(g, "voronoi", "geodesic")
+    # linked only to a new H node nobody owns yet, 1 m from UAV 1's medoid side
+    h = g.add_history((15.0, -2.0, 1.0))
+    g.add_edge(h, n["h8"], 2.5)
+    f = g.add_frontier((7, -2, 0), (15.0, -4.0, 1.0))
+    g.add_edge(f, h, 2.0)
+    assert assign_new_frontiers(g, alloc, 1, [f]).owner[f] == 1
+    assert f not in assign_new_frontiers(g, alloc, 0, [f]).owner
+    assert assign_new_frontiers(g, alloc, 0, []) is alloc
+
+
+def test_unknown_uav_is_an_error() -> None:
+    g, _ = corridor()
+    alloc = allocate(g, "voronoi", "geodesic")
+    with pytest.raises(KeyError):
+        choose_target(g, alloc, 5)
+    assert np.isfinite(alloc.uav_rows[0]).all()
