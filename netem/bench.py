@@ -99,14 +99,19 @@ class Harness:
     # ------------------------------------------------------------------ one tick
     def tick(self, k: int, positions: Mapping[int, Vec3],
              packets: Mapping[int, list[wire.Packet]], *, wait_rx: bool = True,
-             ) -> wire.NetDone:
-        """World publishes Poses/Tick k, every agent its Tx k; waits for NetDone k (and the Rx)."""
+             agents: Sequence[int] | None = None) -> wire.NetDone:
+        """World publishes Poses/Tick k, every agent its Tx k; waits for NetDone k (and the Rx).
+
+        ``agents`` overrides Tick.agents (e.g. to keep a dead agent listed, as a world that has
+        not noticed yet would).
+        """
         t = round(k * 0.1, 9)
         self.world.publish(self.keys.poses, wire.Poses(k=k, t=t, uavs=[
             wire.UavState(uav=u, position=p, velocity=(0.0, 0.0, 0.0), yaw=0.0, distance=0.0,
                           collisions=0) for u, p in sorted(positions.items())]))
         self.world.publish(self.keys.clock, wire.Tick(
-            run=self.run, k=k, t=t, agents=list(self.agents), sensed=[], expect=self.expect))
+            run=self.run, k=k, t=t, agents=list(self.agents if agents is None else agents),
+            sensed=[], expect=self.expect))
         for a in self.agents:
             self.buses[a].publish(self.keys.tx(a), wire.Tx(k=k, src=a,
                                                             packets=packets.get(a, [])))

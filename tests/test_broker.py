@@ -1,0 +1,245 @@
+"""The broker: lockstep logic alone, then a real `swarm netem` over real Zenoh on loopback."""
+
+from __future__ import annotations
+
+import random
+import signal
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from netem import link as lm
+from netem.bench import Harness
+from netem.broker import Relay
+from swarm import config, wire
+from swarm.logs import LogReader
+
+# ---------------------------------------------------------------------- Relay without Zenoh
+
+
+class Sink:
+    """Collects what a Relay publishes and logs, in order."""
+
+    def __init__(self) -> None:
+        self.out: list[Any] = []
+        self.log: list[tuple[str, float, dict[str, Any]]] = []
+
+    def publish(self, dst: int, rx: wire.Rx) -> None:
+        self.out.append(("rx", dst, rx))
+
+    def done(self, msg: wire.NetDone) -> None:
+        self.out.append(("done", msg))
+
+    def write(self, topic: str, t: float, obj: dict[str, Any], *_: Any) -> None:
+        self.log.append((topic, t, obj))
+
+
+def relay_for(scenario: config.Scenario) -> tuple[Relay, Sink]:
+    sink = Sink()
+    model = lm.LinkModel(scenario.netem, scenario.run.seed, scenario.world.dt)
+    return Relay(scenario, model, sink.publish, sink.done, sink), sink
+
+
+def poses(k: int, positions: dict[int, tuple[float, float, float]]) -> wire.Poses:
+    return wire.Poses(k=k, t=k * 0.1, uavs=[
+        wire.UavState(uav=u, position=p, velocity=(0.0, 0.0, 0.0), yaw=0.0, distance=0.0,
+                      collisions=0) for u, p in positions.items()])
+
+
+def tick_inputs(k: int, agents: list[int]) -> list[tuple[str, Any]]:
+    pos = {a: (float(a) * 2.5 + 0.3 * k, 0.0, 1.0) for a in agents}
+    events: list[tuple[str, Any]] = [
+        ("poses", poses(k, pos)),
+        ("tick", wire.Tick(run="t", k=k, t=k * 0.1, agents=agents, sensed=[], expect={})),
+    ]
+    for a in agents:
+        pkts = [wire.Packet(dst=wire.BROADCAST, payload=bytes([a, k % 256]) * (k + 1)),
+                wire.Packet(dst=(a + 1) % len(agents), payload=b"u" * (a + 3))]
+        events.append(("tx", wire.Tx(k=k, src=a, packets=pkts)))
+    return events
+
+
+def feed(relay: Relay, events: list[tuple[str, Any]]) -> None:
+    for kind, msg in events:
+        if kind == "poses":
+            relay.on_poses(msg)
+        elif kind == "tick":
+            relay.on_tick(msg)
+        else:
+            relay.on_tx(msg.src, msg)
+
+
+IMPAIRED = config.from_dict({"run": {"seed": 11}, "netem": {"r_c": 6.0, "profile": {
+    "loss": "bernoulli", "p": 0.2, "delay": 0.12, "jitter": 0.1, "duplicate": 0.1,
+    "rate_kbit": 4.0, "queue_bytes": 300}}})
+
+
+def test_decisions_do_not_depend_on_arrival_order() -> None:
+    agents = [0, 1, 2, 3]
+    a, sink_a = relay_for(IMPAIRED)
+    b, sink_b = relay_for(IMPAIRED)
+    rng = random.Random(0)
+    for k in range(40):
+        events = tick_inputs(k, agents)
+        feed(a, events)
+        rng.shuffle(events)  # Tx before Tick, Poses last...: another Zenoh arrival order
+        feed(b, events)
+    assert sink_a.out == sink_b.out and sink_a.log == sink_b.log
+    reasons = Counter(o["reason"] for t, _, o in sink_a.log if t == "/netem/messages")
+    assert {lm.LOSS, lm.OUT_OF_RANGE, lm.QUEUE_FULL} <= set(reasons)  # every path exercised
+
+
+def test_netdone_counts_exactly_the_rx_published_for_the_next_tick() -> None:
+    relay, sink = relay_for(IMPAIRED)
+    for k in range(40):
+        feed(relay, tick_inputs(k, [0, 1, 2, 3]))
+    batch: list[wire.Rx] = []
+    dones = 0
+    for item in sink.out:
+        if item[0] == "rx":
+            batch.append(item[2])
+            continue
+        done = item[1]
+        assert Counter(r.dst for r in batch) == Counter({d: n for d, n in done.due.items() if n})
+        assert all(r.k_due == done.k + 1 for r in batch)
+        batch.clear()
+        dones += 1
+    assert dones == 40
+
+
+def test_what_is_sent_at_k_is_published_at_the_end_of_k_and_due_at_k_plus_1() -> None:
+    relay, sink = relay_for(config.from_dict({"netem": {"comm": "glob"}}))
+    feed(relay, tick_inputs(0, [0, 1]))
+    *rx, done = sink.out
+    assert done == ("done", wire.NetDone(k=0, due={0: 2, 1: 2}))
+    assert {(o[2].k_sent, o[2].k_due) for o in rx} == {(0, 1)}
+
+
+def test_a_dead_agent_is_not_waited_for_and_its_mail_is_dropped() -> None:
+    relay, sink = relay_for(config.from_dict({"netem": {"comm": "glob"}}))
+    events = [e for e in tick_inputs(0, [0, 1, 2]) if not (e[0] == "tx" and e[1].src == 2)]
+    feed(relay, events)
+    assert relay.done_k == -1  # waiting for agent 2's Tx
+    relay.on_alive(2, False)
+    assert relay.done_k == 0
+    lost = [o for t, _, o in sink.log if t == "/netem/messages" and o["dst"] == 2]
+    assert lost and all(o["reason"] == lm.DST_LOST for o in lost)
+
+
+def test_a_newer_tick_closes_an_incomplete_one() -> None:
+    relay, sink = relay_for(config.from_dict({"netem": {"comm": "glob"}}))
+    feed(relay, [e for e in tick_inputs(0, [0, 1]) if not (e[0] == "tx" and e[1].src == 1)])
+    feed(relay, tick_inputs(1, [0, 1]))
+    assert relay.done_k == 1 and relay.ignored["tick_forced"] == 1
+    relay.on_tx(1, wire.Tx(k=0, src=1, packets=[]))
+    relay.on_tx(0, wire.Tx(k=5, src=1, packets=[]))  # published on another agent's key
+    assert relay.ignored["tx_late"] == 1 and relay.ignored["tx_wrong_src"] == 1
+
+
+# ---------------------------------------------------------------------- over real Zenoh
+
+
+def gap(k: int) -> float:
+    """Distance between the two scripted UAVs at tick k: 0 -> 10 m -> 0 in 0.5 m steps."""
+    return 0.5 * min(k, 40 - k)
+
+
+def payload(src: int, k: int) -> bytes:
+    return f"{src}:{k}:".encode() + b"x" * (k % 7) * 30
+
+
+def records(path: Path, topic: str) -> list[dict[str, Any]]:
+    return [r.data for r in LogReader(path).records([topic])]
+
+
+@pytest.mark.e2e
+def test_delivery_follows_the_range_and_every_byte_is_logged(tmp_path: Path) -> None:
+    h = Harness("loc2", [0, 1], tmp_path, netem_args=["--comm", "loc", "--seed", "3"]).start()
+    try:
+        for k in range(41):
+            pos = {0: (0.0, 0.0, 1.0), 1: (gap(k), 0.0, 1.0)}
+            h.tick(k, pos, {a: [wire.Packet(dst=wire.BROADCAST, payload=payload(a, k))]
+                            for a in (0, 1)})
+    finally:
+        rc = h.stop()
+    assert rc == 0, h.stderr
+    in_range = {k for k in range(41) if gap(k) <= 6.0}
+    assert in_range == set(range(13)) | set(range(28, 41))  # passes r_c at 6.5 m, back at 6.0 m
+    for a, b in ((0, 1), (1, 0)):
+        got = [r for r in h.received[b] if r.src == a]
+        assert [r.k_sent for r in got] == sorted(in_range)
+        assert all(r.k_due == r.k_sent + 1 and r.payload == payload(a, r.k_sent) for r in got)
+    path = tmp_path / "netem.mcap"
+    assert not LogReader(path).interrupted
+    sent = records(path, "/netem/sent")
+    assert [(s["src"], s["k"], s["bytes"]) for s in sent] == [
+        (a, k, len(payload(a, k))) for k in range(41) for a in (0, 1)]
+    msgs = records(path, "/netem/messages")
+    dropped = {(m["src"], m["k"]) for m in msgs if not m["delivered"]}
+    assert dropped == {(a, k) for a in (0, 1) for k in range(13, 28)}
+    assert all(m["reason"] == lm.OUT_OF_RANGE for m in msgs if not m["delivered"])
+    assert all(m["bytes"] == len(payload(m["src"], m["k"])) for m in msgs)
+    delivered = [m for m in msgs if m["delivered"]]
+    assert sum(m["bytes"] for m in delivered) == sum(len(r.payload) for b in (0, 1)
+                                                     for r in h.received[b])
+    contacts = records(path, "/netem/contacts")
+    assert [c["k"] for c in contacts if c["pairs"] == [[0, 1]]] == sorted(in_range)
+
+
+@pytest.mark.e2e
+def test_glob_delivers_everything_whatever_the_distance(tmp_path: Path) -> None:
+    ids = [0, 1, 2]
+    h = Harness("glob3", ids, tmp_path, netem_args=["--comm", "glob"]).start()
+    try:
+        for k in range(10):
+            pos = {a: (100.0 * a * k, 0.0, 1.0) for a in ids}
+            h.tick(k, pos, {a: [wire.Packet(dst=wire.BROADCAST, payload=payload(a, k)),
+                                wire.Packet(dst=(a + 1) % 3, payload=b"u%d" % k)] for a in ids})
+        h.tick(10, pos, {})
+    finally:
+        rc = h.stop()
+    assert rc == 0, h.stderr
+    for b in ids:
+        got = {(r.src, r.k_sent, r.payload) for r in h.received[b]}
+        want = {(a, k, payload(a, k)) for a in ids if a != b for k in range(10)}
+        want |= {((b - 1) % 3, k, b"u%d" % k) for k in range(10)}
+        assert got == want and len(h.received[b]) == len(want)
+    msgs = records(tmp_path / "netem.mcap", "/netem/messages")
+    assert all(m["delivered"] for m in msgs) and len(msgs) == 10 * 3 * 3
+
+
+@pytest.mark.e2e
+def test_a_lost_agent_is_not_waited_for(tmp_path: Path) -> None:
+    h = Harness("lost", [0, 1, 2], tmp_path, netem_args=["--comm", "glob"]).start()
+    pos = {a: (float(a), 0.0, 1.0) for a in (0, 1, 2)}
+    to_2 = {0: [wire.Packet(dst=2, payload=b"hello")]}
+    try:
+        h.tick(0, pos, to_2)
+        h.kill_agent(2)  # its token goes; the world still lists it for tick 1
+        done = h.tick(1, pos, to_2, agents=[0, 1, 2])
+    finally:
+        rc = h.stop()
+    assert rc == 0, h.stderr
+    assert 2 not in done.due
+    msgs = records(tmp_path / "netem.mcap", "/netem/messages")
+    assert [(m["k"], m["reason"]) for m in msgs if m["dst"] == 2] == [(0, ""), (1, lm.DST_LOST)]
+    assert [r.payload for r in h.received[2]] == [b"hello"]  # delivered while it was alive
+
+
+@pytest.mark.e2e
+def test_sigterm_finishes_the_log(tmp_path: Path) -> None:
+    h = Harness("term", [0, 1], tmp_path, netem_args=["--comm", "glob"]).start()
+    try:
+        for k in range(3):
+            h.tick(k, {0: (0.0, 0.0, 1.0), 1: (1.0, 0.0, 1.0)},
+                   {0: [wire.Packet(dst=1, payload=b"abc")]})
+        assert h.proc is not None
+        h.proc.send_signal(signal.SIGTERM)
+        assert h.proc.wait(20) == 0
+    finally:
+        h.stop()
+    reader = LogReader(tmp_path / "netem.mcap")
+    assert len([r for r in reader.records(["/netem/contacts"])]) == 3
+    assert not reader.interrupted and reader.metadata()["comm"] == "glob"
