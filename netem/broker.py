@@ -315,10 +315,14 @@ class Broker:
         from swarm.transport import Bus
 
         s = self.scenario
-        log = McapLog(self.path, flush_every=s.run.log_flush, metadata={
-            "role": "netem", "run": s.run.id, "seed": str(s.run.seed), "dt": str(s.world.dt),
-            "comm": s.netem.comm, "r_c": str(s.netem.r_c), "agents": str(s.run.agents)})
-        bus = Bus(s.zenoh, self.keys)
+        bus = Bus(s.zenoh, self.keys)  # first: a bad endpoint leaves no empty log behind
+        try:
+            log = McapLog(self.path, flush_every=s.run.log_flush, metadata={
+                "role": "netem", "run": s.run.id, "seed": str(s.run.seed), "dt": str(s.world.dt),
+                "comm": s.netem.comm, "r_c": str(s.netem.r_c), "agents": str(s.run.agents)})
+        except OSError:
+            bus.close()
+            raise
         relay = Relay(s, self.model, lambda dst, rx: bus.publish(self.keys.rx(dst), rx),
                       lambda done: bus.publish(self.keys.net_done, done), log)
         try:

@@ -50,7 +50,7 @@ def netem_command(
     try:
         relay = broker.run(stop)
     except Exception as exc:  # noqa: BLE001 - zenoh raises its own error type for bad endpoints
-        fail(f"netem: {exc}", code=1)
+        fail(f"netem: {exc} (check --connect/--listen/--mode)", code=1)
     c = relay.counts
     typer.echo(f"netem: stopped ({broker.stopped_by or 'signal'}) after tick {relay.done_k}; "
                f"{c['sent']} sent, {c['delivered']} delivered, drops {dict(relay.dropped)}; "
