@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import json
 import random
 import signal
+import subprocess
+import sys
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import pytest
+from mcap.reader import make_reader
 
 from netem import link as lm
 from netem.bench import Harness
@@ -138,6 +142,15 @@ def test_a_newer_tick_closes_an_incomplete_one() -> None:
     assert relay.ignored["tx_late"] == 1 and relay.ignored["tx_wrong_src"] == 1
 
 
+def test_a_resent_tick_gets_the_same_netdone_again() -> None:
+    relay, sink = relay_for(config.from_dict({"netem": {"comm": "glob"}}))
+    events = tick_inputs(0, [0, 1])
+    feed(relay, events)
+    n = len(sink.out)
+    feed(relay, [e for e in events if e[0] == "tick"])  # the world re-sends Tick 0
+    assert sink.out[n:] == [sink.out[n - 1]] and relay.done_k == 0
+
+
 # ---------------------------------------------------------------------- over real Zenoh
 
 
@@ -243,3 +256,23 @@ def test_sigterm_finishes_the_log(tmp_path: Path) -> None:
     reader = LogReader(tmp_path / "netem.mcap")
     assert len([r for r in reader.records(["/netem/contacts"])]) == 3
     assert not reader.interrupted and reader.metadata()["comm"] == "glob"
+    final = records(tmp_path / "netem.mcap", "/netem/stats")[-1]
+    assert (final["sent"], final["sent_bytes"], final["delivered"]) == (3, 9, 3)
+    with open(tmp_path / "netem.mcap", "rb") as f:  # Foxglove: JSON + a real JSON schema
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    by_topic = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
+    schema = by_topic["/netem/messages"]
+    assert schema.encoding == "jsonschema"
+    assert json.loads(schema.data)["properties"]["bytes"] == {"type": "integer"}
+
+
+@pytest.mark.slow
+def test_bench_prints_the_documented_json() -> None:
+    res = subprocess.run([sys.executable, "-m", "launch.cli", "bench", "netem", "--json"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    results = json.loads(res.stdout)["results"]
+    assert {(r["agents"], r["msg_bytes"]) for r in results} == {(3, 200), (10, 200),
+                                                                (3, 10_000), (10, 10_000)}
+    assert all(r["msgs_per_s"] > 0 and r["mb_per_s"] > 0 for r in results)
