@@ -11,7 +11,10 @@ netem.mcap (JSON + JSON-schema channels; log time = simulated time):
   sum of these ``bytes`` per src.
 - ``/netem/messages``: one record per message copy and destination ``{t, k, src, dst, bytes,
   delivered, reason, k_due, packet, dup}``; ``t``/``k`` are the send time and tick. A drop is
-  logged at its send tick, a delivery when it is published (log time = due time).
+  logged at its send tick, a delivery when it is published (log time = due time). ``bytes``
+  is the payload length. ``reason`` is "" when delivered, else ``out_of_range``, ``loss``,
+  ``queue_full``, ``dst_lost`` (destination unknown, dead, or the sender itself), or
+  ``in_flight`` (still queued or delayed when netem stopped).
 - ``/netem/contacts``: per tick ``{t, k, pairs, partners, n_pairs}``.
 - ``/netem/payloads``: each delivered payload once per (src, k, packet), base64, logged just
   before its first delivery, so ``swarm replay --publish`` can re-send the recorded traffic.
@@ -33,6 +36,9 @@ from netem import link as lm
 from swarm import wire
 from swarm.config import Scenario
 from swarm.keys import Keys
+
+IN_FLIGHT = "in_flight"
+"""Reason logged at shutdown for copies accepted by a link but not yet due."""
 
 Publish = Callable[[int, wire.Rx], None]
 """``publish(dst, rx)``: put one delivery on ``net/rx/<dst>``."""
@@ -291,8 +297,15 @@ class Relay:
             "netem.Stats", SCHEMAS["/netem/stats"])
 
     def close(self) -> None:
-        """Log the final totals (queued copies never delivered are not counted as sent twice)."""
-        self._stats(max(self.done_k, 0), max(self.done_k, 0) * self.dt, force=True)
+        """Log copies still on their way as ``in_flight`` (one record per copy, always), and
+        the final totals."""
+        k = max(self.done_k, 0)
+        t = (k + 1) * self.dt
+        for p in sorted((p for ps in self.pending.values() for p in ps), key=Pending.order):
+            self._write_drop(t, p.k_sent, p.src, p.dst, p.packet, len(p.payload), IN_FLIGHT,
+                             p.dup, t_sent=p.t_sent)
+        self.pending.clear()
+        self._stats(k, t, force=True)
 
 
 # ---------------------------------------------------------------------- the process

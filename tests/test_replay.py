@@ -73,7 +73,9 @@ def test_summary_counts_sent_and_delivered_bytes_and_drops(recorded: tuple[Path,
     assert s["b_tot_mbit"] == pytest.approx(
         sum(u["sent_mbit"] for u in s["uavs"].values()) / 3)
     assert s["drops"]["loss"] > 0 and s["drops"]["out_of_range"] > 0
-    assert set(s["drops"]) <= {"loss", "out_of_range"}
+    assert set(s["drops"]) == {"loss", "out_of_range", "in_flight"}
+    in_flight = [m for _, m in rp.load(path).messages if m["reason"] == "in_flight"]
+    assert {m["k"] for m in in_flight} == {TICKS - 1}  # 2 ticks of delay: sent last, never due
     delivered = sum(c.get("delivered", 0) for c in s["links"].values())
     assert delivered == sum(len(v) for v in live.values())
     assert s["ticks"] == TICKS and s["sim_time"] == pytest.approx(3.0)
