@@ -196,7 +196,11 @@ def contacts(in_range: Mapping[tuple[int, int], bool], uavs: list[int],
 
 
 class LinkModel:
-    """Every directed link of a run, created on first use from the profile or its override."""
+    """Every directed link of a run, created on first use from the profile or its override.
+
+    An override's profile replaces ``netem.profile`` for its directed link (it is not merged:
+    fields it leaves out take LinkProfile's defaults), so a per-link table reads on its own.
+    """
 
     def __init__(self, settings: NetemSettings, seed: int, dt: float,
                  los: LineOfSight | None = None) -> None:
