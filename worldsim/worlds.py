@@ -1,0 +1,359 @@
+"""The environments: pure geometry (numpy, scipy), no pybullet, so any process can load them.
+
+Every world is a list of solid boxes (centre, size, yaw about z) inside an exploration box,
+plus UAV start positions. One representation means one code path builds the pybullet world
+and rasterizes the ground-truth free volume, whatever the source: the paper's Maze (shipped
+data), the procedural SubT, the small test world, a user's box-list JSON or occupancy PNG.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+from swarm.config import WorldSettings
+
+BUILTIN = ("maze", "subt", "small")
+DESCRIPTIONS = {
+    "maze": "the paper's Maze (Dong et al. 2024, maze4): 20 x 40 x 3.2 m, thin walls",
+    "subt": "procedural subterranean tunnel network, 70 x 61.2 x 3.2 m (13709 m^3 box)",
+    "small": "10 x 10 x 3.2 m test world: two rooms and a 1.2 m door",
+}
+START_CLEARANCE = 0.5
+"""Auto-placed starts keep this distance (m) to any wall: a 0.25 m UAV plus a margin."""
+MAX_IMAGE_PIXELS = 4096 * 4096
+WALL_OVERLAP = 0.1
+"""Extruded walls reach this far below the floor and above the ceiling, so no ray slips
+through a crack between a wall and the floor or ceiling slab."""
+
+
+class WorldError(ValueError):
+    """A world that cannot be loaded; the message names the file and what is wrong."""
+
+
+@dataclass(frozen=True)
+class Box:
+    """A solid box: centre and full size in m, rotation about z in radians."""
+
+    center: tuple[float, float, float]
+    size: tuple[float, float, float]
+    yaw: float = 0.0
+
+    def corners_xy(self) -> np.ndarray:
+        """The four (x, y) corners of the footprint, counter-clockwise."""
+        hx, hy = self.size[0] / 2, self.size[1] / 2
+        local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        return local @ np.array([[c, s], [-s, c]]) + np.array(self.center[:2])
+
+
+@dataclass(frozen=True, eq=False)
+class World:
+    """An environment. ``free_grid`` (cached) is the ground-truth free volume at a voxel size."""
+
+    name: str
+    box_min: np.ndarray
+    box_max: np.ndarray
+    walls: tuple[Box, ...]
+    starts: np.ndarray
+    source: str = ""
+    _grids: dict[float, np.ndarray] = field(default_factory=dict, repr=False)
+
+    @property
+    def box_volume(self) -> float:
+        return float(np.prod(self.box_max - self.box_min))
+
+    def solids(self) -> tuple[Box, ...]:
+        """Walls plus a floor slab under and a ceiling slab over the box: rays hit both."""
+        lo, hi = self.box_min, self.box_max
+        cx, cy = (lo[:2] + hi[:2]) / 2
+        sx, sy = hi[:2] - lo[:2] + 2.0
+        floor = Box((float(cx), float(cy), float(lo[2]) - 0.1), (float(sx), float(sy), 0.2))
+        ceiling = Box((float(cx), float(cy), float(hi[2]) + 0.1), (float(sx), float(sy), 0.2))
+        return (*self.walls, floor, ceiling)
+
+    def grid_shape(self, voxel: float) -> tuple[int, int, int]:
+        n = np.round((self.box_max - self.box_min) / voxel).astype(int)
+        return int(n[0]), int(n[1]), int(n[2])
+
+    def free_grid(self, voxel: float = 0.1) -> np.ndarray:
+        """Bool (nx, ny, nz): voxel centre outside every solid and connected to a start.
+
+        Enclosed pockets can never be seen, so counting them would cap coverage below 100%.
+        """
+        grid = self._grids.get(voxel)
+        if grid is None:
+            grid = self._grids[voxel] = _reachable(self, ~rasterize(self, voxel), voxel)
+        return grid
+
+    def free_volume(self, voxel: float = 0.1) -> float:
+        return float(np.count_nonzero(self.free_grid(voxel))) * voxel**3
+
+
+# --------------------------------------------------------------------------- rasterizing
+
+
+def rasterize(world: World, voxel: float) -> np.ndarray:
+    """Bool (nx, ny, nz): True where a voxel centre lies inside a solid (yaw honoured)."""
+    shape = world.grid_shape(voxel)
+    occ = np.zeros(shape, dtype=bool)
+    lo = world.box_min
+    for box in world.solids():
+        _fill_box(occ, box, lo, voxel)
+    return occ
+
+
+def _fill_box(occ: np.ndarray, box: Box, lo: np.ndarray, voxel: float) -> None:
+    corners = box.corners_xy()
+    zlo, zhi = box.center[2] - box.size[2] / 2, box.center[2] + box.size[2] / 2
+    rng = [_index_range(float(corners[:, a].min()), float(corners[:, a].max()), lo[a], voxel,
+                        occ.shape[a]) for a in (0, 1)]
+    rz = _index_range(zlo, zhi, lo[2], voxel, occ.shape[2])
+    if any(r0 >= r1 for r0, r1 in (*rng, rz)):
+        return
+    xs = lo[0] + (np.arange(*rng[0]) + 0.5) * voxel - box.center[0]
+    ys = lo[1] + (np.arange(*rng[1]) + 0.5) * voxel - box.center[1]
+    c, s = math.cos(box.yaw), math.sin(box.yaw)
+    u = c * xs[:, None] + s * ys[None, :]
+    v = -s * xs[:, None] + c * ys[None, :]
+    inside = (np.abs(u) <= box.size[0] / 2) & (np.abs(v) <= box.size[1] / 2)
+    occ[rng[0][0]:rng[0][1], rng[1][0]:rng[1][1], rz[0]:rz[1]] |= inside[:, :, None]
+
+
+def _index_range(a: float, b: float, lo: float, voxel: float, n: int) -> tuple[int, int]:
+    """Indices of voxels whose centres may lie in [a, b]."""
+    i0 = max(0, int(math.floor((a - lo) / voxel - 0.5)))
+    i1 = min(n, int(math.ceil((b - lo) / voxel + 0.5)))
+    return i0, i1
+
+
+def _reachable(world: World, free: np.ndarray, voxel: float) -> np.ndarray:
+    labels, _ = ndimage.label(free)
+    idx = np.floor((world.starts - world.box_min) / voxel).astype(int)
+    idx = np.clip(idx, 0, np.array(free.shape) - 1)
+    keep = {int(labels[tuple(i)]) for i in idx} - {0}
+    if not keep:
+        raise WorldError(f"world {world.name}: no start position lies in free space")
+    return np.isin(labels, sorted(keep))
+
+
+def occupancy_2d(world: World, z: float, cell: float) -> np.ndarray:
+    """Bool (nx, ny) top-view slice at height ``z``: True where a solid is."""
+    lo = world.box_min
+    n = np.round((world.box_max[:2] - lo[:2]) / cell).astype(int)
+    occ = np.zeros((int(n[0]), int(n[1]), 1), dtype=bool)
+    lo3 = np.array([lo[0], lo[1], z - cell / 2])
+    for box in world.walls:
+        _fill_box(occ, box, lo3, cell)
+    return occ[:, :, 0]
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def load_world(name_or_path: str, settings: WorldSettings | None = None) -> World:
+    """A built-in world by name, or a user's ``.json`` box list or ``.png`` occupancy image."""
+    settings = settings or WorldSettings()
+    if name_or_path == "maze":
+        with resources.files("worldsim.data").joinpath("maze4.json").open("rb") as f:
+            return parse_box_json(json.load(f), "maze", "maze4.json")
+    if name_or_path == "small":
+        return small_world()
+    if name_or_path == "subt":
+        from worldsim.subt import subt_world
+
+        return subt_world(settings.seed)
+    path = Path(name_or_path)
+    if not path.exists():
+        raise WorldError(f"world {name_or_path!r}: not one of {', '.join(BUILTIN)} "
+                         "and no such file")
+    if path.suffix.lower() == ".json":
+        try:
+            data = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise WorldError(f"{path}: not valid JSON: {exc}") from None
+        return parse_box_json(data, path.stem, str(path))
+    if path.suffix.lower() == ".png":
+        return image_world(path, settings.image_resolution, settings.image_height)
+    raise WorldError(f"{path}: a world file must be .json (boxes) or .png (occupancy image)")
+
+
+def parse_box_json(data: Any, name: str, where: str) -> World:
+    """The maze4.json form: exploration_box {min, max}, walls [{center, size, yaw}], starts."""
+    if not isinstance(data, dict):
+        raise WorldError(f"{where}: expected a JSON object at the top")
+    ebox = data.get("exploration_box")
+    if not isinstance(ebox, dict):
+        raise WorldError(f"{where}: exploration_box: missing (an object with min and max)")
+    lo = _vec3(ebox.get("min"), f"{where}: exploration_box.min")
+    hi = _vec3(ebox.get("max"), f"{where}: exploration_box.max")
+    if not np.all(hi > lo):
+        raise WorldError(f"{where}: exploration_box: max must exceed min on every axis")
+    walls_in = data.get("walls")
+    if not isinstance(walls_in, list):
+        raise WorldError(f"{where}: walls: missing (a list of {{center, size, yaw}})")
+    walls = tuple(_box(w, f"{where}: walls[{i}]") for i, w in enumerate(walls_in))
+    world = World(name, lo, hi, walls, np.zeros((0, 3)), str(data.get("source", where)))
+    starts_in = data.get("starts")
+    if starts_in is None:
+        starts = auto_starts(world)
+    elif not isinstance(starts_in, list) or not starts_in:
+        raise WorldError(f"{where}: starts: expected a non-empty list of [x, y, z]")
+    else:
+        starts = np.array([_vec3(s, f"{where}: starts[{i}]") for i, s in enumerate(starts_in)])
+        outside = np.any((starts <= lo) | (starts >= hi), axis=1)
+        if outside.any():
+            raise WorldError(f"{where}: starts[{int(np.argmax(outside))}]: outside the box")
+    return World(name, lo, hi, walls, starts, world.source)
+
+
+def _vec3(v: Any, where: str) -> np.ndarray:
+    if (not isinstance(v, list) or len(v) != 3
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                       and math.isfinite(x) for x in v)):
+        raise WorldError(f"{where}: expected [x, y, z] of 3 finite numbers, got {v!r}")
+    return np.array(v, dtype=float)
+
+
+def _box(w: Any, where: str) -> Box:
+    if not isinstance(w, dict):
+        raise WorldError(f"{where}: expected an object with center, size, yaw")
+    center = _vec3(w.get("center"), f"{where}.center")
+    size = _vec3(w.get("size"), f"{where}.size")
+    if not np.all(size > 0):
+        raise WorldError(f"{where}.size: every side must be > 0, got {size.tolist()}")
+    yaw = w.get("yaw", 0.0)
+    if not isinstance(yaw, (int, float)) or isinstance(yaw, bool) or not math.isfinite(yaw):
+        raise WorldError(f"{where}.yaw: expected a finite number (radians), got {yaw!r}")
+    return Box(tuple(center.tolist()), tuple(size.tolist()), float(yaw))  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- occupancy images
+
+
+def image_world(path: Path, resolution: float, height: float) -> World:
+    """A PNG extruded to walls: dark pixels (luminance < 0.5, opaque) are walls.
+
+    The image's bottom-left pixel is at the origin, x to the right, y up.
+    """
+    from matplotlib import image as mpimg
+
+    try:
+        img = np.asarray(mpimg.imread(path), dtype=float)
+    except Exception as exc:  # noqa: BLE001 - Pillow raises many types for a bad file
+        raise WorldError(f"{path}: cannot read the image: {exc}") from None
+    if img.ndim not in (2, 3) or img.size == 0:
+        raise WorldError(f"{path}: not a 2-D image (shape {img.shape})")
+    if img.shape[0] * img.shape[1] > MAX_IMAGE_PIXELS:
+        raise WorldError(f"{path}: {img.shape[1]} x {img.shape[0]} pixels is over the limit "
+                         f"of {MAX_IMAGE_PIXELS} pixels")
+    if img.max() > 1.0:
+        img = img / 255.0
+    if img.ndim == 3:
+        alpha = img[..., 3] if img.shape[2] == 4 else np.ones(img.shape[:2])
+        gray = img[..., :3].mean(axis=2) if img.shape[2] >= 3 else img[..., 0]
+        dark = (gray < 0.5) & (alpha >= 0.5)
+    else:
+        dark = img < 0.5
+    occ = np.flipud(dark).T  # (x, y) with y up
+    if occ.all():
+        raise WorldError(f"{path}: every pixel is dark (a wall): there is no free space")
+    walls = boxes_from_mask(occ, resolution, height)
+    lo = np.zeros(3)
+    hi = np.array([occ.shape[0] * resolution, occ.shape[1] * resolution, height])
+    world = World(path.stem, lo, hi, walls, np.zeros((0, 3)), str(path))
+    return World(path.stem, lo, hi, walls, auto_starts(world), str(path))
+
+
+def boxes_from_mask(occ: np.ndarray, cell: float, height: float,
+                    origin: Iterable[float] = (0.0, 0.0)) -> tuple[Box, ...]:
+    """Cover the True cells of a (nx, ny) mask with few axis-aligned full-height boxes.
+
+    Runs along x in each row are merged with identical runs of the following rows, which
+    keeps long straight walls to one box each.
+    """
+    ox, oy = origin
+    open_runs: dict[tuple[int, int], int] = {}
+    rects: list[tuple[int, int, int, int]] = []
+    padded = np.zeros((occ.shape[0] + 2, occ.shape[1]), dtype=np.int8)
+    padded[1:-1] = occ
+    edges = np.diff(padded, axis=0)
+    for y in range(occ.shape[1] + 1):
+        runs: set[tuple[int, int]] = set()
+        if y < occ.shape[1]:
+            starts = np.flatnonzero(edges[:, y] == 1)
+            ends = np.flatnonzero(edges[:, y] == -1)
+            runs = set(zip(starts.tolist(), ends.tolist(), strict=True))
+        for run in list(open_runs):
+            if run not in runs:
+                rects.append((run[0], run[1], open_runs.pop(run), y))
+        for run in runs:
+            open_runs.setdefault(run, y)
+    zc = height / 2
+    zs = height + 2 * WALL_OVERLAP
+    return tuple(
+        Box((ox + (x0 + x1) / 2 * cell, oy + (y0 + y1) / 2 * cell, zc),
+            ((x1 - x0) * cell, (y1 - y0) * cell, zs))
+        for x0, x1, y0, y1 in sorted(rects)
+    )
+
+
+# --------------------------------------------------------------------------- starts
+
+
+def auto_starts(world: World, count: int = 16, z: float = 1.25, spacing: float = 1.0,
+                ) -> np.ndarray:
+    """Starts for a world that gives none: the roomiest spot, then its nearest free cells.
+
+    Cells keep START_CLEARANCE to walls and ``spacing`` to each other; deterministic.
+    """
+    cell = 0.1
+    z = min(z, float(world.box_min[2] + world.box_max[2]) / 2)
+    occ = occupancy_2d(world, z, cell)
+    occ[[0, -1], :] = True
+    occ[:, [0, -1]] = True
+    clearance = ndimage.distance_transform_edt(~occ) * cell
+    ok = clearance >= START_CLEARANCE
+    if not ok.any():
+        raise WorldError(f"world {world.name}: no free spot with {START_CLEARANCE} m clearance "
+                         "for a UAV")
+    first = np.unravel_index(int(np.argmax(clearance)), clearance.shape)
+    cand = np.argwhere(ok)
+    dist = np.hypot(cand[:, 0] - first[0], cand[:, 1] - first[1])
+    chosen: list[np.ndarray] = []
+    for i in np.argsort(dist, kind="stable"):
+        p = (cand[i] + 0.5) * cell
+        if all(np.hypot(*(p - q)) >= spacing for q in chosen):
+            chosen.append(p)
+            if len(chosen) == count:
+                break
+    xy = np.array(chosen) + world.box_min[:2]
+    return np.column_stack([xy, np.full(len(xy), z)])
+
+
+# --------------------------------------------------------------------------- small world
+
+
+def small_world() -> World:
+    """About 10 x 10 x 3.2 m: two 5 m rooms joined by a 1.2 m door (a 0.25 m UAV fits)."""
+    h = 3.2 + 2 * WALL_OVERLAP
+    zc = 1.6
+    walls = (
+        Box((5.0, 0.0, zc), (10.2, 0.2, h)),
+        Box((5.0, 10.0, zc), (10.2, 0.2, h)),
+        Box((0.0, 5.0, zc), (0.2, 10.2, h)),
+        Box((10.0, 5.0, zc), (0.2, 10.2, h)),
+        Box((5.0, 2.2, zc), (0.2, 4.4, h)),
+        Box((5.0, 7.8, zc), (0.2, 4.4, h)),
+    )
+    starts = np.array([[1.5 + 1.0 * (i % 2), 1.5 + 1.0 * (i // 2), 1.25] for i in range(8)])
+    return World("small", np.zeros(3), np.array([10.0, 10.0, 3.2]), walls, starts,
+                 "worldsim.worlds.small_world")
