@@ -1,0 +1,219 @@
+"""UAV motion: kinematic, velocity- and acceleration-limited, with pybullet collision queries.
+
+Each UAV is a sphere body in a pybullet DIRECT world holding every solid of the World as
+one compound body. A UAV follows its commanded path's waypoints in order. It moves in
+sub-steps no longer than a fifth of its radius, so it cannot tunnel through a 0.2 m wall;
+a sub-step that ends inside a solid is pushed back out along the contact normal and the
+velocity into the wall is cancelled (the UAV stops at the wall, or slides along it).
+A collision is counted once per contact onset.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+from types import ModuleType
+
+import numpy as np
+
+from swarm.config import WorldSettings
+from worldsim.worlds import World
+
+CONTACT_EPS = 1e-3
+"""Closer than this (m) to a solid counts as touching it."""
+PASS_RADIUS = 0.35
+"""An intermediate waypoint is passed once the UAV is this close (m): it cuts corners."""
+ARRIVE_EPS = 0.02
+
+
+def quiet_pybullet() -> ModuleType:
+    """Import pybullet with its build-time banner kept off stdout (JSON output stays clean)."""
+    if "pybullet" in sys.modules:
+        return sys.modules["pybullet"]
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        import pybullet
+
+        ctypes.CDLL(None).fflush(None)
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+    return pybullet
+
+
+pb = quiet_pybullet()
+
+WORLD_GROUP, UAV_GROUP = 1, 2
+
+
+class BulletWorld:
+    """A pybullet DIRECT client with the world's solids and one sphere per UAV."""
+
+    def __init__(self, world: World, uav_radius: float, n_uavs: int) -> None:
+        self.client = pb.connect(pb.DIRECT)
+        solids = world.solids()
+        shape = pb.createCollisionShapeArray(
+            [pb.GEOM_BOX] * len(solids),
+            halfExtents=[[s / 2 for s in b.size] for b in solids],
+            collisionFramePositions=[list(b.center) for b in solids],
+            collisionFrameOrientations=[pb.getQuaternionFromEuler([0, 0, b.yaw])
+                                        for b in solids],
+            physicsClientId=self.client,
+        )
+        self.world_body = pb.createMultiBody(baseMass=0, baseCollisionShapeIndex=shape,
+                                             physicsClientId=self.client)
+        pb.setCollisionFilterGroupMask(self.world_body, -1, WORLD_GROUP, WORLD_GROUP | UAV_GROUP,
+                                       physicsClientId=self.client)
+        sphere = pb.createCollisionShape(pb.GEOM_SPHERE, radius=uav_radius,
+                                         physicsClientId=self.client)
+        self.uav_bodies = []
+        for i in range(n_uavs):
+            body = pb.createMultiBody(baseMass=0, baseCollisionShapeIndex=sphere,
+                                      basePosition=world.starts[i].tolist(),
+                                      physicsClientId=self.client)
+            pb.setCollisionFilterGroupMask(body, -1, UAV_GROUP, WORLD_GROUP,
+                                           physicsClientId=self.client)
+            self.uav_bodies.append(body)
+
+    def contacts(self, uav: int, position: np.ndarray, margin: float = 0.0,
+                 ) -> list[tuple[np.ndarray, float]]:
+        """(normal pointing out of the solid, signed distance) for solids within ``margin``."""
+        body = self.uav_bodies[uav]
+        pb.resetBasePositionAndOrientation(body, position.tolist(), (0, 0, 0, 1),
+                                           physicsClientId=self.client)
+        pts = pb.getClosestPoints(body, self.world_body, margin, physicsClientId=self.client)
+        return [(np.array(p[7]), float(p[8])) for p in pts]
+
+    def close(self) -> None:
+        if pb.isConnected(self.client):
+            pb.disconnect(self.client)
+
+
+@dataclass
+class UavMotion:
+    """One UAV's kinematic state and the path it follows."""
+
+    uav: int
+    position: np.ndarray
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    path: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    target: int = 0
+    distance: float = 0.0
+    collisions: int = 0
+    in_contact: bool = False
+    lost: bool = False
+    yaw: float = 0.0
+
+    def command(self, path: np.ndarray) -> None:
+        """Follow ``path`` from its first waypoint; the same path again keeps the progress."""
+        path = np.asarray(path, dtype=float).reshape(-1, 3)
+        if path.shape == self.path.shape and np.array_equal(path, self.path):
+            return
+        self.path = path
+        self.target = 0
+
+
+def turn_speed(max_speed: float, a: np.ndarray, b: np.ndarray) -> float:
+    """Speed allowed at a waypoint where the path turns from direction a to b."""
+    na, nb = np.linalg.norm(a), np.linalg.norm(b)
+    if na < 1e-9 or nb < 1e-9:
+        return 0.0
+    cos = float(np.clip(a @ b / (na * nb), -1.0, 1.0))
+    return max_speed * ((1.0 + cos) / 2.0) ** 2
+
+
+def desired_velocity(m: UavMotion, s: WorldSettings) -> np.ndarray:
+    """The velocity the UAV wants now: toward its waypoint, braking for turns and the end."""
+    path = m.path
+    while m.target < len(path) - 1 and np.linalg.norm(path[m.target] - m.position) < PASS_RADIUS:
+        m.target += 1
+    if m.target >= len(path):
+        return np.zeros(3)
+    to = path[m.target] - m.position
+    dist = float(np.linalg.norm(to))
+    last = m.target == len(path) - 1
+    if last and dist < ARRIVE_EPS:
+        return np.zeros(3)
+    v_end = 0.0 if last else turn_speed(s.max_speed, to, path[m.target + 1] - path[m.target])
+    brake = 0.8 * s.max_accel
+    speed = min(s.max_speed, math.sqrt(v_end**2 + 2.0 * brake * max(0.0, dist - ARRIVE_EPS)))
+    if last:
+        speed = min(speed, dist / s.dt)
+    return to / dist * speed
+
+
+def limit_velocity(v: np.ndarray, want: np.ndarray, s: WorldSettings) -> np.ndarray:
+    dv = want - v
+    n = float(np.linalg.norm(dv))
+    step = s.max_accel * s.dt
+    if n > step:
+        dv *= step / n
+    v = v + dv
+    speed = float(np.linalg.norm(v))
+    return v * (s.max_speed / speed) if speed > s.max_speed else v
+
+
+class Motion:
+    """Moves every UAV for one tick and counts collisions."""
+
+    def __init__(self, bullet: BulletWorld, settings: WorldSettings) -> None:
+        self.bullet = bullet
+        self.s = settings
+        self.max_sub = settings.uav_radius / 5
+
+    def step(self, m: UavMotion) -> bool:
+        """Advance one tick; True if a collision began during it."""
+        if m.lost:
+            m.velocity = np.zeros(3)
+            return False
+        m.velocity = limit_velocity(m.velocity, desired_velocity(m, self.s), self.s)
+        speed = float(np.linalg.norm(m.velocity))
+        if speed < 1e-9:
+            m.velocity = np.zeros(3)
+            touching = bool(self.bullet.contacts(m.uav, m.position, CONTACT_EPS))
+            return self._contact_onset(m, touching)
+        if speed > 0.05:
+            m.yaw = math.atan2(m.velocity[1], m.velocity[0])
+        n_sub = max(1, math.ceil(speed * self.s.dt / self.max_sub))
+        hit = False
+        for _ in range(n_sub):
+            start = m.position
+            pos, hit_now = self._resolve(m, start + m.velocity * (self.s.dt / n_sub))
+            hit |= hit_now
+            m.distance += float(np.linalg.norm(pos - start))
+            m.position = pos
+        return self._contact_onset(m, hit)
+
+    def _resolve(self, m: UavMotion, pos: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Push ``pos`` out of every solid it entered; cancel the velocity into them."""
+        touched = False
+        for _ in range(4):
+            pen = self.bullet.contacts(m.uav, pos, CONTACT_EPS)
+            if not pen:
+                break
+            touched = True
+            inside = [(n, d) for n, d in pen if d < 0]
+            for n, _d in pen:
+                vn = float(m.velocity @ n)
+                if vn < 0:
+                    m.velocity = m.velocity - vn * n
+            if not inside:
+                break
+            n, d = min(inside, key=lambda c: c[1])
+            pos = pos + n * (-d)
+        return pos, touched
+
+    @staticmethod
+    def _contact_onset(m: UavMotion, touching: bool) -> bool:
+        onset = touching and not m.in_contact
+        m.in_contact = touching
+        if onset:
+            m.collisions += 1
+        return onset

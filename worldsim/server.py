@@ -1,0 +1,353 @@
+"""The world process: the lockstep clock of docs/PROTOCOL.md over Zenoh, and world.mcap.
+
+Zenoh callbacks only put events on one queue; the main loop alone touches the simulation,
+so the order in which messages happen to arrive never changes what is computed.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import sys
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm import logs, wire
+from swarm.config import Scenario
+from swarm.keys import Keys
+from swarm.transport import Bus
+from worldsim.sim import Simulation
+from worldsim.worlds import World
+
+RESEND_AFTER = 2.0
+"""Wall seconds without any message after which the current tick is published again."""
+SCENE_EVERY = 1.0
+TRAJ_SAMPLE, TRAJ_EVERY = 2.0, 10.0
+STATUS_EVERY = 10.0
+
+
+class StartTimeout(RuntimeError):
+    """Not everyone came alive within run.start_timeout; the message names who is missing."""
+
+
+@dataclass
+class TickWait:
+    """What tick k still waits for."""
+
+    pending: set[int]
+    cmds: dict[int, np.ndarray] = field(default_factory=dict)
+    done: wire.NetDone | None = None
+
+
+class WorldServer:
+    def __init__(self, scenario: Scenario, world: World, out_dir: Path, *,
+                 no_netem: bool = False, stop: threading.Event | None = None,
+                 echo: Any = None) -> None:
+        self.sc = scenario
+        self.run = scenario.run
+        self.world = world
+        self.no_netem = no_netem
+        self.stop_event = stop or threading.Event()
+        self.echo = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
+        self.keys = Keys(self.run.id)
+        self.events: queue.Queue[tuple[Any, ...]] = queue.Queue()
+        self.sim = Simulation(world, scenario.world, self.run.agents)
+        self.log = logs.McapLog(Path(out_dir) / "world.mcap", flush_every=self.run.log_flush,
+                                metadata={"run": self.run.id, "world": world.name,
+                                          "agents": str(self.run.agents)})
+        self.alive: set[tuple[str, str]] = set()
+        self.agents: list[int] = []
+        self.netem_live = not no_netem
+        self.drops: Counter[str] = Counter()
+        self.last_heard: dict[int, float] = {}
+        self.outbox: list[tuple[str, Any]] = []
+        self.traj: list[list[tuple[float, float, float]]] = [[] for _ in range(self.run.agents)]
+        self.reason = ""
+        self.bus: Bus | None = None
+
+    # ------------------------------------------------------------------ set-up
+    def open(self) -> None:
+        bus = self.bus = Bus(self.sc.zenoh, self.keys)
+        bus.subscribe(self.keys.cmd("*"), lambda k, m: self.events.put(("cmd", k, m)),
+                      expect=wire.Cmd)
+        bus.subscribe(self.keys.net_done, lambda k, m: self.events.put(("done", m)),
+                      expect=wire.NetDone)
+        bus.subscribe(self.keys.stop, lambda k, m: self.events.put(("stop", m)), expect=wire.Stop)
+        bus.watch_alive(lambda role, inst, up: self.events.put(("alive", role, inst, up)))
+        bus.announce("world", 0)
+
+    def wanted(self) -> set[tuple[str, str]]:
+        want = {("agent", str(i)) for i in range(self.run.agents)}
+        return want if self.no_netem else want | {("netem", "0")}
+
+    def wait_start(self) -> bool:
+        """Until every agent (and netem) is alive; False if told to stop first."""
+        deadline = time.monotonic() + self.run.start_timeout
+        while not self.wanted() <= self.alive:
+            if self.stop_event.is_set():
+                return False
+            if time.monotonic() > deadline:
+                missing = sorted(f"{r}/{i}" for r, i in self.wanted() - self.alive)
+                raise StartTimeout(f"not alive after run.start_timeout = "
+                                   f"{self.run.start_timeout:g} s: {', '.join(missing)}")
+            self._next_event(0.05, None)
+        self.agents = list(range(self.run.agents))
+        now = time.monotonic()
+        self.last_heard = {i: now for i in self.agents}
+        return True
+
+    # ------------------------------------------------------------------ main loop
+    def serve(self) -> str:
+        """Run to the end; returns the reason. Always publishes Stop and finishes the log."""
+        try:
+            self.open()
+            self._event("start", -1, f"world {self.world.name}, {self.run.agents} agents")
+            self._scene_walls()
+            if not self.wait_start():
+                self.reason = "signal"
+                return self.reason
+            self.reason = self._loop()
+            return self.reason
+        finally:
+            self._finish()
+
+    def _loop(self) -> str:
+        expect = {i: 0 for i in self.agents}
+        rate = self.run.realtime
+        wall0 = time.monotonic()
+        while True:
+            k, t = self.sim.k, self.sim.t
+            tick_start = wall0 + t / rate if rate > 0 else time.monotonic()
+            if rate > 0:
+                self._sleep_until(tick_start)
+            sensed = self.agents if self.sim.senses_now() else []
+            scans = self.sim.sense(sensed)
+            reason = self._end_reason()
+            self._publish_tick(scans, expect, stop=bool(reason))
+            self._log_tick()
+            if reason:
+                return reason
+            deadline = tick_start + self.sc.world.dt / rate if rate > 0 else None
+            wait = self._wait_tick(k, deadline)
+            if wait is None:
+                return self.reason or "signal"
+            for uav, path in sorted(wait.cmds.items()):
+                self.sim.command(uav, path)
+            for uav in self.sim.step():
+                self._event("collision", uav, f"collision {self.sim.uavs[uav].collisions}")
+            due = wait.done.due if wait.done is not None else {}
+            expect = {i: int(due.get(i, 0)) for i in self.agents}
+            if rate > 0 and time.monotonic() - wall0 > self.sim.t / rate + 1.0:
+                wall0 = time.monotonic() - self.sim.t / rate  # behind: do not burst to catch up
+
+    def _end_reason(self) -> str:
+        if self.stop_event.is_set():
+            return self.reason or "signal"
+        if self.sim.coverage.fraction >= self.run.goal:
+            return "goal"
+        if self.sim.t >= self.run.max_time - 1e-9:
+            return "max_time"
+        return ""
+
+    def _wait_tick(self, k: int, deadline: float | None) -> TickWait | None:
+        """Until Cmd{k} from every live agent and NetDone{k}; None when told to stop."""
+        wait = TickWait(pending=set(self.agents))
+        quiet_since = time.monotonic()
+        while wait.pending or (self.netem_live and wait.done is None):
+            if self.stop_event.is_set():
+                return None
+            now = time.monotonic()
+            if deadline is not None and now >= deadline:
+                self._past_deadline(wait, now)
+                break
+            timeout = 0.05 if deadline is None else max(0.0, min(0.05, deadline - now))
+            if self._next_event(timeout, wait):
+                quiet_since = time.monotonic()
+            elif time.monotonic() - quiet_since > RESEND_AFTER:
+                self._resend()
+                quiet_since = time.monotonic()
+        return wait
+
+    def _past_deadline(self, wait: TickWait, now: float) -> None:
+        for uav in sorted(wait.pending):
+            if now - self.last_heard.get(uav, now) > self.run.liveness_timeout:
+                self._lose(uav, f"silent for more than {self.run.liveness_timeout:g} s")
+            else:
+                self._event("skipped", uav, "no command before the deadline")
+
+    # ------------------------------------------------------------------ events
+    def _next_event(self, timeout: float, wait: TickWait | None) -> bool:
+        try:
+            ev = self.events.get(timeout=timeout)
+        except queue.Empty:
+            return False
+        kind = ev[0]
+        if kind == "alive":
+            self._on_alive(ev[1], ev[2], ev[3], wait)
+        elif kind == "stop":
+            self.reason = f"stop: {ev[1].reason}"
+            self.stop_event.set()
+        elif kind == "done":
+            if wait is not None and ev[1].k == self.sim.k:
+                wait.done = ev[1]
+        elif kind == "cmd":
+            self._on_cmd(ev[1], ev[2], wait)
+        return True
+
+    def _on_alive(self, role: str, inst: str, up: bool, wait: TickWait | None) -> None:
+        (self.alive.add if up else self.alive.discard)((role, inst))
+        if up or not self.agents:
+            return
+        if role == "netem" and inst == "0" and self.netem_live:
+            self.netem_live = False
+            self._event("netem_lost", -1, "netem's liveliness token is gone")
+        elif role == "agent" and inst.isdigit() and int(inst) in self.agents:
+            self._lose(int(inst), "liveliness token gone")
+            if wait is not None:
+                wait.pending.discard(int(inst))
+
+    def _on_cmd(self, key: str, cmd: wire.Cmd, wait: TickWait | None) -> None:
+        try:
+            uav = self.keys.uav_of(key)
+        except ValueError:
+            uav = -1
+        path = cmd.path
+        if (uav != cmd.uav or not 0 <= uav < self.run.agents or path.ndim != 2
+                or path.shape[1] != 3 or path.dtype.kind != "f" or not np.isfinite(path).all()):
+            self.drops["bad_cmd"] += 1
+            return
+        self.last_heard[uav] = time.monotonic()
+        if wait is not None and cmd.k == self.sim.k and uav in wait.pending:
+            wait.pending.discard(uav)
+            wait.cmds[uav] = path.astype(float)
+
+    def _lose(self, uav: int, why: str) -> None:
+        if uav not in self.agents:
+            return
+        self.agents.remove(uav)
+        m = self.sim.uavs[uav]
+        m.lost = True
+        m.command(np.zeros((0, 3)))
+        self._event("lost", uav, why)
+
+    # ------------------------------------------------------------------ publishing
+    def _publish_tick(self, scans: list[wire.Scan], expect: dict[int, int], stop: bool) -> None:
+        sim = self.sim
+        tick = wire.Tick(run=self.run.id, k=sim.k, t=sim.t, agents=list(self.agents),
+                         sensed=[s.uav for s in scans], expect=dict(expect), stop=stop)
+        out: list[tuple[str, Any]] = [(self.keys.poses, sim.poses())]
+        out += [(self.keys.scan(s.uav), s) for s in scans]
+        out += [(self.keys.coverage, sim.coverage_msg()), (self.keys.clock, tick)]
+        self.outbox = out
+        self._resend()
+
+    def _resend(self) -> None:
+        assert self.bus is not None
+        for key, msg in self.outbox:
+            self.bus.publish(key, msg)
+
+    # ------------------------------------------------------------------ logging
+    def _log_tick(self) -> None:
+        sim, t = self.sim, self.sim.t
+        self.log.write("/world/poses", t, {"k": sim.k, "t": t, "uavs": [
+            {"uav": s.uav, "position": list(s.position), "velocity": list(s.velocity),
+             "distance": s.distance, "collisions": s.collisions, "lost": s.lost}
+            for s in sim.states()]})
+        c = sim.coverage_msg()
+        self.log.write("/world/coverage", t, {"k": c.k, "t": t, "fraction": c.fraction,
+                                              "seen_m3": c.seen_m3, "free_m3": c.free_m3})
+        if _every(sim.k, sim.s.dt, TRAJ_SAMPLE):
+            for m in sim.uavs:
+                self.traj[m.uav].append(tuple(float(v) for v in m.position))  # type: ignore[arg-type]
+        if _every(sim.k, sim.s.dt, TRAJ_EVERY):
+            for m in sim.uavs:
+                self.log.write("/world/trajectories", t,
+                               logs.poses_in_frame(t, self.traj[m.uav] + [m.position.tolist()]),
+                               logs.POSES_IN_FRAME)
+        if _every(sim.k, sim.s.dt, SCENE_EVERY):
+            self._scene_uavs()
+        if _every(sim.k, sim.s.dt, STATUS_EVERY):
+            lost = [m.uav for m in sim.uavs if m.lost]
+            self.echo(f"world t={t:7.1f} s  coverage {100 * c.fraction:5.1f}%  "
+                      f"agents {self.agents}  lost {lost}  "
+                      f"collisions {[m.collisions for m in sim.uavs]}")
+
+    def _scene_walls(self) -> None:
+        grey = logs.color(0.5, 0.5, 0.55, 0.9)
+        cubes = [logs.cube(b.center, b.size, grey, b.yaw) for b in self.world.walls]
+        lo, hi = self.world.box_min, self.world.box_max
+        corners = [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                   for z in (lo[2], hi[2])]
+        pairs = [(a, b) for a in range(8) for b in range(a + 1, 8)
+                 if bin(a ^ b).count("1") == 1]
+        edges = [corners[i] for pair in pairs for i in pair]
+        box = logs.line_list(edges, logs.color(0.2, 0.4, 1.0), 0.05)
+        self.log.write("/world/scene", 0.0, logs.scene_update(
+            [logs.entity("walls", 0.0, cubes=cubes, lines=[box])]), logs.SCENE_UPDATE)
+
+    def _scene_uavs(self) -> None:
+        sim, t = self.sim, self.sim.t
+        d = 2 * sim.s.uav_radius
+        ents = []
+        for m in sim.uavs:
+            rgba = logs.color(0.5, 0.5, 0.5) if m.lost else _uav_color(m.uav)
+            ents.append(logs.entity(f"uav{m.uav}", t, spheres=[logs.sphere(m.position, d, rgba)]))
+            trail = self.traj[m.uav][-1:] + [m.position.tolist()]
+            if len(trail) == 2:
+                ents.append(logs.entity(f"trail{m.uav}-{sim.k}", t,
+                                        lines=[logs.line_list(trail, rgba, 0.04)]))
+        self.log.write("/world/scene", t, logs.scene_update(ents), logs.SCENE_UPDATE)
+
+    def _event(self, event: str, uav: int, detail: str) -> None:
+        t = self.sim.t
+        self.log.write("/world/events", t, {"t": t, "k": self.sim.k, "event": event,
+                                             "uav": uav, "detail": detail})
+        if event not in ("skipped", "collision"):
+            self.echo(f"world t={t:7.1f} s  {event}" + (f" uav {uav}" if uav >= 0 else "")
+                      + f": {detail}")
+
+    def _finish(self) -> None:
+        reason = self.reason or "error"
+        try:
+            if self.bus is not None:
+                try:
+                    self.bus.publish(self.keys.stop, wire.Stop(reason=reason))
+                except Exception as exc:  # noqa: BLE001 - a closed session must not hide the log
+                    self.echo(f"world: could not publish Stop: {exc}")
+            self._event("stop", -1, reason)
+            self.log.close()
+        finally:
+            self.sim.close()
+            if self.bus is not None:
+                self.bus.close()
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _sleep_until(when: float) -> None:
+        delay = when - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+
+    def summary(self) -> dict[str, Any]:
+        c = self.sim.coverage
+        return {"reason": self.reason, "t": self.sim.t, "k": self.sim.k,
+                "coverage": c.fraction, "collisions": [m.collisions for m in self.sim.uavs],
+                "lost": [m.uav for m in self.sim.uavs if m.lost],
+                "drops": dict(self.drops) | dict(self.bus.drops if self.bus else {})}
+
+
+def _every(k: int, dt: float, period: float) -> bool:
+    n = max(1, int(round(period / dt)))
+    return k % n == 0
+
+
+def _uav_color(i: int) -> dict[str, float]:
+    hue = (i * 0.618034) % 1.0
+    r, g, b = (0.5 + 0.5 * math.cos(2 * math.pi * (hue + off)) for off in (0, 1 / 3, 2 / 3))
+    return logs.color(r, g, b)

@@ -1,0 +1,92 @@
+"""The world's state machine without any network: sense, cover, move, one tick at a time.
+
+The server wraps it in the lockstep protocol; the benchmark and tests drive it directly.
+Nothing here is random, so the same world, settings and commands give the same trajectory.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from swarm import wire
+from swarm.config import WorldSettings
+from worldsim.coverage import CoverageGrid
+from worldsim.physics import BulletWorld, Motion, UavMotion
+from worldsim.sensing import RayPattern, cast
+from worldsim.worlds import World, WorldError
+
+
+class Simulation:
+    def __init__(self, world: World, settings: WorldSettings, n_uavs: int) -> None:
+        if n_uavs > len(world.starts):
+            raise WorldError(f"world {world.name} has {len(world.starts)} start positions, "
+                             f"{n_uavs} UAVs need more")
+        self.world = world
+        self.s = settings
+        self.bullet = BulletWorld(world, settings.uav_radius, n_uavs)
+        self.motion = Motion(self.bullet, settings)
+        self.pattern = RayPattern.from_settings(settings)
+        self.coverage = CoverageGrid(world, settings.coverage_voxel, settings.sense_range)
+        self.uavs = [UavMotion(i, world.starts[i].astype(float).copy()) for i in range(n_uavs)]
+        self.k = 0
+        self.rays_cast = 0
+        self.cast_seconds = 0.0
+
+    @property
+    def t(self) -> float:
+        return round(self.k * self.s.dt, 9)
+
+    def senses_now(self) -> bool:
+        return self.k % self.s.sense_every == 0
+
+    def sense(self, uavs: list[int]) -> list[wire.Scan]:
+        """Cast the rays of ``uavs`` now, mark coverage, and return their Scan messages."""
+        if not uavs:
+            return []
+        scan_no = self.k // self.s.sense_every
+        dirs = [self.pattern.directions(scan_no, self.uavs[i].yaw) for i in uavs]
+        origins = np.concatenate([np.broadcast_to(self.uavs[i].position, d.shape)
+                                  for i, d in zip(uavs, dirs, strict=True)])
+        t0 = time.perf_counter()
+        ends, hits = cast(self.bullet, origins, np.concatenate(dirs), self.s.sense_range)
+        self.cast_seconds += time.perf_counter() - t0
+        self.coverage.mark(origins, ends)
+        self.rays_cast += len(ends)
+        n = self.pattern.count
+        return [
+            wire.Scan(k=self.k, t=self.t, uav=i, origin=_vec(self.uavs[i].position),
+                      yaw=float(self.uavs[i].yaw), ends=ends[j * n:(j + 1) * n],
+                      hits=hits[j * n:(j + 1) * n])
+            for j, i in enumerate(uavs)
+        ]
+
+    def command(self, uav: int, path: np.ndarray) -> None:
+        self.uavs[uav].command(path)
+
+    def step(self) -> list[int]:
+        """Move every UAV for dt; returns the UAVs whose collision began in this step."""
+        onsets = [m.uav for m in self.uavs if self.motion.step(m)]
+        self.k += 1
+        return onsets
+
+    def states(self) -> list[wire.UavState]:
+        return [wire.UavState(uav=m.uav, position=_vec(m.position), velocity=_vec(m.velocity),
+                              yaw=float(m.yaw), distance=float(m.distance),
+                              collisions=m.collisions, lost=m.lost) for m in self.uavs]
+
+    def poses(self) -> wire.Poses:
+        return wire.Poses(k=self.k, t=self.t, uavs=self.states())
+
+    def coverage_msg(self) -> wire.Coverage:
+        c = self.coverage
+        return wire.Coverage(k=self.k, t=self.t, fraction=float(c.fraction),
+                             seen_m3=float(c.seen_m3), free_m3=float(c.free_m3))
+
+    def close(self) -> None:
+        self.bullet.close()
+
+
+def _vec(v: np.ndarray) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
