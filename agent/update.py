@@ -10,6 +10,8 @@ How this reads the places the paper leaves open:
 * HF edges: an F node sits at its GES centre. Its weight from H node h is
   ``min over traversable cells c of the GES of D_h(c) + |c - centre|``: the free-space path into
   the GES plus the straight rest to the centre (the centre itself may be unknown or solid).
+* Edge lengths: Euclidean when the straight segment is in line of sight on the planning grid,
+  else the 26-neighbour chamfer length of the grid path (at most ~8 % long).
   A frontier GES is reachable when some H node gets into it within ``hf_link_radius``; it is
   then linked to its ``max_parents`` nearest H nodes by that weight, otherwise left out and
   retried whenever free space changes near it or an H node appears near it.
@@ -32,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agent.freespace import DistanceField, FreeChange, FreeSpace, path_length
+from agent.freespace import DistanceField, FreeChange, FreeSpace
 from agent.graph import ExplorationGraph
 from agent.mapping import EXPLORED, FRONTIER, INFEASIBLE, Ges, ScanDelta, VoxelMap
 
@@ -47,7 +49,7 @@ class UpdateParams:
     hf_link_radius: float = 6.0
     max_parents: int = 2
     parent_candidates: int = 4
-    link_period: int = 5  # ticks between frontier-linking rounds (0.5 s at dt = 0.1 s)
+    link_period: int = 10  # ticks between linking rounds: 1 s, the allocation period
     remote_links_per_step: int = 4
     m_links: int = 2
     field_cache_size: int = 64
@@ -71,6 +73,9 @@ class StepReport:
     removed_frontiers: list[Ges] = field(default_factory=list)
     rechecked_edges: int = 0
     dropped_edges: int = 0
+
+
+_AROUND = np.array(list(np.ndindex(3, 3, 3)), np.int64) - 1
 
 
 def _key(a: int, b: int) -> tuple[int, int]:
@@ -173,10 +178,9 @@ class GraphUpdater:
         ges = np.unique(self._ges_of_cells(cells), axis=0)
         np.add.at(self._trav_version, tuple(ges.T), 1)
         shape = np.asarray(self.vmap.ges_shape)
-        for off in np.ndindex(3, 3, 3):
-            nb = ges + np.asarray(off) - 1
-            nb = nb[np.all((nb >= 0) & (nb < shape), axis=1)]
-            np.add.at(self._link_version, tuple(nb.T), 1)
+        nb = (ges[:, None, :] + _AROUND[None, :, :]).reshape(-1, 3)
+        nb = np.unique(nb[np.all((nb >= 0) & (nb < shape), axis=1)], axis=0)
+        self._link_version[tuple(nb.T)] += 1
 
     def _bump_near(self, point: np.ndarray, radius: float) -> None:
         """Mark GES whose centre lies within ``radius`` of ``point`` for re-linking."""
@@ -226,11 +230,13 @@ class GraphUpdater:
         hi = self._ges_of_cells(np.array([self.free.flat_of(top)]))[0] + 1
         return int(self._trav_version[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]].sum())
 
-    def _smoothed_length(self, start: np.ndarray, cells: np.ndarray, end: np.ndarray) -> float:
-        """Length of the line-of-sight shortcut of start -> cell centres -> end: closer to the
-        true free-space length than the 26-neighbour chamfer (exact for a straight run)."""
-        pts = np.vstack([start, self.free.cell_centers(cells), end])
-        return path_length(self.free.smooth(pts))
+    def _edge_length(self, start: np.ndarray, end: np.ndarray, chamfer: float) -> float:
+        """Euclidean length when the straight segment is in line of sight (exact, and the common
+        case for HH edges at X = 2 m), else the 26-neighbour chamfer length (at most ~8 % over
+        the true length). Full path smoothing per edge cost ten times more for little gain."""
+        if self.free.line_of_sight(start, end):
+            return float(np.linalg.norm(end - start))
+        return float(chamfer)
 
     def _set_edge(self, a: int, b: int, length: float, path: np.ndarray | None) -> None:
         self.graph.add_edge(a, b, float(length))
@@ -282,14 +288,14 @@ class GraphUpdater:
                     break
                 other = int(ids[near][i])
                 cp = fld.cell_path(int(cells[i]))
-                length = self._smoothed_length(pos, cp, self._h_pos[other])
+                length = self._edge_length(pos, self._h_pos[other], cost[i])
                 self._set_edge(h, other, length, cp)
                 self._unlinked.pop(other, None)
                 linked = True
-        self._adopt_frontiers(h, fld)
+        self._adopt_frontiers(h)
         return linked
 
-    def _adopt_frontiers(self, h: int, fld: DistanceField) -> None:
+    def _adopt_frontiers(self, h: int) -> None:
         pos = self._h_pos[h]
         for f in self.graph.nodes():
             ges = self.graph.ges_of(f) if self.graph.kind(f) == "F" else None
@@ -298,16 +304,18 @@ class GraphUpdater:
             centre = self.graph.position(f)
             if np.linalg.norm(centre - pos) > self.params.hf_link_radius + self._half_diag:
                 continue
-            best = self._hf_edge(h, ges)
-            if best is None:
-                continue
             parents = {
                 n: w for n, w in self.graph.neighbors(f).items() if self.graph.kind(n) == "H"
             }
-            if len(parents) >= self.params.max_parents:
-                worst = max(parents, key=parents.__getitem__)
-                if parents[worst] <= best[0]:
-                    continue
+            if h in parents:
+                continue
+            full = len(parents) >= self.params.max_parents
+            worst = max(parents, key=parents.__getitem__) if parents else None
+            beat = parents[worst] if full and worst is not None else np.inf
+            best = self._hf_edge(h, ges, beat)
+            if best is None:
+                continue
+            if full and worst is not None:
                 self._drop_edge(f, worst)
             self._set_edge(h, f, best[0], best[1])
 
@@ -357,17 +365,20 @@ class GraphUpdater:
         i = int(np.argmin(cost))
         return float(cost[i]), int(cells[i])
 
-    def _hf_edge(self, h: int, ges: Ges) -> tuple[float, np.ndarray] | None:
+    def _hf_edge(self, h: int, ges: Ges, beat: float = np.inf) -> tuple[float, np.ndarray] | None:
         """(weight, grid path) of the HF edge h -> ges: smoothed path to the entry cell plus the
-        straight rest to the GES centre; None when h cannot get into the GES."""
+        straight rest to the GES centre; None when h cannot get into the GES or when a lower
+        bound already shows the weight cannot beat ``beat`` (skips the smoothing)."""
         fld = self._field(h)
         best = self._hf_cost(fld, ges)
         if best is None:
             return None
-        cells = fld.cell_path(best[1])
         entry = self.free.cell_centers(np.array([best[1]]))[0]
         rest = float(np.linalg.norm(entry - self.vmap.ges_center(ges)))
-        return self._smoothed_length(self._h_pos[h], cells, entry) + rest, cells
+        if float(np.linalg.norm(entry - self._h_pos[h])) + rest >= beat:
+            return None
+        weight = self._edge_length(self._h_pos[h], entry, best[0] - rest) + rest
+        return (weight, fld.cell_path(best[1])) if weight < beat else None
 
     def _drop_finished(self, report: StepReport) -> None:
         """Remove F nodes of GES that became EXPLORED or INFEASIBLE; note new frontiers."""
@@ -447,7 +458,7 @@ class GraphUpdater:
             cost, cells = fld._best_cells(self._h_pos[b][None, :])
             if cost[0] <= 1.5 * self.params.hh_link_radius:
                 cp = fld.cell_path(int(cells[0]))
-                length = self._smoothed_length(self._h_pos[a], cp, self._h_pos[b])
+                length = self._edge_length(self._h_pos[a], self._h_pos[b], cost[0])
                 self._set_edge(a, b, length, cp)
                 return True
             for h in (a, b):
