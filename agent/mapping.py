@@ -29,6 +29,7 @@ EXPLORED: Final = 2
 INFEASIBLE: Final = 3
 
 Ges = tuple[int, int, int]
+_HIT_NUDGE: Final = 1e-3  # voxels: how far past a hit point its occupied voxel is looked up
 
 
 @dataclass(frozen=True)
@@ -161,8 +162,10 @@ class VoxelMap:
         """Integrate one scan; returns what changed.
 
         Every voxel a ray passes through is marked free (exact voxel traversal, so no voxel is
-        skipped, which is stricter than half-voxel sampling) and the end voxel of a hit ray is
-        marked occupied. Parts of rays outside the box and hits outside it are ignored.
+        skipped, which is stricter than half-voxel sampling) and the voxel just past each hit
+        point is marked occupied: a ray-cast hit lies on the obstacle's face, which may sit on
+        a voxel boundary, and the voxel behind the face is the obstacle's. Parts of rays
+        outside the box and hits outside it are ignored.
         """
         o = np.asarray(origin, np.float64).reshape(3)
         e = np.asarray(ends, np.float64).reshape(-1, 3)
@@ -174,7 +177,12 @@ class VoxelMap:
         p0 = (o - self.origin) / self.voxel
         p1 = (e - self.origin) / self.voxel
         free_flat = _traverse(p0, p1, self.shape)
-        hit_flat, inside = self.voxel_of_points(e[h])
+        hit_pts = e[h]
+        if hit_pts.size:  # a hit on a face lying on a voxel boundary: take the voxel behind it
+            d = hit_pts - o
+            norm = np.linalg.norm(d, axis=1, keepdims=True)
+            hit_pts = hit_pts + d / np.maximum(norm, 1e-12) * (_HIT_NUDGE * self.voxel)
+        hit_flat, inside = self.voxel_of_points(hit_pts)
         hit_flat = hit_flat[inside]
         flat = np.concatenate([free_flat, hit_flat])
         obs = np.full(flat.size, FREE, np.uint8)

@@ -6,6 +6,8 @@ import zlib
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from agent.mapping import (
     EXPLORED,
@@ -226,11 +228,11 @@ def test_apply_merges_peer_map_with_same_rule() -> None:
 def test_delta_round_trip_and_compactness() -> None:
     rng = np.random.default_rng(0)
     idx = np.unique(rng.integers(0, 14_000_000, 5000))
-    st = rng.integers(1, 3, idx.size).astype(np.uint8)
+    states = rng.integers(1, 3, idx.size).astype(np.uint8)
     perm = rng.permutation(idx.size)
-    i2, s2 = decode_delta(encode_delta(idx[perm], st[perm]))
+    i2, s2 = decode_delta(encode_delta(idx[perm], states[perm]))
     np.testing.assert_array_equal(i2, idx)
-    np.testing.assert_array_equal(s2, st)
+    np.testing.assert_array_equal(s2, states)
     run = np.arange(10_000, 30_000)
     blob = encode_delta(run, np.full(run.size, FREE))
     assert len(blob) < 200
@@ -292,3 +294,36 @@ def test_random_rays_match_reference_and_never_free_hits() -> None:
             expect |= slab_voxels(vm, origin, e)
         known = set(np.flatnonzero(vm.grid.reshape(-1)).tolist())
         assert known == expect | set(hit_idx[inside].tolist())
+
+
+def test_hit_on_a_voxel_face_marks_the_voxel_behind_it() -> None:
+    vm = small_map()
+    origin = np.array([2.05, 2.05, 1.05])
+    faces = np.array([[1.0, 2.05, 1.05], [3.0, 2.05, 1.05]], np.float32)  # on x boundaries
+    vm.integrate(origin, faces, np.array([True, True]))
+    g = vm.grid
+    assert g[9, 20, 10] == OCCUPIED and g[10, 20, 10] == FREE  # ray going -x
+    assert g[30, 20, 10] == OCCUPIED and g[29, 20, 10] == FREE  # ray going +x
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.integers(0, 2**40), unique=True, max_size=300),
+    st.data(),
+)
+def test_delta_codec_round_trips_any_delta(indices: list[int], data: st.DataObject) -> None:
+    states = data.draw(st.lists(st.integers(0, 2), min_size=len(indices), max_size=len(indices)))
+    idx, sts = decode_delta(encode_delta(np.array(indices, np.int64), np.array(states)))
+    order = np.argsort(np.array(indices, np.int64))
+    assert idx.tolist() == np.array(indices, np.int64)[order].tolist()
+    assert sts.tolist() == np.array(states, np.int64)[order].tolist()
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.binary(max_size=64))
+def test_decode_never_crashes_on_garbage(blob: bytes) -> None:
+    for payload in (blob, b"SXD1" + blob, b"SXD1" + zlib.compress(blob)):
+        try:
+            decode_delta(payload)
+        except ValueError:
+            pass
