@@ -86,10 +86,10 @@ class WorldSettings:
     """Ticks between two scans of a UAV (choice: 2, i.e. 5 Hz at dt 0.1, for the world-side
     budget of 30 ms of wall time per simulated second with 3 UAVs in SubT)."""
     sense_range: float = field(default=4.0, metadata=_range(0, lo_open=True))
-    rays_h: int = field(default=84, metadata=_range(1, 4096))
-    """Azimuths per scan over 360 degrees (choice: 84, a 4.3 degree step)."""
+    rays_h: int = field(default=72, metadata=_range(1, 4096))
+    """Azimuths per scan over 360 degrees (choice: 72, a 5 degree step)."""
     rays_v: int = field(default=12, metadata=_range(1, 512))
-    """Elevations per scan (choice: 12, a 10 degree step over fov_v_deg): 1008 rays a scan."""
+    """Elevations per scan (choice: 12, a 10 degree step over fov_v_deg): 864 rays a scan."""
     fov_v_deg: float = field(default=120.0, metadata=_range(0, 180))
     """Vertical fan about the horizon: +-60 degrees from 1.25 m reaches the floor and the
     ceiling of a 3.2 m world within 4 m (they need 18 and 29 degrees)."""
@@ -97,9 +97,9 @@ class WorldSettings:
     """Shift each scan's grid by R2 low-discrepancy fractions of a step (golden-ratio style),
     so sparse scans interleave and coverage fills densely over time."""
     max_speed: float = field(default=1.5, metadata=_range(0, lo_open=True))
-    max_accel: float = field(default=1.2, metadata=_range(0, lo_open=True))
-    """Choice: with max_speed 1.5 and the turn slow-down this averages ~1.15 m/s along a
-    path of 2.5-4.5 m legs with 90 degree turns (paper: 1.1 m/s average)."""
+    max_accel: float = field(default=2.0, metadata=_range(0, lo_open=True))
+    """Choice: with max_speed 1.5 and the slow-down for turns this averages ~1.16 m/s along
+    a path of 2.5-4.5 m legs with 90 degree turns (paper: 1.1 m/s average)."""
     uav_radius: float = field(default=0.25, metadata=_range(0, lo_open=True))
     coverage_voxel: float = field(default=0.1, metadata=_range(0, lo_open=True))
     image_resolution: float = field(default=0.1, metadata=_range(0, lo_open=True))

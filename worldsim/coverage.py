@@ -33,7 +33,7 @@ class CoverageGrid:
         self._strides = (self.shape[1] * self.shape[2], self.shape[2], 1)
         step = voxel / 2
         n = math.ceil(max_range / step)
-        self._t = (np.arange(1, n + 1, dtype=np.float32) * np.float32(step / voxel))
+        self._t = np.arange(0, n + 1, dtype=np.float32) * np.float32(step / voxel)
 
     @property
     def fraction(self) -> float:

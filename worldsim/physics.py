@@ -1,7 +1,7 @@
 """UAV motion: kinematic, velocity- and acceleration-limited, with pybullet collision queries.
 
 Each UAV is a sphere body in a pybullet DIRECT world holding every solid of the World as
-one compound body. A UAV follows its commanded path's waypoints in order. It moves in
+static boxes. A UAV follows its commanded path's waypoints in order. It moves in
 sub-steps no longer than a fifth of its radius, so it cannot tunnel through a 0.2 m wall;
 a sub-step that ends inside a solid is pushed back out along the contact normal and the
 velocity into the wall is cancelled (the UAV stops at the wall, or slides along it).
@@ -20,7 +20,7 @@ from types import ModuleType
 import numpy as np
 
 from swarm.config import WorldSettings
-from worldsim.worlds import World
+from worldsim.worlds import Box, World
 
 CONTACT_EPS = 1e-3
 """Closer than this (m) to a solid counts as touching it."""
@@ -51,6 +51,22 @@ def quiet_pybullet() -> ModuleType:
 pb = quiet_pybullet()
 
 WORLD_GROUP, UAV_GROUP = 1, 2
+_CUBE = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+_FACES = ((0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1), (2, 3, 7),
+          (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3))
+
+
+def _box_mesh(boxes: tuple[Box, ...]) -> tuple[list[list[float]], list[int]]:
+    """Vertices and triangle indices of the surfaces of ``boxes`` (12 triangles each)."""
+    vertices: list[list[float]] = []
+    indices: list[int] = []
+    for b in boxes:
+        c, s = math.cos(b.yaw), math.sin(b.yaw)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        base = len(vertices)
+        vertices += ((_CUBE * np.array(b.size)) @ rot.T + np.array(b.center)).tolist()
+        indices += [base + i for face in _FACES for i in face]
+    return vertices, indices
 
 
 class BulletWorld:
@@ -58,19 +74,28 @@ class BulletWorld:
 
     def __init__(self, world: World, uav_radius: float, n_uavs: int) -> None:
         self.client = pb.connect(pb.DIRECT)
-        solids = world.solids()
-        shape = pb.createCollisionShapeArray(
-            [pb.GEOM_BOX] * len(solids),
-            halfExtents=[[s / 2 for s in b.size] for b in solids],
-            collisionFramePositions=[list(b.center) for b in solids],
-            collisionFrameOrientations=[pb.getQuaternionFromEuler([0, 0, b.yaw])
-                                        for b in solids],
-            physicsClientId=self.client,
-        )
-        self.world_body = pb.createMultiBody(baseMass=0, baseCollisionShapeIndex=shape,
-                                             physicsClientId=self.client)
-        pb.setCollisionFilterGroupMask(self.world_body, -1, WORLD_GROUP, WORLD_GROUP | UAV_GROUP,
-                                       physicsClientId=self.client)
+        # One body per solid: createCollisionShapeArray keeps only 16 children of a compound.
+        self.world_bodies: set[int] = set()
+        for b in world.solids():
+            shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[s / 2 for s in b.size],
+                                            physicsClientId=self.client)
+            body = pb.createMultiBody(
+                baseMass=0, baseCollisionShapeIndex=shape, basePosition=list(b.center),
+                baseOrientation=pb.getQuaternionFromEuler([0, 0, b.yaw]),
+                physicsClientId=self.client)
+            pb.setCollisionFilterGroupMask(body, -1, WORLD_GROUP, WORLD_GROUP | UAV_GROUP,
+                                           physicsClientId=self.client)
+            self.world_bodies.add(body)
+        self.radius = uav_radius
+        # Rays go against one static triangle mesh of the same solids, alone in a second
+        # client: Bullet's mesh BVH casts rays about twice as fast as its convex ray tests
+        # against boxes, and the boxes' mere presence in the same world halves that again.
+        self.ray_client = pb.connect(pb.DIRECT)
+        vertices, indices = _box_mesh(world.solids())
+        mesh = pb.createCollisionShape(pb.GEOM_MESH, vertices=vertices, indices=indices,
+                                       physicsClientId=self.ray_client)
+        pb.createMultiBody(baseMass=0, baseCollisionShapeIndex=mesh,
+                           physicsClientId=self.ray_client)
         sphere = pb.createCollisionShape(pb.GEOM_SPHERE, radius=uav_radius,
                                          physicsClientId=self.client)
         self.uav_bodies = []
@@ -88,12 +113,19 @@ class BulletWorld:
         body = self.uav_bodies[uav]
         pb.resetBasePositionAndOrientation(body, position.tolist(), (0, 0, 0, 1),
                                            physicsClientId=self.client)
-        pts = pb.getClosestPoints(body, self.world_body, margin, physicsClientId=self.client)
-        return [(np.array(p[7]), float(p[8])) for p in pts]
+        reach = self.radius + margin + 0.01
+        near = pb.getOverlappingObjects((position - reach).tolist(), (position + reach).tolist(),
+                                        physicsClientId=self.client) or ()
+        out = []
+        for other in sorted({o[0] for o in near} & self.world_bodies):
+            pts = pb.getClosestPoints(body, other, margin, physicsClientId=self.client)
+            out += [(np.array(p[7]), float(p[8])) for p in pts]
+        return out
 
     def close(self) -> None:
-        if pb.isConnected(self.client):
-            pb.disconnect(self.client)
+        for client in (self.client, self.ray_client):
+            if pb.isConnected(client):
+                pb.disconnect(client)
 
 
 @dataclass
@@ -150,12 +182,27 @@ def desired_velocity(m: UavMotion, s: WorldSettings) -> np.ndarray:
 
 
 def limit_velocity(v: np.ndarray, want: np.ndarray, s: WorldSettings) -> np.ndarray:
-    dv = want - v
-    n = float(np.linalg.norm(dv))
-    step = s.max_accel * s.dt
-    if n > step:
-        dv *= step / n
-    v = v + dv
+    """One tick of acceleration toward ``want``, at most max_accel * dt in all.
+
+    The budget goes first to cancelling velocity across the wanted direction, so a UAV
+    leaving a waypoint does not drift past it (into a floor, a ceiling or a door frame).
+    """
+    budget = s.max_accel * s.dt
+    speed_want = float(np.linalg.norm(want))
+    if speed_want < 1e-9:
+        dv = -v
+        n = float(np.linalg.norm(dv))
+        return v + (dv * (budget / n) if n > budget else dv)
+    d = want / speed_want
+    par = float(v @ d)
+    perp = v - par * d
+    n_perp = float(np.linalg.norm(perp))
+    fix = min(n_perp, budget)
+    if n_perp > 0:
+        perp = perp * (1.0 - fix / n_perp)
+    rest = math.sqrt(max(0.0, budget**2 - fix**2))
+    par += float(np.clip(speed_want - par, -rest, rest))
+    v = par * d + perp
     speed = float(np.linalg.norm(v))
     return v * (s.max_speed / speed) if speed > s.max_speed else v
 

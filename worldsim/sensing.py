@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarm.config import WorldSettings
-from worldsim.physics import WORLD_GROUP, BulletWorld, pb
+from worldsim.physics import BulletWorld, pb
 
 MAX_BATCH = 16383
 """rayTestBatch silently returns nothing for 16384 rays or more."""
@@ -63,7 +63,8 @@ class RayPattern:
 
 def cast(bullet: BulletWorld, origins: np.ndarray, dirs: np.ndarray, max_range: float,
          ) -> tuple[np.ndarray, np.ndarray]:
-    """Rays from ``origins`` (n, 3) along unit ``dirs`` (n, 3); UAV bodies are transparent.
+    """Rays from ``origins`` (n, 3) along unit ``dirs`` (n, 3) against the world's mesh
+    (a client of its own without UAV bodies: UAVs are transparent to each other's rays).
 
     Returns end points (n, 3) float32 (the hit, or the ray's full range) and hit flags (n,).
     """
@@ -72,8 +73,7 @@ def cast(bullet: BulletWorld, origins: np.ndarray, dirs: np.ndarray, max_range: 
     frac = np.ones(len(starts))
     for i in range(0, len(starts), MAX_BATCH):
         res = pb.rayTestBatch(starts[i:i + MAX_BATCH], ends[i:i + MAX_BATCH],
-                              numThreads=RAY_THREADS, collisionFilterMask=WORLD_GROUP,
-                              physicsClientId=bullet.client)
+                              numThreads=RAY_THREADS, physicsClientId=bullet.ray_client)
         frac[i:i + len(res)] = np.fromiter((r[2] for r in res), dtype=np.float64,
                                            count=len(res))
     hits = frac < 1.0

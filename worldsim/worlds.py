@@ -116,7 +116,8 @@ def _fill_box(occ: np.ndarray, box: Box, lo: np.ndarray, voxel: float) -> None:
     zlo, zhi = box.center[2] - box.size[2] / 2, box.center[2] + box.size[2] / 2
     rng = [_index_range(float(corners[:, a].min()), float(corners[:, a].max()), lo[a], voxel,
                         occ.shape[a]) for a in (0, 1)]
-    rz = _index_range(zlo, zhi, lo[2], voxel, occ.shape[2])
+    rz = (max(0, math.ceil((zlo - lo[2]) / voxel - 0.5)),
+          min(occ.shape[2], math.floor((zhi - lo[2]) / voxel - 0.5) + 1))
     if any(r0 >= r1 for r0, r1 in (*rng, rz)):
         return
     xs = lo[0] + (np.arange(*rng[0]) + 0.5) * voxel - box.center[0]
