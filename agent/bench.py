@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from agent.extension import extend
+from agent.extension import _pack, extend
 from agent.graph import GES, ExplorationGraph, ges_center
 from agent.partition import allocate
 
@@ -102,10 +102,25 @@ def make_exploration_graph(
         m = g.add_uav(uav, ges_center(ges, GES_SIZE) + np.array([0.3, 0.2, 0.0]))
         g.add_edge(m, h, float(np.linalg.norm(g.position(m) - g.position(h))))
 
-    def undiscovered(ges: GES) -> bool:
-        return ges[2] == 0 and ges not in corridor and g.frontier_of(ges) is None
+    return g, _Undiscovered(corridor | set(g.frontier_ges()))
 
-    return g, undiscovered
+
+class _Undiscovered:
+    """Stage-1 predicate of the generated world: layer k = 0 minus the known GES.
+
+    Offers the vectorized `many` an agent's GES grid can offer too (see extension.py).
+    """
+
+    def __init__(self, known: set[GES]) -> None:
+        self.known = known
+        self._packed = np.sort(_pack(np.array(sorted(known), dtype=np.int64).reshape(-1, 3)))
+
+    def __call__(self, ges: GES) -> bool:
+        return ges[2] == 0 and tuple(ges) not in self.known
+
+    def many(self, cells: np.ndarray) -> np.ndarray:
+        cells = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
+        return (cells[:, 2] == 0) & ~np.isin(_pack(cells), self._packed)
 
 
 def time_allocation(

@@ -46,6 +46,9 @@ NEIGHBOURS_18: tuple[GES, ...] = tuple(
 DEFAULT_SAMPLES = 8
 
 
+_BIAS = 1 << 20  # GES indices are packed in 21 bits each (|i| < 2**20 cells: 2000 km at 2 m)
+
+
 class ExtensionFn(Protocol):
     def __call__(self, graph: ExplorationGraph, **options: Any) -> ExplorationGraph: ...
 
@@ -61,27 +64,54 @@ def _ges_add(a: GES, b: GES) -> GES:
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
+def _pack(cells: np.ndarray) -> np.ndarray:
+    return ((cells[:, 0] + _BIAS) << 42) | ((cells[:, 1] + _BIAS) << 21) | (cells[:, 2] + _BIAS)
+
+
+def ask_undiscovered(undiscovered: Undiscovered, cells: np.ndarray) -> np.ndarray:
+    """Stage-1 verdict per row of `cells` (k, 3); one vectorized call if the predicate has one.
+
+    A predicate may offer `undiscovered.many(cells) -> bool array` to skip one Python call per
+    GES (thousands per allocation at 1000 nodes).
+    """
+    many = getattr(undiscovered, "many", None)
+    if many is not None:
+        return np.asarray(many(cells), dtype=bool).reshape(len(cells))
+    return np.fromiter(
+        (bool(undiscovered((i, j, k))) for i, j, k in cells.tolist()), dtype=bool, count=len(cells)
+    )
+
+
 def candidate_parents(graph: ExplorationGraph, undiscovered: Undiscovered) -> dict[GES, list[int]]:
-    """Candidate GES -> its F parents (sorted by GES), from the frontiers of `graph` only."""
+    """Candidate GES -> its F parents, from the frontiers of `graph` only (sorted GES keys).
+
+    Vectorized: all frontier x offset pairs at once, `undiscovered` asked once per distinct GES.
+    """
     frontiers = graph.frontier_ges()
-    verdict: dict[GES, bool] = {}
-    parents: dict[GES, list[int]] = {}
-    for ges in sorted(frontiers):
-        fid = frontiers[ges]
-        for off in NEIGHBOURS_18:
-            cand = _ges_add(ges, off)
-            if cand in frontiers:
-                continue
-            ok = verdict.get(cand)
-            if ok is None:
-                ok = verdict[cand] = bool(undiscovered(cand))
-            if ok:
-                parents.setdefault(cand, []).append(fid)
-    return parents
+    if not frontiers:
+        return {}
+    ges = np.array(list(frontiers), dtype=np.int64)
+    fids = np.fromiter(frontiers.values(), dtype=np.int64, count=len(frontiers))
+    cand = (ges[:, None, :] + np.array(NEIGHBOURS_18, dtype=np.int64)[None, :, :]).reshape(-1, 3)
+    parent = np.repeat(fids, len(NEIGHBOURS_18))
+    uniq, first, inverse = np.unique(_pack(cand), return_index=True, return_inverse=True)
+    free = ~np.isin(uniq, _pack(ges))
+    ok = np.zeros(len(uniq), dtype=bool)
+    ok[free] = ask_undiscovered(undiscovered, cand[first[free]])
+    sel = ok[inverse]
+    order = np.lexsort((parent[sel], inverse[sel]))
+    inv_s, par_s = inverse[sel][order], parent[sel][order]
+    if len(inv_s) == 0:
+        return {}
+    starts = np.flatnonzero(np.r_[True, inv_s[1:] != inv_s[:-1]])
+    bounds = np.r_[starts, len(inv_s)].tolist()
+    cells = cand[first[inv_s[starts]]].tolist()
+    pars = par_s.tolist()
+    return {(c[0], c[1], c[2]): pars[bounds[i] : bounds[i + 1]] for i, c in enumerate(cells)}
 
 
-def _history_parents(graph: ExplorationGraph, frontier: int) -> list[int]:
-    return [n for n, _ in graph.iter_neighbors(frontier) if graph.kind(n) != "F"]
+def _history_parents(graph: ExplorationGraph, frontier: int) -> frozenset[int]:
+    return frozenset(n for n, _ in graph.iter_neighbors(frontier) if graph.kind(n) != "F")
 
 
 def induced_connected(graph: ExplorationGraph, members: Iterable[int]) -> bool:
@@ -97,6 +127,44 @@ def induced_connected(graph: ExplorationGraph, members: Iterable[int]) -> bool:
                 todo.remove(nbr)
                 stack.append(nbr)
     return not todo
+
+
+def parents_connected(
+    graph: ExplorationGraph, parents: list[int], hist: dict[int, frozenset[int]]
+) -> bool:
+    """Is the subgraph induced by U = P_F | P_H connected? Same answer as `induced_connected`.
+
+    Each F parent is adjacent to all of its own H parents, so U splits into groups
+    {f} | P_H(f), and two groups touch exactly when they share an H node, or an edge joins an H
+    of one to an H of the other, or joins the two F nodes (an F-H edge across groups would make
+    that H a parent of both). Union-find over a handful of groups, no graph walk.
+    """
+    k = len(parents)
+    root = list(range(k))
+
+    def find(i: int) -> int:
+        while root[i] != i:
+            i = root[i]
+        return i
+
+    joined = 1
+    for i in range(k):
+        hi = hist[parents[i]]
+        for j in range(i + 1, k):
+            ri, rj = find(i), find(j)
+            if ri == rj:
+                continue
+            hj = hist[parents[j]]
+            if (
+                not hi.isdisjoint(hj)
+                or graph.has_edge(parents[i], parents[j])
+                or any(graph.has_edge(a, b) for a in hi for b in hj)
+            ):
+                root[rj] = ri
+                joined += 1
+                if joined == k:
+                    return True
+    return joined == k
 
 
 def _std(graph: ExplorationGraph, **_: Any) -> ExplorationGraph:
@@ -116,25 +184,33 @@ def _ext(
     """Ext (Algorithm 2): add a candidate only when its parent set U is connected on its own."""
     penalty = _check_penalty(penalty)
     parents = candidate_parents(graph, undiscovered)
-    verdict: dict[frozenset[int], bool] = {}
+    hist = {f: _history_parents(graph, f) for f in graph.frontier_ges().values()}
+    verdict: dict[tuple[int, ...], bool] = {}
     accepted: list[tuple[GES, list[int]]] = []
-    for ges in sorted(parents):
-        pf = parents[ges]
-        key = frozenset(pf)
+    for ges, pf in parents.items():  # sorted GES order
+        if len(pf) == 1:
+            accepted.append((ges, pf))
+            continue
+        key = tuple(pf)  # sorted parent ids
         ok = verdict.get(key)
         if ok is None:
-            members = set(pf)
-            for f in pf:
-                members.update(_history_parents(graph, f))
-            ok = verdict[key] = induced_connected(graph, members)
+            ok = verdict[key] = parents_connected(graph, pf, hist)
         if ok:
             accepted.append((ges, pf))
     out = graph.copy()
-    for ges, pf in accepted:
-        centre = ges_center(ges, ges_size, origin)
-        nid = out.add_frontier(ges, centre, extension=True)
-        for f in pf:
-            out.add_edge(nid, f, penalty * float(np.linalg.norm(graph.position(f) - centre)))
+    if not accepted:
+        return out
+    cells = [ges for ges, _ in accepted]
+    centres = np.asarray(origin, dtype=float) + (np.array(cells, dtype=float) + 0.5) * ges_size
+    new = out.add_frontiers(cells, centres, extension=True)
+    index = graph.row_index()
+    coords = graph.coords()
+    child = np.repeat(np.arange(len(new)), [len(pf) for _, pf in accepted])
+    par = np.fromiter((f for _, pf in accepted for f in pf), dtype=np.int64, count=len(child))
+    rows = np.fromiter((index[int(f)] for f in par), dtype=np.int64, count=len(par))
+    lengths = penalty * np.linalg.norm(coords[rows] - centres[child], axis=1)
+    ids = np.asarray(new, dtype=np.int64)[child]
+    out.add_edges(zip(ids.tolist(), par.tolist(), lengths.tolist(), strict=True))
     return out
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import ItemsView, Iterable, Iterator
+from collections.abc import ItemsView, Iterable, Iterator, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -72,6 +72,7 @@ class ExplorationGraph:
         self._version = 0
         self._csr: tuple[np.ndarray, csr_matrix, dict[int, int]] | None = None
         self._coords: np.ndarray | None = None
+        self._index: dict[int, int] | None = None
 
     # ----------------------------------------------------------------- construction
     def _new_node(self, kind: str, pos: npt.ArrayLike, node_id: int | None) -> int:
@@ -114,6 +115,45 @@ class ExplorationGraph:
         if extension:
             self._extension.add(nid)
         return nid
+
+    def add_frontiers(
+        self, ges: Sequence[GES], positions: npt.ArrayLike, *, extension: bool = False
+    ) -> list[int]:
+        """Add many F nodes at once (extensions add hundreds per allocation); returns ids."""
+        pos = np.asarray(positions, dtype=float).reshape(len(ges), 3)
+        if not np.all(np.isfinite(pos)):
+            raise ValueError("positions must be finite")
+        keys = [_as_ges(g) for g in ges]
+        if len(set(keys)) != len(keys) or any(k in self._ges_to_id for k in keys):
+            raise ValueError("a GES is given twice or already has a node")
+        first = self._next_id
+        ids = list(range(first, first + len(keys)))
+        for nid, key, p in zip(ids, keys, map(tuple, pos.tolist()), strict=True):
+            self._kind[nid] = "F"
+            self._pos[nid] = p
+            self._adj[nid] = {}
+            self._ges_to_id[key] = nid
+            self._id_to_ges[nid] = key
+        if extension:
+            self._extension.update(ids)
+        self._next_id = first + len(keys)
+        self._touch(topology=True)
+        return ids
+
+    def add_edges(self, edges: Iterable[tuple[int, int, float]]) -> None:
+        """Add or overwrite many edges; same rules as `add_edge`."""
+        edges = list(edges)
+        lengths = np.array([e[2] for e in edges], dtype=float)
+        if not np.all(np.isfinite(lengths) & (lengths >= 0.0)):
+            raise ValueError("edge lengths must be finite and >= 0")
+        adj = self._adj
+        for a, b, _ in edges:
+            if a == b or a not in adj or b not in adj:
+                raise ValueError(f"edge {a}-{b}: self-loop or unknown node")
+        for (a, b, _), w in zip(edges, lengths.tolist(), strict=True):
+            adj[a][b] = w
+            adj[b][a] = w
+        self._touch(topology=True, coords=False)
 
     def add_uav(self, uav: int, pos: npt.ArrayLike, *, node_id: int | None = None) -> int:
         """Add the M node of UAV `uav`; one M node per UAV."""
@@ -170,6 +210,7 @@ class ExplorationGraph:
         self._version += 1
         if topology:
             self._csr = None
+            self._index = None
         if coords:
             self._coords = None
 
@@ -212,7 +253,11 @@ class ExplorationGraph:
         return self._adj[a][b]
 
     def frontier_of(self, ges: Iterable[int]) -> int | None:
-        return self._ges_to_id.get(_as_ges(ges))
+        try:
+            found = self._ges_to_id.get(ges)  # type: ignore[call-overload]
+        except TypeError:  # unhashable, e.g. a list or an array
+            found = None
+        return found if found is not None else self._ges_to_id.get(_as_ges(ges))
 
     def ges_of(self, node: int) -> GES | None:
         return self._id_to_ges.get(node)
@@ -263,6 +308,7 @@ class ExplorationGraph:
         g._version = 0
         g._csr = self._csr
         g._coords = self._coords
+        g._index = self._index
         return g
 
     # ----------------------------------------------------------------- exports
@@ -274,24 +320,29 @@ class ExplorationGraph:
         """
         if self._csr is None:
             ids = np.fromiter(self._kind, dtype=np.int64, count=len(self._kind))
-            index = {int(n): i for i, n in enumerate(ids)}
+            index = self.row_index()
             n = len(ids)
-            counts = np.fromiter((len(self._adj[int(a)]) for a in ids), dtype=np.int64, count=n)
+            nbrs = self._adj.values()
+            counts = np.fromiter(map(len, nbrs), dtype=np.int64, count=n)
             indptr = np.zeros(n + 1, dtype=np.int64)
             np.cumsum(counts, out=indptr[1:])
-            cols = np.empty(int(indptr[-1]), dtype=np.int32)
-            data = np.empty(int(indptr[-1]), dtype=float)
-            k = 0
-            for a in ids:
-                nbrs = self._adj[int(a)]
-                m = len(nbrs)
-                if m:
-                    cols[k : k + m] = [index[b] for b in nbrs]
-                    data[k : k + m] = list(nbrs.values())
-                    k += m
+            total = int(indptr[-1])
+            raw = np.fromiter(itertools.chain.from_iterable(nbrs), dtype=np.int64, count=total)
+            data = np.fromiter(
+                itertools.chain.from_iterable(d.values() for d in nbrs), dtype=float, count=total
+            )
+            lut = np.zeros(int(ids.max()) + 1 if n else 0, dtype=np.int32)
+            lut[ids] = np.arange(n, dtype=np.int32)
+            cols = lut[raw]
             matrix = csr_matrix((data, cols, indptr), shape=(n, n))
             self._csr = (ids, matrix, index)
         return self._csr
+
+    def row_index(self) -> dict[int, int]:
+        """Node id -> row of `to_csr()` / `coords()` (insertion order); cached, read-only."""
+        if self._index is None:
+            self._index = {n: i for i, n in enumerate(self._kind)}
+        return self._index
 
     def coords(self) -> np.ndarray:
         """(n, 3) node positions, rows aligned with `to_csr()` ids; cached, read-only."""

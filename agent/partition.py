@@ -28,6 +28,7 @@ Readings of steps the paper leaves open:
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -42,7 +43,8 @@ from agent.registry import Registry
 
 DEFAULT_MAX_ITER = 30
 _BATCH = 8
-_MAX_ANCHORS = 64
+_MAX_ANCHORS = 16
+_MAX_DELTA = 4  # changed members worth one Dijkstra each to carry bounds over
 _TIE_RTOL = 1e-9  # bounds come from other float sums: never prune a candidate that may tie
 _TIE_ATOL = 1e-9
 
@@ -66,6 +68,11 @@ class Space:
     def __len__(self) -> int:
         return len(self.ids)
 
+    @functools.cached_property
+    def pendants(self) -> Pendants:
+        """Pendant trees and 2-core of the graph (computed once per allocation, on demand)."""
+        return Pendants.of(self.csr)
+
 
 class Metric(Protocol):
     def rows(self, space: Space, sources: np.ndarray) -> np.ndarray:
@@ -83,8 +90,24 @@ class GeodesicMetric:
     graph_metric = True  # distances are path lengths in `space.csr` (enables pendant pruning)
 
     def rows(self, space: Space, sources: np.ndarray) -> np.ndarray:
-        out = dijkstra(space.csr, directed=True, indices=np.asarray(sources, dtype=np.int64))
-        return np.atleast_2d(out)
+        """Dijkstra on the 2-core only when the source is in it, pendant trees added back.
+
+        A pendant node x hangs from one core node root(x) by a unique tree path of length
+        delta(x), so d(s, x) = d(s, root(x)) + delta(x) for every core source s; pendant
+        sources (rare: seeds, the odd candidate) run on the whole graph.
+        """
+        src = np.asarray(sources, dtype=np.int64).reshape(-1)
+        comp = space.pendants
+        out = np.empty((len(src), len(space)))
+        peeled = comp.peeled[src]
+        if (~peeled).any():
+            core_rows = dijkstra(
+                comp.core_csr, directed=True, indices=comp.core_local[src[~peeled]]
+            )
+            out[~peeled] = np.atleast_2d(core_rows)[:, comp.root_local] + comp.delta
+        if peeled.any():
+            out[peeled] = dijkstra(space.csr, directed=True, indices=src[peeled])
+        return out
 
     def median_lower_bound(self, space: Space, members: np.ndarray) -> np.ndarray | None:
         return None
@@ -102,6 +125,56 @@ class EuclideanMetric:
         # sum_u |u - v| >= |sum_u (u - v)| = m |centroid - v|
         pts = space.coords[members]
         return len(members) * np.linalg.norm(pts - pts.mean(axis=0), axis=1)
+
+    def medoid(self, ctx: Context, members: np.ndarray, current: int) -> int:
+        """Exact medoid by convexity: f(v) = sum_u |v - u| is convex, so the tangent plane at
+        any evaluated member a, f(a) + g(a).(v - a) with g(a) = sum_{u != a} (a - u) / |a - u|,
+        bounds f everywhere. Members are evaluated nearest the geometric median first, and the
+        planes of those around it prune everything farther out."""
+        pts = ctx.space.coords[members]
+        y = _weiszfeld(pts)
+        order = np.argsort(np.linalg.norm(pts - y, axis=1), kind="stable")
+        bound = np.full(len(members), -np.inf)
+        cur = int(np.searchsorted(members, current))  # members are sorted rows
+        first = [cur] if cur < len(members) and members[cur] == current else []
+        open_mask = np.ones(len(members), dtype=bool)
+        best_sum = np.inf
+        cols_seen: list[np.ndarray] = []
+        sums_seen: list[np.ndarray] = []
+        queue = list(dict.fromkeys([*first, *order[:_BATCH].tolist()]))
+        while queue:
+            take = np.asarray(queue, dtype=np.int64)
+            open_mask[take] = False
+            cols = members[take]
+            rows = ctx.dist.rows(cols)[:, members]
+            sums = rows.sum(axis=1)
+            cols_seen.append(cols)
+            sums_seen.append(sums)
+            best_sum = min(best_sum, float(sums.min()))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                unit = (pts[take][:, None, :] - pts[None, :, :]) / rows[:, :, None]
+            grads = np.nan_to_num(unit, nan=0.0, posinf=0.0, neginf=0.0).sum(axis=1)
+            rest = np.flatnonzero(open_mask)
+            if len(rest) == 0:
+                break
+            planes = sums[:, None] + np.einsum(
+                "jk,jrk->jr", grads, pts[rest][None] - pts[take][:, None]
+            )
+            bound[rest] = np.maximum(bound[rest], planes.max(axis=0))
+            limit = best_sum * (1.0 + _TIE_RTOL) + _TIE_ATOL
+            live = rest[bound[rest] <= limit]
+            queue = live[np.argsort(bound[live], kind="stable")[:_BATCH]].tolist()
+        return _best(np.concatenate(cols_seen), np.concatenate(sums_seen), current, ctx.rank)[0]
+
+
+def _weiszfeld(pts: np.ndarray, iterations: int = 12) -> np.ndarray:
+    """Approximate geometric median (only orders the search: exactness never depends on it)."""
+    y = pts.mean(axis=0)
+    for _ in range(iterations):
+        d = np.linalg.norm(pts - y, axis=1)
+        w = 1.0 / np.maximum(d, 1e-9)
+        y = (pts * w[:, None]).sum(axis=0) / w.sum()
+    return y
 
 
 class Distances:
@@ -194,6 +267,11 @@ class Pendants:
     rounds: list[np.ndarray]  # rows peeled in each round (leaves first)
     parent: np.ndarray  # per row: the neighbour it hung from when peeled, or -1
     length: np.ndarray  # per row: length of the edge to `parent`
+    peeled: np.ndarray  # per row: in a pendant tree (not in the 2-core)
+    root_local: np.ndarray  # per row: core-local index of the core node its tree hangs from
+    delta: np.ndarray  # per row: tree-path length to that core node (0 in the core)
+    core_local: np.ndarray  # per row: core-local index, -1 when peeled
+    core_csr: csr_matrix  # the graph induced by the core (same distances among core nodes)
 
     @staticmethod
     def of(csr: csr_matrix) -> Pendants:
@@ -223,7 +301,19 @@ class Pendants:
             if peeled:
                 rounds.append(np.asarray(peeled, dtype=np.int64))
             leaves = nxt
-        return Pendants(rounds, parent, length)
+        is_peeled = ~np.asarray(alive, dtype=bool)
+        core = np.flatnonzero(~is_peeled)
+        core_local = np.full(n, -1, dtype=np.int64)
+        core_local[core] = np.arange(len(core))
+        root = np.arange(n)
+        delta = np.zeros(n)
+        for r in reversed(rounds):  # parents were peeled later, or are in the core
+            root[r] = root[parent[r]]
+            delta[r] = delta[parent[r]] + length[r]
+        core_csr = csr[core][:, core] if len(core) < n else csr
+        return Pendants(
+            rounds, parent, length, is_peeled, core_local[root], delta, core_local, core_csr
+        )
 
     def dominated(self, member_mask: np.ndarray, m: int) -> np.ndarray:
         """Per row: True when the rule above proves it is not the medoid of the members."""
@@ -252,16 +342,14 @@ class Context:
     rank: np.ndarray  # per row: rank in lexicographic (x, y, z) order, the id-free tie-break
     medoid_update: Callable[[Context, np.ndarray, int], int]
     memo: dict[tuple[int, bytes], int] = field(default_factory=dict)
-    _pendants: Pendants | None = None
+    carry: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
     @property
     def pendants(self) -> Pendants | None:
         """Pendant trees of the graph, when the metric is its shortest-path metric."""
         if not getattr(self.dist.metric, "graph_metric", False):
             return None
-        if self._pendants is None:
-            self._pendants = Pendants.of(self.space.csr)
-        return self._pendants
+        return self.space.pendants
 
     def member_mask(self, members: np.ndarray) -> np.ndarray:
         mask = np.zeros(len(self.space), dtype=bool)
@@ -346,9 +434,7 @@ def _assign_to_medoids(ctx: Context, domain: np.ndarray, medoids: list[int]) -> 
     best = np.argmin(rows, axis=0)
     labels = np.asarray(order, dtype=np.int64)[best]
     labels[~np.isfinite(rows[best, np.arange(len(domain))])] = -1
-    pos = {int(c): i for i, c in enumerate(domain)}
-    for i, m in enumerate(medoids):
-        labels[pos[m]] = i
+    labels[np.searchsorted(domain, medoids)] = np.arange(len(medoids))  # domain is sorted
     return labels
 
 
@@ -390,15 +476,40 @@ def _best(cols: np.ndarray, sums: np.ndarray, current: int, rank: np.ndarray) ->
     return int(ties[np.argmin(rank[ties])]), float(target)
 
 
+def _carried_bound(
+    ctx: Context, mask: np.ndarray, members: np.ndarray, cand_cols: np.ndarray, current: int
+) -> np.ndarray | None:
+    """Bounds for S(v) carried from the update that produced `current`, or None.
+
+    S_new(v) = S_prev(v) + sum_{u added} d(v, u) - sum_{u removed} d(v, u) holds exactly, so a
+    lower bound of S_prev plus that difference (one row per changed member) bounds S_new.
+    Worth it when few members changed, as in every k-medoids iteration after the first.
+    """
+    carry = ctx.carry.get(current)
+    if carry is None:
+        return None
+    prev_mask, prev_lb = carry
+    added = np.flatnonzero(mask & ~prev_mask)
+    removed = np.flatnonzero(prev_mask & ~mask)
+    if len(added) + len(removed) > _MAX_DELTA:
+        return None
+    delta = ctx.dist.rows(added)[:, cand_cols].sum(axis=0)
+    delta -= ctx.dist.rows(removed)[:, cand_cols].sum(axis=0)
+    out = prev_lb[cand_cols] + delta
+    return np.where(np.isfinite(out), out, 0.0)
+
+
 def pruned_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
     """Exact argmin over members v of S(v) = sum_u d(v, u), computing few rows.
 
     Members whose row is cached (earlier iterations, seeds) are summed exactly for free;
-    pendant-tree members proven worse than their parent (`Pendants`) are dropped. Any row a
-    bounds the rest: S(v) >= sum_u |d(a, u) - d(a, v)| (triangle inequality). The rest are
-    evaluated exactly (batched Dijkstra) in increasing bound order, each new row tightening the
-    others' bounds, until no bound is at or below the best exact sum; the result is the
-    brute-force argmin, tie rule included (bounds get a small slack so ties are never pruned).
+    pendant-tree members proven worse than their parent (`Pendants`) are dropped. The others
+    get lower bounds: from any cached row a, S(v) >= sum_u |d(a, u) - d(a, v)| (triangle
+    inequality), and the bounds of the previous iteration carried over exactly
+    (`_carried_bound`). They are then evaluated exactly (batched Dijkstra) in increasing bound
+    order, each new row tightening the others' bounds, until no bound is at or below the best
+    exact sum. The result is the brute-force argmin, tie rule included (bounds get a small
+    slack so a tie is never pruned).
     """
     key = (current, members.tobytes())
     if key in ctx.memo:
@@ -407,18 +518,24 @@ def pruned_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
         best = brute_medoid(ctx, members, current)
         ctx.memo[key] = best
         return best
+    own = getattr(ctx.dist.metric, "medoid", None)
+    if own is not None:
+        best = ctx.memo[key] = own(ctx, members, current)
+        return best
     ctx.dist.row(current)
     mask = ctx.member_mask(members)
     cached = np.fromiter(ctx.dist.cached_cols(), dtype=np.int64)
     known = cached[mask[cached]]
     others = cached[~mask[cached]]
-    block = ctx.dist.rows(known)[:, members]
-    cols_seen, sums_seen = [known], [block.sum(axis=1)]
-    best, best_sum = _best(known, sums_seen[0], current, ctx.rank)
-    # open candidates: not yet evaluated and not pruned by the pendant rule
-    todo = np.ones(len(members), dtype=bool)
     local = np.full(len(ctx.space), -1, dtype=np.int64)
     local[members] = np.arange(len(members))
+    lower = np.zeros(len(members))  # what we learn, carried to the next iteration
+    block = ctx.dist.rows(known)[:, members]
+    sums = block.sum(axis=1)
+    lower[local[known]] = sums
+    cols_seen, sums_seen = [known], [sums]
+    best, best_sum = _best(known, sums, current, ctx.rank)
+    todo = np.ones(len(members), dtype=bool)
     todo[local[known]] = False
     pend = ctx.pendants
     if pend is not None:
@@ -429,11 +546,15 @@ def pruned_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
         extra = ctx.dist.metric.median_lower_bound(ctx.space, members)
         if extra is not None:
             bound = np.maximum(bound, extra[cand])
+        carried = _carried_bound(ctx, mask, members, members[cand], current)
+        if carried is not None:
+            bound = np.maximum(bound, carried)
         anchors = np.concatenate([known[-_MAX_ANCHORS:], others[: _MAX_ANCHORS // 4]])
         bound = _tighten(bound, ctx.dist.rows(anchors)[:, members], cand)
         while len(cand):
             limit = best_sum * (1.0 + _TIE_RTOL) + _TIE_ATOL
             keep = bound <= limit
+            lower[cand[~keep]] = bound[~keep]
             cand, bound = cand[keep], bound[keep]
             if len(cand) == 0:
                 break
@@ -442,6 +563,7 @@ def pruned_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
             cols = members[cand[take]]
             block = ctx.dist.rows(cols)[:, members]
             sums = block.sum(axis=1)
+            lower[cand[take]] = sums
             cols_seen.append(cols)
             sums_seen.append(sums)
             c, c_sum = _best(cols, sums, current, ctx.rank)
@@ -452,6 +574,9 @@ def pruned_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
                 bound = _tighten(bound, block, cand)
     best, _ = _best(np.concatenate(cols_seen), np.concatenate(sums_seen), current, ctx.rank)
     ctx.memo[key] = best
+    lower_all = np.zeros(len(ctx.space))
+    lower_all[members] = lower
+    ctx.carry[best] = (mask, lower_all)
     return best
 
 
