@@ -45,11 +45,17 @@ def maze_truth(vm: VoxelMap) -> np.ndarray:
     return occ
 
 
-def sensor_pattern(n_az: int = 240, n_el: int = 16) -> np.ndarray:
-    """Unit directions: a 360 deg sweep times a vertical fan of +-75 deg, which from 1.25 m
-    reaches the floor and the 3.2 m ceiling within 4 m."""
-    az = np.linspace(0.0, 2 * np.pi, n_az, endpoint=False)
-    el = np.radians(np.linspace(-75.0, 75.0, n_el))
+def sensor_pattern(
+    n_az: int = 84, n_el: int = 12, fov_v_deg: float = 120.0, scan: int = 0
+) -> np.ndarray:
+    """Unit directions: a 360 deg sweep times a vertical fan over ``fov_v_deg``. The default is
+    the swarm config's (84 x 12 over 120 deg: from 1.25 m it reaches the floor within 1.5 m and
+    the 3.2 m ceiling within 2.3 m); ``scan`` rotates the grids by a fraction of a step so
+    successive scans interleave, as the simulator does."""
+    fa, fe = (scan * 0.618034) % 1.0, (scan * 0.381966) % 1.0
+    az = (np.arange(n_az) + fa) * (2 * np.pi / n_az)
+    fov = np.radians(fov_v_deg)
+    el = -fov / 2 + (np.arange(n_el) + fe) * (fov / n_el)
     a, e = np.meshgrid(az, el, indexing="ij")
     return np.stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)], -1).reshape(-1, 3)
 
@@ -127,9 +133,11 @@ def map_bench(json_out: bool = False, ticks: int = 250) -> None:
     rand_dirs = rng.normal(size=(2000, 3))
     rand_dirs /= np.linalg.norm(rand_dirs, axis=1, keepdims=True)
     pattern = sensor_pattern()
+    dense = sensor_pattern(240, 16, 150.0)
     e2k, h2k = cast(vm, truth, origin, rand_dirs)
     ep, hp = cast(vm, truth, origin, pattern)
-    fig: dict[str, float | int | str] = {"pattern_rays": len(pattern)}
+    ed, hd = cast(vm, truth, origin, dense)
+    fig: dict[str, float | int | str] = {"pattern_rays": len(pattern), "dense_rays": len(dense)}
 
     fig["integrate_2000_first_ms"] = _ms(lambda: VoxelMap(params).integrate(origin, e2k, h2k), 5)
     warm = VoxelMap(params)
@@ -144,6 +152,7 @@ def map_bench(json_out: bool = False, ticks: int = 250) -> None:
         lambda: baseline_mark(warm_base, origin, e2k, h2k), 20
     )
     fig["integrate_pattern_first_ms"] = _ms(lambda: VoxelMap(params).integrate(origin, ep, hp), 5)
+    fig["integrate_dense_first_ms"] = _ms(lambda: VoxelMap(params).integrate(origin, ed, hd), 5)
 
     vm = VoxelMap(params)
     fs = FreeSpace(vm)
@@ -153,7 +162,7 @@ def map_bench(json_out: bool = False, ticks: int = 250) -> None:
     route = _route(vm, truth)[:ticks]
     t_int, t_ges, t_grid, t_step, n_changed = [], [], [], [], []
     for k, pos in enumerate(route):
-        ends, hits = cast(vm, truth, pos, pattern)
+        ends, hits = cast(vm, truth, pos, sensor_pattern(scan=k))
         t0 = time.perf_counter()
         delta = vm.integrate(pos, ends, hits)
         t1 = time.perf_counter()
@@ -191,6 +200,7 @@ def map_bench(json_out: bool = False, ticks: int = 250) -> None:
         graph_edges=len(graph.edges()),
         frontier_nodes=sum(1 for n in graph.nodes() if graph.kind(n) == "F"),
     )
+    fig["est_realtime_factor_3uav_2cores"] = 100.0 / (3 * float(fig["tick_total_mean_ms"]) / 2)
     fig["field_6m_ms"] = _ms(lambda: fs.shortest_paths(route[-1], 6.0), 10)
     fig["path_10m_ms"] = _ms(lambda: fs.path(route[-1], route[-60], 15.0), 5)
     if json_out:

@@ -57,7 +57,9 @@ class MapParams:
 
 @dataclass(frozen=True)
 class ScanDelta:
-    """What one integration changed: sorted unique flat voxel indices and their new states."""
+    """What one integration or merge changed: sorted unique flat voxel indices and their new
+    states (ready for ``encode_delta``), the GES holding a changed voxel, and the stage moves
+    this change caused (stage merges through ``set_stage`` are not included)."""
 
     indices: np.ndarray
     states: np.ndarray

@@ -22,6 +22,8 @@ How this reads the places the paper leaves open:
 * Edges remember their grid path; when cells close (new obstacles), edges whose path crosses
   them are recomputed or dropped, and an F node left without parents leaves the graph until
   it is reachable again.
+* H nodes are permanent (the paper never removes them); this class assumes nobody else removes
+  them from the graph.
 * An own H node with no free-space path to any H node (the grid can lag the flight right next
   to a wall) is joined to the previous own H node with a Euclidean edge: the UAV flew it.
 """
@@ -110,7 +112,10 @@ class GraphUpdater:
         self._attempted: dict[Ges, int] = {}
         self._unlinked: dict[int, int] = {}  # H id -> link version at last attempt (-1 never)
         self._last_stages = vmap.stages().copy()
-        self._cell_ges = [(np.arange(n) * free.cv + free.cv / 2) // vmap.vpg for n in free.shape]
+        self._cell_ges = [  # GES index of each planning cell, per axis (by the cell centre)
+            np.minimum((np.arange(n) * free.cv + free.cv / 2) // vmap.vpg, g - 1).astype(np.int64)
+            for n, g in zip(free.shape, vmap.ges_shape, strict=True)
+        ]
         self._half_diag = float(np.sqrt(3.0) * vmap.ges_size / 2)
 
     # ================================================================= public

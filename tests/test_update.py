@@ -175,3 +175,50 @@ def test_edges_rechecked_when_space_closes() -> None:
     assert w > 2.3  # detour around the pillar
     path = up.edge_path(h1, h3)
     assert path is not None and fs.trav.reshape(-1)[path].all()
+
+
+def test_new_history_adopts_frontiers_it_is_nearer_to() -> None:
+    vm, _, graph, up = make(max_parents=1)
+    fly(up, np.arange(1.0, 5.01, 0.1))
+    f = graph.frontier_of((3, 1, 0))
+    assert f is not None
+    (before,) = [n for n in graph.neighbors(f) if graph.kind(n) == "H"]
+    w_before = graph.neighbors(f)[before]
+    for y in np.arange(3.0, 1.39, -0.1):  # along the frontier's edge: a new H node there
+        up.step(np.array([6.5, y, Z]))
+    assert len(history(graph)) == 4
+    (after,) = [n for n in graph.neighbors(f) if graph.kind(n) == "H"]
+    assert after != before and graph.neighbors(f)[after] < w_before
+
+
+def test_invariants_over_a_scanned_flight() -> None:
+    from agent.mapbench import BOX_MAX, BOX_MIN, _route, cast, maze_truth, sensor_pattern
+
+    vm = VoxelMap(MapParams(BOX_MIN, BOX_MAX))
+    truth = maze_truth(vm)
+    fs = FreeSpace(vm)
+    graph = ExplorationGraph()
+    up = GraphUpdater(graph, vm, fs, uav=0)
+    route = _route(vm, truth)[:120]
+    for k, pos in enumerate(route):
+        ends, hits = cast(vm, truth, pos, sensor_pattern(scan=k))
+        up.step(pos, vm.integrate(pos, ends, hits))
+    hs = history(graph)
+    assert len(hs) >= 5
+    pos = np.array([graph.position(h) for h in hs])
+    gaps = np.linalg.norm(pos[:, None] - pos[None], axis=2) + np.eye(len(hs)) * 99
+    assert gaps.min() >= up.params.history_spacing - 1e-9
+    frontiers = [n for n in graph.nodes() if graph.kind(n) == "F"]
+    assert frontiers
+    for f in frontiers:
+        assert vm.stage(graph.ges_of(f)) == FRONTIER
+        assert any(graph.kind(n) == "H" for n in graph.neighbors(f))
+    for a, b, length in graph.edges():
+        path = up.edge_path(a, b)
+        if path is not None:
+            assert fs.trav.reshape(-1)[path].all()
+            assert length >= np.linalg.norm(graph.position(a) - graph.position(b)) - 0.35
+    for n in graph.nodes():  # H and M nodes are where a UAV flew: never inside an obstacle
+        if graph.kind(n) != "F":
+            assert not truth.reshape(-1)[vm.voxel_of_points(graph.position(n))[0]]
+    np.testing.assert_allclose(graph.position(graph.uav_node(0)), route[-1])
