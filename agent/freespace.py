@@ -50,6 +50,7 @@ class FreeSpaceParams:
     min_free_voxels: int | None = None  # None: half the voxels of a cell
     snap_radius: float = 0.45  # how far a start point may sit from a traversable cell centre
     los_step: float = 0.25  # line-of-sight sampling step, in cells
+    path_margin: float = 4.0  # metres around the start/goal box searched first by path()
 
     def __post_init__(self) -> None:
         if self.cell_voxels < 1 or self.cell_voxels > 6:
@@ -331,16 +332,18 @@ class FreeSpace:
         """Distance field from ``start`` up to ``max_dist`` (None: the whole grid)."""
         start = np.asarray(start, np.float64).reshape(3)
         if max_dist is None:
-            lo, hi = np.zeros(3, np.int64), self.shape_arr.copy()
-            limit = np.inf
-        else:
-            lo, hi = self._window(start[None, :], float(max_dist))
-            limit = float(max_dist)
+            return self._field_in(start, np.zeros(3, np.int64), self.shape_arr.copy(), np.inf)
+        lo, hi = self._window(start[None, :], float(max_dist))
+        return self._field_in(start, lo, hi, float(max_dist))
+
+    def _field_in(
+        self, start: np.ndarray, lo: np.ndarray, hi: np.ndarray, limit: float
+    ) -> DistanceField:
         src_cell = self._snap(start)
-        cells, graph = self._window_graph(lo, hi)
         empty = np.zeros(0, np.int64)
         if src_cell < 0:
             return DistanceField(self, empty, np.zeros(0), empty, -1, lo, hi)
+        cells, graph = self._window_graph(lo, hi)
         src = int(np.searchsorted(cells, src_cell))
         dist, pred = dijkstra(
             graph, directed=True, indices=src, return_predecessors=True, limit=limit
@@ -359,10 +362,20 @@ class FreeSpace:
         """Smoothed collision-free waypoints (m, 3) from ``start`` to ``goal``, or None.
 
         The first waypoint is ``start`` itself (where the UAV is, possibly a little off the
-        grid); the path then follows traversable cells only.
+        grid); the path then follows traversable cells only. Without ``max_dist`` the search
+        first runs on the start/goal box grown by ``path_margin`` (most paths stay there and
+        it is several times cheaper than the whole grid), then on the whole grid if needed.
         """
         start = np.asarray(start, np.float64).reshape(3)
-        pts = self.shortest_paths(start, max_dist).path_to(goal, smooth=False)
+        goal = np.asarray(goal, np.float64).reshape(3)
+        if max_dist is not None:
+            pts = self.shortest_paths(start, max_dist).path_to(goal, smooth=False)
+        else:
+            lo, hi = self._window(np.vstack([start, goal]), self.params.path_margin)
+            pts = self._field_in(start, lo, hi, np.inf).path_to(goal, smooth=False)
+            whole = np.array_equal(lo, np.zeros(3)) and np.array_equal(hi, self.shape_arr)
+            if pts is None and not whole:
+                pts = self.shortest_paths(start).path_to(goal, smooth=False)
         if pts is None:
             return None
         return self.smooth(np.vstack([start, pts]))

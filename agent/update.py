@@ -484,14 +484,23 @@ class GraphUpdater:
 
     # ==================================================================== uav
     def _link_uav(self, pos: np.ndarray) -> None:
-        m = self.graph.uav_node(self.uav)
+        self._place_uav(self.uav, pos)
+
+    def set_peer_uav(self, uav: int, pos: np.ndarray) -> int:
+        """Add or move a peer's M node at its last known position, linked like our own."""
+        return self._place_uav(int(uav), np.asarray(pos, np.float64).reshape(3))
+
+    def _place_uav(self, uav: int, pos: np.ndarray) -> int:
+        """Move (or add) the M node of ``uav`` and link it to its nearest H nodes in line of
+        sight with Euclidean weights; with none in sight, to the nearest one (a lower bound)."""
+        m = self.graph.uav_node(uav)
         if m is None:
-            m = self.graph.add_uav(self.uav, pos)
+            m = self.graph.add_uav(uav, pos)
         else:
             self.graph.set_position(m, pos)
         ids, pts = self._history_arrays()
         if ids.size == 0:
-            return
+            return m
         d = np.linalg.norm(pts - pos, axis=1)
         order = np.argsort(d)[: 2 * self.params.m_links]
         chosen = [int(i) for i in order if self.free.line_of_sight(pos, pts[i])]
@@ -502,3 +511,4 @@ class GraphUpdater:
                 self.graph.remove_edge(m, n)
         for n, w in want.items():
             self.graph.add_edge(m, n, w)
+        return m

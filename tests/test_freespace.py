@@ -200,3 +200,15 @@ def test_incremental_update_matches_rebuild() -> None:
         assert not np.any(ref.trav.reshape(-1)[change.closed])
         origin = origin + np.array([0.8, 0.0, 0.0])
     assert fs.trav.any()
+
+
+def test_path_search_falls_back_to_the_whole_grid() -> None:
+    vm, _ = door_world(0.9)
+    fs = FreeSpace(vm, FreeSpaceParams(path_margin=0.4))
+    a, b = np.array([2.0, 0.6, 1.0]), np.array([4.0, 0.6, 1.0])
+    lo, hi = fs._window(np.vstack([a, b]), 0.4)
+    assert fs._field_in(a, lo, hi, np.inf).path_to(b) is None  # the door is outside that box
+    path = fs.path(a, b)
+    assert path is not None
+    assert path[:, 1].max() > 1.5  # went through the door at y = 2
+    assert wall_clearance(dense(path), door_walls(0.9)).min() >= RADIUS

@@ -222,3 +222,15 @@ def test_invariants_over_a_scanned_flight() -> None:
         if graph.kind(n) != "F":
             assert not truth.reshape(-1)[vm.voxel_of_points(graph.position(n))[0]]
     np.testing.assert_allclose(graph.position(graph.uav_node(0)), route[-1])
+
+
+def test_peer_uav_node_is_placed_and_linked() -> None:
+    _, _, graph, up = make()
+    fly(up, np.arange(1.0, 3.01, 0.1))
+    m = up.set_peer_uav(7, np.array([1.5, 3.0, Z]))
+    assert graph.kind(m) == "M" and graph.uav_of(m) == 7
+    h1 = min(history(graph), key=lambda h: graph.position(h)[0])
+    assert graph.neighbors(m)[h1] == pytest.approx(0.5)
+    assert up.set_peer_uav(7, np.array([2.5, 3.0, Z])) == m
+    np.testing.assert_allclose(graph.position(m), [2.5, 3.0, Z])
+    assert graph.uav_node(0) != m
