@@ -202,7 +202,7 @@ def map_bench(json_out: bool = False, ticks: int = 250) -> None:
     )
     fig["est_realtime_factor_3uav_2cores"] = 100.0 / (3 * float(fig["tick_total_mean_ms"]) / 2)
     fig["field_6m_ms"] = _ms(lambda: fs.shortest_paths(route[-1], 6.0), 10)
-    fig["path_10m_ms"] = _ms(lambda: fs.path(route[-1], route[-60], 15.0), 5)
+    fig["path_10m_ms"] = _ms(lambda: fs.path(route[-1], route[max(len(route) - 60, 0)], 15.0), 5)
     if json_out:
         print(json.dumps(fig, indent=1))
         return
