@@ -2,8 +2,11 @@
 
 No all-pairs shortest paths: every method asks a `Distances` cache for the rows it needs
 (Dijkstra from a few sources), so one allocation costs O(sources * E log V) instead of the
-paper's O(V^2). `allocate_reference` is the plain all-pairs version the fast path is tested
-against.
+paper's O(V^2). Geodesic rows run on the graph's 2-core, pendant trees added back exactly. The
+K-medoids medoid update is exact but evaluates few rows (`pruned_medoid`: pendant-tree
+domination, triangle-inequality bounds, bounds carried between iterations; Euclidean: tangent
+planes of the convex distance sum). `allocate_reference` is the plain all-pairs version the
+fast path is tested against.
 
 Readings of steps the paper leaves open:
 
@@ -199,12 +202,6 @@ class Distances:
 
     def row(self, col: int) -> np.ndarray:
         return self.rows([col])[0]
-
-    def has(self, col: int) -> bool:
-        return int(col) in self._rows
-
-    def cached(self) -> dict[int, np.ndarray]:
-        return dict(self._rows)
 
     def cached_cols(self) -> list[int]:
         """Rows already computed, oldest first."""

@@ -242,3 +242,38 @@ def test_user_extension_can_be_registered() -> None:
             register_extension("test-nothing", nothing)
     finally:
         EXTENSIONS.unregister("test-nothing")
+
+
+def test_parent_set_check_agrees_with_an_induced_subgraph_walk() -> None:
+    from agent.extension import _history_parents, induced_connected, parents_connected
+
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        g = ExplorationGraph()
+        hs = [g.add_history((float(i), 0.0, 1.0)) for i in range(int(rng.integers(1, 6)))]
+        fs = [frontier(g, (i, 3, 0)) for i in range(int(rng.integers(2, 5)))]
+        nodes = hs + fs
+        for _ in range(int(rng.integers(0, 10))):
+            a, b = (nodes[int(i)] for i in rng.choice(len(nodes), 2, replace=False))
+            g.add_edge(a, b, 1.0)
+        hist = {f: _history_parents(g, f) for f in fs}
+        members = set(fs).union(*hist.values())
+        assert parents_connected(g, fs, hist) == induced_connected(g, members)
+
+
+def test_vectorized_predicate_is_used_when_offered() -> None:
+    calls: list[int] = []
+
+    class Grid:
+        def __call__(self, ges: tuple[int, int, int]) -> bool:
+            raise AssertionError("per-GES call despite `many`")
+
+        def many(self, cells: np.ndarray) -> np.ndarray:
+            calls.append(len(cells))
+            return cells[:, 2] == 0
+
+    g, f1, f2 = fig4(shared_ancestry=True)
+    out = extend(g, "ext", undiscovered=Grid(), penalty=RHO, ges_size=S)
+    added = {out.ges_of(n) for n in out.nodes() if out.is_extension(n)}
+    assert calls and added and all(c[2] == 0 for c in added)
+    assert (1, 0, 0) in added

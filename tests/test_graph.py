@@ -97,3 +97,16 @@ def test_ges_helpers() -> None:
     assert ges_of_position((3.9, -0.1, 0.0), 2.0) == (1, -1, 0)
     assert ges_of_position((3.0, 3.0, 3.0), 2.0, origin=(1.0, 1.0, 1.0)) == (1, 1, 1)
     assert np.allclose(ges_center((1, -1, 0), 2.0), (3.0, -1.0, 1.0))
+
+
+def test_bulk_adds_match_single_adds() -> None:
+    g, h1, h2, f, m = small()
+    ids = g.add_frontiers([(0, 0, 0), (1, 0, 0)], [[1, 1, 1], [3, 1, 1]], extension=True)
+    g.add_edges([(ids[0], h1, 1.0), (ids[1], ids[0], 2.0)])
+    assert [g.kind(i) for i in ids] == ["F", "F"] and all(g.is_extension(i) for i in ids)
+    assert g.frontier_of((1, 0, 0)) == ids[1] and g.neighbors(ids[0]) == {h1: 1.0, ids[1]: 2.0}
+    with pytest.raises(ValueError):
+        g.add_frontiers([(0, 0, 0)], [[0, 0, 0]])
+    with pytest.raises(ValueError):
+        g.add_edges([(ids[0], h2, 1.0), (ids[0], 999, 1.0)])
+    assert not g.has_edge(ids[0], h2)  # nothing applied from a refused batch

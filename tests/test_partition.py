@@ -213,3 +213,33 @@ def test_unknown_names_and_user_methods() -> None:
     finally:
         METHODS.unregister("test-all-zero")
     assert "geodesic" in METRICS
+
+
+def test_geodesic_rows_through_the_2_core_equal_plain_dijkstra() -> None:
+    from scipy.sparse.csgraph import dijkstra
+
+    from agent.partition import GeodesicMetric, Space
+
+    for seed in range(6):
+        g = random_graph(np.random.default_rng(seed), n_h=30)
+        line(g, [(80.0, 0.0), (82.0, 0.0), (84.0, 1.0)])  # a tree component
+        g.add_history((90.0, 9.0, 1.0))  # an isolated node
+        space = Space.of(g)
+        want = dijkstra(space.csr, directed=False)
+        got = GeodesicMetric().rows(space, np.arange(len(space)))
+        assert np.allclose(got, want, rtol=1e-12, atol=1e-12)
+        assert np.array_equal(np.isinf(got), np.isinf(want))
+        assert space.pendants.peeled.any() and not space.pendants.peeled.all()
+
+
+@pytest.mark.parametrize("ext", ["std", "ext", "samp"])
+def test_fast_equals_reference_on_bench_shaped_graphs(ext: str) -> None:
+    from agent.bench import make_exploration_graph
+
+    for seed in (1, 2):
+        base, undiscovered = make_exploration_graph(250, 3, np.random.default_rng(seed))
+        g = extend(
+            base, ext, undiscovered=undiscovered, penalty=1.5, rng=np.random.default_rng(seed)
+        )
+        for method, metric in COMBOS:
+            same(allocate(g, method, metric), allocate_reference(g, method, metric))
