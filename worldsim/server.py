@@ -217,7 +217,7 @@ class WorldServer:
             uav = self.keys.uav_of(key)
         except ValueError:
             uav = -1
-        path = cmd.path
+        path = cmd.path if cmd.path.size else np.zeros((0, 3), dtype=np.float32)  # hold
         if (uav != cmd.uav or not 0 <= uav < self.run.agents or path.ndim != 2
                 or path.shape[1] != 3 or path.dtype.kind != "f" or not np.isfinite(path).all()):
             self.drops["bad_cmd"] += 1
