@@ -5,7 +5,8 @@ Graphs: a street grid of 1-GES-wide corridors (a random spanning tree of the gri
 extra streets, so a few loops), H nodes every 2 GES along kept streets, F leaves in the GES
 beside the corridor hanging from one or two H nodes, the UAVs' M nodes on random H nodes, all on
 one GES layer (quasi-planar). Every GES off the corridors without a node is undiscovered, so Ext
-and Samp have candidates everywhere along the graph's rim.
+and Samp have candidates everywhere along the graph's rim. "nodes" is the size of the graph
+before extension; Ext adds about 60 % more nodes to these graphs, Samp a few per UAV.
 """
 
 from __future__ import annotations

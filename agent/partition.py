@@ -640,7 +640,12 @@ def register_method(name: str, fn: Method, *, replace: bool = False) -> Method:
 
 
 def register_metric(name: str, metric: Metric, *, replace: bool = False) -> Metric:
-    """Add a metric: an object with `rows(space, sources)` and `median_lower_bound`."""
+    """Add a metric: an object with `rows(space, sources)` and `median_lower_bound`.
+
+    Optional: `graph_metric = True` when distances are path lengths in `space.csr` (enables the
+    pendant-tree pruning), and `medoid(ctx, members, current)` for an exact metric-specific
+    medoid update (as the Euclidean one does).
+    """
     return METRICS.register(name, metric, replace=replace)
 
 
