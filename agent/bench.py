@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from agent.extension import _pack, extend
+from agent.extension import extend, pack_ges
 from agent.graph import GES, ExplorationGraph, ges_center
 from agent.partition import allocate
 
@@ -114,14 +114,14 @@ class _Undiscovered:
 
     def __init__(self, known: set[GES]) -> None:
         self.known = known
-        self._packed = np.sort(_pack(np.array(sorted(known), dtype=np.int64).reshape(-1, 3)))
+        self._packed = np.sort(pack_ges(np.array(sorted(known), dtype=np.int64).reshape(-1, 3)))
 
     def __call__(self, ges: GES) -> bool:
         return ges[2] == 0 and tuple(ges) not in self.known
 
     def many(self, cells: np.ndarray) -> np.ndarray:
         cells = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
-        return (cells[:, 2] == 0) & ~np.isin(_pack(cells), self._packed)
+        return (cells[:, 2] == 0) & ~np.isin(pack_ges(cells), self._packed)
 
 
 def time_allocation(

@@ -60,11 +60,8 @@ def _check_penalty(penalty: float) -> float:
     return penalty
 
 
-def _ges_add(a: GES, b: GES) -> GES:
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
-
-
-def _pack(cells: np.ndarray) -> np.ndarray:
+def pack_ges(cells: np.ndarray) -> np.ndarray:
+    """(k, 3) GES indices -> int64 keys, order-preserving (lexicographic), for numpy set ops."""
     return ((cells[:, 0] + _BIAS) << 42) | ((cells[:, 1] + _BIAS) << 21) | (cells[:, 2] + _BIAS)
 
 
@@ -94,8 +91,8 @@ def candidate_parents(graph: ExplorationGraph, undiscovered: Undiscovered) -> di
     fids = np.fromiter(frontiers.values(), dtype=np.int64, count=len(frontiers))
     cand = (ges[:, None, :] + np.array(NEIGHBOURS_18, dtype=np.int64)[None, :, :]).reshape(-1, 3)
     parent = np.repeat(fids, len(NEIGHBOURS_18))
-    uniq, first, inverse = np.unique(_pack(cand), return_index=True, return_inverse=True)
-    free = ~np.isin(uniq, _pack(ges))
+    uniq, first, inverse = np.unique(pack_ges(cand), return_index=True, return_inverse=True)
+    free = ~np.isin(uniq, pack_ges(ges))
     ok = np.zeros(len(uniq), dtype=bool)
     ok[free] = ask_undiscovered(undiscovered, cand[first[free]])
     sel = ok[inverse]
