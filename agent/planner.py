@@ -21,7 +21,7 @@ Readings of steps the paper leaves open:
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable
+from collections.abc import Collection, Iterable
 
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
@@ -76,8 +76,10 @@ def _pick(graph: ExplorationGraph, nodes: list[int], scores: np.ndarray) -> int 
     return min(ties, key=lambda n: tuple(graph.position(n)))
 
 
-def _targets(graph: ExplorationGraph, include_extension: bool) -> list[int]:
-    return [n for n in graph.nodes_of_kind("F") if include_extension or not graph.is_extension(n)]
+def _targets(graph: ExplorationGraph, include_extension: bool,
+             exclude: Collection[int] = ()) -> list[int]:
+    return [n for n in graph.nodes_of_kind("F")
+            if (include_extension or not graph.is_extension(n)) and n not in exclude]
 
 
 def choose_target(
@@ -88,13 +90,17 @@ def choose_target(
     w_uav: float = W_UAV,
     w_medoid: float = W_MEDOID,
     include_extension: bool = False,
+    exclude: Collection[int] = (),
 ) -> int | None:
-    """F node `uav` should fly to next, or None when no frontier is reachable or left."""
+    """F node `uav` should fly to next, or None when no frontier is reachable or left.
+
+    `exclude`: nodes not to choose (e.g. ones the UAV just failed to find a path to).
+    """
     me = graph.uav_node(uav)
     if me is None:
         raise KeyError(f"UAV {uav} has no node in the graph")
     dist = _Dist(graph, allocation)
-    frontiers = _targets(graph, include_extension)
+    frontiers = _targets(graph, include_extension, exclude)
     own = [n for n in frontiers if allocation.owner.get(n) == uav]
     if own:
         rows = [dist.index[n] for n in own]

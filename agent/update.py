@@ -155,6 +155,24 @@ class GraphUpdater:
         self._unlinked[h] = -1
         return h
 
+    def path_to_ges(self, start: np.ndarray, ges: Ges, max_dist: float) -> np.ndarray | None:
+        """Smoothed path from ``start`` into ``ges``, by the HF-edge rule: to the traversable
+        cell of the GES minimising free-space distance plus the straight rest to its centre
+        (the centre itself may be solid, unknown or above the flight band). None when no cell
+        of the GES is reachable within ``max_dist``."""
+        start = np.asarray(start, np.float64).reshape(3)
+        cells = self._ges_cells(ges)
+        if cells.size == 0:
+            return None
+        fld = self.free.shortest_paths(start, max_dist)
+        d = fld.cell_distance(cells)
+        cost = d + np.linalg.norm(self.free.cell_centers(cells) - self.vmap.ges_center(ges), axis=1)
+        i = int(np.argmin(cost))
+        if not np.isfinite(cost[i]):
+            return None
+        pts = self.free.cell_centers(fld.cell_path(int(cells[i])))
+        return self.free.smooth(np.vstack([start, pts]))
+
     def edge_path(self, a: int, b: int) -> np.ndarray | None:
         """Grid cells (global flat indices) behind edge a-b, if it was built from free space."""
         return self._paths.get(_key(a, b))

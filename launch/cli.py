@@ -10,6 +10,7 @@ import threading
 
 import typer
 
+import agent.cli
 import netem.cli
 import worldsim.cli
 from swarm import config
@@ -24,6 +25,7 @@ scenario_app = typer.Typer(no_args_is_help=True, help="Inspect and check scenari
 app.add_typer(bench_app, name="bench")
 app.add_typer(scenario_app, name="scenario")
 
+agent.cli.register(app, bench_app)
 worldsim.cli.register(app, bench_app)
 netem.cli.register(app, bench_app)
 

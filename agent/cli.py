@@ -1,0 +1,44 @@
+"""``swarm agent``: one UAV's process (run one per UAV, here or on another host)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from swarm.cliutil import fail, load_scenario
+
+
+def agent(
+    uav: int = typer.Option(..., "--id", help="This UAV's id, 0..agents-1."),
+    scenario: str = typer.Option("maze", "--scenario", help="Scenario name or TOML path."),
+    run: str = typer.Option(None, "--run", help="Run id (must match the world's)."),
+    out: str = typer.Option(None, "--out", help="Directory for agent-<id>.mcap."),
+    connect: list[str] = typer.Option(None, "--connect", help="Zenoh endpoint(s) to connect."),
+    listen: list[str] = typer.Option(None, "--listen", help="Zenoh endpoint(s) to listen on."),
+    mode: str = typer.Option(None, "--mode", help="Zenoh mode: client (default) or peer."),
+) -> None:
+    """Run one UAV's agent: mapping, graph, extension, allocation, planning, sharing."""
+    from agent.node import AgentNode
+    from swarm.process import stop_on_signals
+    from worldsim.worlds import WorldError, load_world
+
+    s = load_scenario(scenario, {"run.id": run}, mode=mode, connect=connect, listen=listen)
+    if not 0 <= uav < s.run.agents:
+        fail(f"--id: {uav} is not in 0..{s.run.agents - 1} (run.agents = {s.run.agents})")
+    try:
+        world = load_world(s.world.name, s.world)
+    except WorldError as exc:
+        fail(f"world.name: {exc}")
+    out_dir = Path(out) if out else Path("runs") / s.run.id
+    stop = stop_on_signals()
+    try:
+        node = AgentNode(s, uav, out_dir, world.box_min, world.box_max, stop)
+    except Exception as exc:  # noqa: BLE001 - e.g. zenoh refusing an endpoint
+        fail(f"cannot start agent {uav}: {exc}")
+    reason = node.run()
+    typer.echo(f"agent {uav}: {reason}", err=True)
+
+
+def register(app: typer.Typer, bench: typer.Typer) -> None:
+    app.command("agent")(agent)

@@ -1,0 +1,327 @@
+"""One UAV's decisions each tick (Algorithm 1), with no network in sight.
+
+``Explorer.tick`` takes what arrived for tick k (own pose, own scan, peers' shares) and returns
+what to do: the path to fly, the packets to hand to the radio, and a status. ``agent.node``
+is the only code that moves these over Zenoh, so this whole loop is testable in-process.
+
+Choices where the paper is open:
+
+* Allocation (extension + distances + partition + assignment) runs every ``alloc_period``
+  and again at once when the current target is finished (explored, infeasible or gone), so a
+  UAV never idles until the next period; tau times each of them.
+* Targets are base-graph frontier nodes of the UAV's own part (extension nodes shape the
+  partition; they are undiscovered, so no path leads into them); the path goes over known
+  free space to the best reachable cell next to the target GES centre.
+* Peers are M nodes at their last known position while their record is younger than
+  ``knowledge_timeout``; older ones get no work.
+* Own observations (voxel changes, GES stages touched, new History nodes) are cut into one
+  numbered batch every share period; peers' batches are relayed as they are.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse.csgraph import dijkstra
+
+from agent.extension import extend
+from agent.freespace import FreeSpace, FreeSpaceParams
+from agent.graph import ExplorationGraph
+from agent.knowledge import Knowledge, ShareParams
+from agent.mapping import (
+    FRONTIER,
+    INFEASIBLE,
+    MapParams,
+    ScanDelta,
+    VoxelMap,
+    decode_delta,
+    encode_delta,
+)
+from agent.partition import Allocation, allocate
+from agent.planner import choose_target
+from agent.update import GraphUpdater, UpdateParams
+from swarm.config import AgentSettings
+from swarm.wire import Packet, Share
+
+
+@dataclass
+class Decision:
+    path: np.ndarray
+    packets: list[Packet]
+    allocated: bool
+    tau_ms: float
+    goal: np.ndarray | None
+    allocation: Allocation | None = None
+    extended: ExplorationGraph | None = None
+
+
+@dataclass
+class _Pending:
+    """Own observations since the last batch."""
+
+    indices: list[np.ndarray] = field(default_factory=list)
+    states: list[np.ndarray] = field(default_factory=list)
+    ges: set[tuple[int, int, int]] = field(default_factory=set)
+    history: list[np.ndarray] = field(default_factory=list)
+
+
+class Explorer:
+    def __init__(
+        self,
+        uav: int,
+        box_min: np.ndarray,
+        box_max: np.ndarray,
+        settings: AgentSettings,
+        *,
+        dt: float,
+        seed: int,
+        robot_radius: float = 0.25,
+    ) -> None:
+        self.uav = uav
+        self.s = settings
+        self.dt = dt
+        self.box_min = np.asarray(box_min, float)
+        self.map = VoxelMap(
+            MapParams(
+                box_min=tuple(box_min),
+                box_max=tuple(box_max),
+                voxel=settings.voxel,
+                ges_size=settings.ges_size,
+                explored_fraction=settings.explored_fraction,
+            )
+        )
+        self.free = FreeSpace(self.map, FreeSpaceParams(robot_radius=robot_radius))
+        self.graph = ExplorationGraph()
+        self.updater = GraphUpdater(
+            self.graph,
+            self.map,
+            self.free,
+            uav,
+            UpdateParams(history_spacing=settings.history_spacing),
+        )
+        self.knowledge = Knowledge(
+            uav, ShareParams(beacon_ticks=max(1, round(settings.share_period / dt)))
+        )
+        self.rng = np.random.default_rng([seed, uav])
+        self.alloc_ticks = max(1, round(settings.alloc_period / dt))
+        self.allocation: Allocation | None = None
+        self.extended: ExplorationGraph | None = None
+        self.target_ges: tuple[int, int, int] | None = None
+        self.path = np.zeros((0, 3), np.float32)
+        self._pending = _Pending()
+        self._unreachable: dict[tuple[int, int, int], int] = {}
+        self._retry_k = 0
+        self._dwell_since: int | None = None
+        self.taus: list[float] = []
+        self.merged_batches = 0
+
+    # ------------------------------------------------------------------ one tick
+    def tick(
+        self,
+        k: int,
+        t: float,
+        position: np.ndarray,
+        scan: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        shares: list[Share],
+    ) -> Decision:
+        position = np.asarray(position, float)
+        deltas = []
+        if scan is not None:
+            deltas.append(self._integrate_own(*scan))
+        for share in shares:
+            deltas.extend(self._merge(share, k))
+        report = self.updater.step(position, deltas)
+        for h in report.added_history:
+            self._pending.history.append(self.graph.position(h))
+        self._sync_peers(t)
+        goal = None if self.target_ges is None else self.map.ges_center(self.target_ges)
+        self.knowledge.update_self(t, tuple(position), None if goal is None else tuple(goal))
+        if k % self.knowledge.params.beacon_ticks == 0:
+            self._cut_batch(t)
+
+        allocated, tau_ms = False, 0.0
+        periodic = k % self.alloc_ticks == 0
+        if periodic or (not self._target_valid() and k >= self._retry_k):
+            tau_ms = self._allocate(k, position)
+            allocated = True
+            if self.target_ges is None:
+                self._retry_k = k + self.alloc_ticks  # nothing to do: wait for the next period
+        elif self._at_path_end(position):
+            self._next_leg(k, position)
+        packets = self.knowledge.outgoing(k, t)
+        goal = None if self.target_ges is None else self.map.ges_center(self.target_ges)
+        return Decision(self.path, packets, allocated, tau_ms, goal, self.allocation, self.extended)
+
+    # ------------------------------------------------------------------ map and knowledge
+    def _integrate_own(
+        self,
+        origin: np.ndarray,
+        ends: np.ndarray,
+        hits: np.ndarray,
+    ) -> ScanDelta:
+        delta = self.map.integrate(np.asarray(origin, float), ends, hits)
+        if len(delta):
+            self._pending.indices.append(delta.indices)
+            self._pending.states.append(delta.states)
+        self._pending.ges.update(delta.changed_ges)
+        return delta
+
+    def _merge(self, share: Share, k: int) -> list[ScanDelta]:
+        out = []
+        for batch in self.knowledge.receive(share, k):
+            self.merged_batches += 1
+            if batch.map_delta:
+                idx, st = decode_delta(batch.map_delta)
+                out.append(self.map.apply(idx, st))
+            for g, stage in zip(batch.ges_index, batch.ges_stage, strict=True):
+                self.map.set_stage(tuple(int(c) for c in g), int(stage))
+            for h in batch.history:
+                self.updater.add_remote_history(h)
+        return out
+
+    def _cut_batch(self, t: float) -> None:
+        p = self._pending
+        if p.indices:
+            idx = np.concatenate(p.indices)
+            st = np.concatenate(p.states)
+            order = np.argsort(idx, kind="stable")
+            idx, st = idx[order], st[order]
+            last = np.r_[idx[1:] != idx[:-1], True]  # the latest state of each voxel
+            delta = encode_delta(idx[last], st[last])
+        else:
+            delta = b""
+        ges = sorted(p.ges)
+        stages = [self.map.stage(g) for g in ges]
+        self.knowledge.record_own(
+            t,
+            delta,
+            np.array(ges, np.int16).reshape(-1, 3),
+            np.array(stages, np.uint8),
+            np.array(p.history, np.float32).reshape(-1, 3),
+        )
+        self._pending = _Pending()
+
+    def _sync_peers(self, t: float) -> None:
+        """M nodes for the peers worth allocating to, at their last known position."""
+        known = self.knowledge.known_uavs(t, self.s.knowledge_timeout)
+        for uav, node in list(self.graph.uavs().items()):
+            if uav != self.uav and uav not in known:
+                self.graph.remove_node(node)
+        for uav, rec in known.items():
+            if uav != self.uav:
+                self.updater.set_peer_uav(uav, np.asarray(rec.position, float))
+
+    # ------------------------------------------------------------------ allocation, planning
+    def _target_valid(self) -> bool:
+        if self.target_ges is None:
+            return False
+        return self.map.stage(self.target_ges) == FRONTIER and \
+            self.graph.frontier_of(self.target_ges) is not None
+
+    def _allocate(self, k: int, position: np.ndarray) -> float:
+        if self.graph.uav_node(self.uav) is None:
+            return 0.0
+        start = time.perf_counter()
+        uav_positions = {u: self.graph.position(n) for u, n in self.graph.uavs().items()}
+        ext = extend(self.graph, self.s.ext, undiscovered=self.map.undiscovered,
+                     penalty=self.s.rho_ff, ges_size=self.s.ges_size,
+                     uav_positions=uav_positions, rng=self.rng, origin=tuple(self.box_min),
+                     window=self.s.samp_window, samples=self.s.samp_samples)
+        alloc = allocate(ext, self.s.method, self.s.metric, rng=self.rng,
+                         max_iter=self.s.kmedoids_iters)
+        tau_ms = (time.perf_counter() - start) * 1000
+        self.taus.append(tau_ms)
+        self.extended, self.allocation = ext, alloc
+        self._choose(k, position)
+        return tau_ms
+
+    def _choose(self, k: int, position: np.ndarray) -> None:
+        """The best target there is a path to; targets without one rest for a while."""
+        ext, alloc = self.extended, self.allocation
+        assert ext is not None and alloc is not None
+        self._unreachable = {g: until for g, until in self._unreachable.items() if until > k}
+        excluded = {n for n in ext.nodes_of_kind("F") if ext.ges_of(n) in self._unreachable}
+        for _ in range(MAX_TARGET_TRIES):
+            target = choose_target(ext, alloc, self.uav, w_uav=self.s.w_uav,
+                                   w_medoid=self.s.w_medoid, exclude=excluded)
+            self.target_ges = None if target is None else ext.ges_of(target)
+            if target is None or self._plan(position):
+                return
+            self._unreachable[self.target_ges] = k + UNREACHABLE_TICKS
+            excluded.add(target)
+        self.target_ges = None
+        self.path = np.zeros((0, 3), np.float32)
+
+    def _at_path_end(self, position: np.ndarray) -> bool:
+        return bool(len(self.path)) and float(np.linalg.norm(self.path[-1] - position)) < 0.4
+
+    def _next_leg(self, k: int, position: np.ndarray) -> None:
+        """At the end of the path: plan the next leg; if there is none to fly (the UAV is in
+        its target GES) and the GES stays unfinished for DWELL_TICKS of scanning, what is left
+        of it cannot be seen from its free space: deem it infeasible (paper stage 3), and tell
+        the peers through the next batch."""
+        if not self._plan(position):
+            self.target_ges = None
+        if self.target_ges is None or not self._at_path_end(position):
+            self._dwell_since = None
+            return
+        if self._dwell_since is None:
+            self._dwell_since = k
+        elif k - self._dwell_since >= DWELL_TICKS:
+            self.map.set_stage(self.target_ges, INFEASIBLE)
+            self._pending.ges.add(self.target_ges)
+            self.target_ges, self._dwell_since = None, None
+
+    def _plan(self, position: np.ndarray) -> bool:
+        """Path toward the target GES; False when there is none.
+
+        Near targets (graph distance up to LOCAL_PLAN) get a direct free-space path into the
+        GES; far ones a path to the farthest node of the graph path within that distance, so
+        every search stays in a small window and the graph's own structure guides the rest.
+        """
+        self.path = np.zeros((0, 3), np.float32)
+        if self.target_ges is None:
+            return False
+        me = self.graph.uav_node(self.uav)
+        goal = self.graph.frontier_of(self.target_ges)
+        if me is None or goal is None:
+            return False
+        route = _graph_route(self.graph, me, goal)
+        if route is None:
+            return False
+        nodes, dist = route
+        if dist[-1] <= LOCAL_PLAN:
+            path = self.updater.path_to_ges(position, self.target_ges, dist[-1] * 1.5 + 2.0)
+        else:
+            via = nodes[int(np.searchsorted(dist, LOCAL_PLAN, side="right")) - 1]
+            path = self.free.path(position, self.graph.position(via), LOCAL_PLAN * 1.5 + 2.0)
+        if path is None:
+            return False
+        self.path = np.asarray(path, np.float32)
+        return True
+
+
+DWELL_TICKS = 20
+"""Ticks a UAV scans from inside its target GES before it deems the rest unobservable."""
+LOCAL_PLAN = 8.0
+"""Graph distance (m) within which a target gets a direct free-space path."""
+MAX_TARGET_TRIES = 4
+UNREACHABLE_TICKS = 50
+"""Ticks a target without a path is left aside before it is tried again."""
+
+
+def _graph_route(graph: ExplorationGraph, src: int, dst: int,
+                 ) -> tuple[list[int], np.ndarray] | None:
+    """Shortest path src -> dst through the base graph: nodes and cumulative distances."""
+    ids, csr, index = graph.to_csr()
+    dist, pred = dijkstra(csr, directed=False, indices=index[src], return_predecessors=True)
+    j = index[dst]
+    if not np.isfinite(dist[j]):
+        return None
+    chain = [j]
+    while chain[-1] != index[src]:
+        chain.append(int(pred[chain[-1]]))
+    chain.reverse()
+    return [int(ids[c]) for c in chain], dist[np.array(chain)]

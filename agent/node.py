@@ -1,0 +1,303 @@
+"""The agent process: one UAV's Explorer, fed and heard over Zenoh (docs/PROTOCOL.md).
+
+The only file of ``agent/`` that talks. Callbacks (on Zenoh's threads) only file messages by
+tick under one condition variable; the main thread runs tick k once everything due at k is
+there, so the result never depends on arrival order.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from agent.explorer import Decision, Explorer
+from swarm import logs, wire
+from swarm.config import Scenario
+from swarm.keys import Keys
+from swarm.transport import Bus
+
+GRAPH_LOG_PERIOD = 5.0
+"""Simulated seconds between two graph snapshots in agent-<i>.mcap (they are large)."""
+
+_PALETTE = [
+    (0.12, 0.47, 0.71),
+    (1.0, 0.5, 0.05),
+    (0.17, 0.63, 0.17),
+    (0.84, 0.15, 0.16),
+    (0.58, 0.4, 0.74),
+    (0.55, 0.34, 0.29),
+    (0.89, 0.47, 0.76),
+    (0.5, 0.5, 0.5),
+    (0.74, 0.74, 0.13),
+    (0.09, 0.75, 0.81),
+]
+
+
+class AgentNode:
+    def __init__(
+        self,
+        scenario: Scenario,
+        uav: int,
+        out_dir: Path,
+        box_min: np.ndarray,
+        box_max: np.ndarray,
+        stop: threading.Event,
+    ) -> None:
+        self.s = scenario
+        self.uav = uav
+        self.keys = Keys(scenario.run.id)
+        self.stop = stop
+        self.explorer = Explorer(
+            uav,
+            box_min,
+            box_max,
+            scenario.agent,
+            dt=scenario.world.dt,
+            seed=scenario.run.seed,
+            robot_radius=scenario.world.uav_radius,
+        )
+        self.log = logs.McapLog(
+            out_dir / f"agent-{uav}.mcap",
+            flush_every=scenario.run.log_flush,
+            metadata={"run": scenario.run.id, "uav": str(uav)},
+        )
+        self.cv = threading.Condition()
+        self.ticks: dict[int, wire.Tick] = {}
+        self.scans: dict[int, wire.Scan] = {}
+        self.poses: dict[int, wire.UavState] = {}
+        self.rx: dict[int, list[wire.Rx]] = defaultdict(list)
+        self.done = -1
+        self.drops: Counter[str] = Counter()
+        self.stop_reason: str | None = None
+        self.world_seen = False
+        self._last_graph_log = -GRAPH_LOG_PERIOD
+        self.bus = Bus(scenario.zenoh, self.keys)
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_tick(self, _key: str, msg: wire.Tick) -> None:
+        if msg.run == self.s.run.id:
+            self._file(lambda: self.ticks.__setitem__(msg.k, msg), msg.k)
+
+    def _on_scan(self, _key: str, msg: wire.Scan) -> None:
+        if msg.uav == self.uav:
+            self._file(lambda: self.scans.__setitem__(msg.k, msg), msg.k)
+
+    def _on_poses(self, _key: str, msg: wire.Poses) -> None:
+        mine = next((u for u in msg.uavs if u.uav == self.uav), None)
+        if mine is not None:
+            self._file(lambda: self.poses.__setitem__(msg.k, mine), msg.k)
+
+    def _on_rx(self, _key: str, msg: wire.Rx) -> None:
+        if msg.dst != self.uav:
+            self.drops["misaddressed"] += 1
+            return
+        with self.cv:
+            self.rx[max(msg.k_due, self.done + 1)].append(msg)  # a late one joins the next tick
+            self.cv.notify_all()
+
+    def _on_stop(self, _key: str, msg: wire.Stop) -> None:
+        with self.cv:
+            self.stop_reason = msg.reason
+            self.cv.notify_all()
+
+    def _on_alive(self, role: str, _instance: str, alive: bool) -> None:
+        if role != "world":
+            return
+        with self.cv:
+            if alive:
+                self.world_seen = True
+            elif self.world_seen and self.stop_reason is None:
+                self.stop_reason = "the world process is gone"
+            self.cv.notify_all()
+
+    def _file(self, store, k: int) -> None:
+        with self.cv:
+            if k > self.done:
+                store()
+                self.cv.notify_all()
+
+    # ------------------------------------------------------------------ main loop
+    def run(self) -> str:
+        k = self.keys
+        self.bus.subscribe(k.clock, self._on_tick, expect=wire.Tick)
+        self.bus.subscribe(k.scan(self.uav), self._on_scan, expect=wire.Scan)
+        self.bus.subscribe(k.poses, self._on_poses, expect=wire.Poses)
+        self.bus.subscribe(k.rx(self.uav), self._on_rx, expect=wire.Rx)
+        self.bus.subscribe(k.stop, self._on_stop, expect=wire.Stop)
+        self.bus.watch_alive(self._on_alive)
+        self.bus.announce("agent", self.uav)
+        try:
+            while True:
+                tick = self._next_ready()
+                if tick is None:
+                    break
+                self._step(tick)
+        finally:
+            self._close()
+        return self.stop_reason or "stopped"
+
+    def _next_ready(self) -> wire.Tick | None:
+        with self.cv:
+            while True:
+                if self.stop_reason is not None or self.stop.is_set():
+                    self.stop_reason = self.stop_reason or "signal"
+                    return None
+                tick = self._ready()
+                if tick is not None:
+                    return tick
+                self.cv.wait(0.5)
+
+    def _ready(self) -> wire.Tick | None:
+        """The oldest tick after ``done`` whose inputs are all here (caller holds the lock)."""
+        while True:
+            later = [k for k in self.ticks if k > self.done]
+            if not later:
+                return None
+            tick = self.ticks[min(later)]
+            if self.uav in tick.agents:
+                break
+            self.done = tick.k  # not taking part (lost, or not yet joined): nothing to send
+        if tick.k not in self.poses:
+            return None
+        if self.uav in tick.sensed and tick.k not in self.scans:
+            return None
+        due = tick.expect.get(self.uav, 0)
+        if self.s.run.realtime == 0 and len(self.rx.get(tick.k, ())) < due:
+            return None
+        return tick
+
+    def _step(self, tick: wire.Tick) -> None:
+        with self.cv:
+            pose = self.poses.pop(tick.k)
+            scan = self.scans.pop(tick.k, None)
+            rx = self.rx.pop(tick.k, [])
+            self.done = tick.k
+            for store in (self.ticks, self.poses, self.scans, self.rx):
+                for old in [k for k in store if k <= tick.k]:
+                    del store[old]
+        shares = []
+        for msg in rx:
+            try:
+                shares.append(wire.decode(msg.payload, wire.Share))
+            except wire.WireError:
+                self.drops["bad_share"] += 1
+        sensed = None if scan is None else (np.asarray(scan.origin), scan.ends, scan.hits)
+        decision = self.explorer.tick(tick.k, tick.t, np.asarray(pose.position), sensed, shares)
+        self.bus.publish(
+            self.keys.tx(self.uav), wire.Tx(k=tick.k, src=self.uav, packets=decision.packets)
+        )
+        self.bus.publish(
+            self.keys.cmd(self.uav), wire.Cmd(k=tick.k, uav=self.uav, path=decision.path)
+        )
+        if decision.allocated:
+            self._report(tick, decision)
+
+    # ------------------------------------------------------------------ status and logs
+    def _report(self, tick: wire.Tick, d: Decision) -> None:
+        ex = self.explorer
+        medoids: dict[int, tuple[float, float, float]] = {}
+        sizes: dict[int, int] = {}
+        if d.allocation is not None and d.extended is not None:
+            for u, m in d.allocation.medoid.items():
+                medoids[u] = tuple(float(c) for c in d.extended.position(m))  # type: ignore[misc]
+            sizes = dict(Counter(d.allocation.owner.values()))
+        g = ex.graph
+        summary = wire.GraphSummary(
+            nodes=len(g),
+            edges=len(g.edges()),
+            frontiers=len(g.nodes_of_kind("F")),
+            extended=0 if d.extended is None else len(d.extended) - len(g),
+        )
+        drops = dict(self.drops + self.bus.drops)
+        goal = None if d.goal is None else tuple(float(c) for c in d.goal)
+        status = wire.Status(
+            k=tick.k,
+            t=tick.t,
+            uav=self.uav,
+            goal=goal,
+            medoids=medoids,
+            part_sizes=sizes,
+            tau_ms=d.tau_ms,
+            graph=summary,
+            drops=drops,
+            allocated=True,
+        )
+        self.bus.publish(self.keys.status(self.uav), status)
+        self.log.write(
+            "/agent/status",
+            tick.t,
+            {
+                "k": tick.k,
+                "t": tick.t,
+                "uav": self.uav,
+                "goal": goal,
+                "medoids": {str(u): list(p) for u, p in medoids.items()},
+                "part_sizes": {str(u): n for u, n in sizes.items()},
+                "tau_ms": d.tau_ms,
+                "allocated": True,
+                "nodes": summary.nodes,
+                "edges": summary.edges,
+                "frontiers": summary.frontiers,
+                "extended": summary.extended,
+                "drops": drops,
+                "merged_batches": ex.merged_batches,
+                "bytes_sent": ex.knowledge.bytes_sent,
+                "path": np.asarray(d.path).round(3).tolist(),
+            },
+        )
+        if tick.t - self._last_graph_log >= GRAPH_LOG_PERIOD:
+            self._last_graph_log = tick.t
+            self.log.write(
+                "/agent/graph", tick.t, self._scene(tick.t, d), schema_name=logs.SCENE_UPDATE
+            )
+
+    def _scene(self, t: float, d: Decision) -> dict:
+        """The extended graph coloured by owner, medoids large, the path as a line."""
+        graph = d.extended if d.extended is not None else self.explorer.graph
+        owner = d.allocation.owner if d.allocation is not None else {}
+        spheres = []
+        for n in graph.nodes():
+            rgb = _PALETTE[owner[n] % len(_PALETTE)] if n in owner else (0.6, 0.6, 0.6)
+            kind = graph.kind(n)
+            size = 0.25 if kind == "H" else 0.45 if kind == "F" else 0.6
+            alpha = 0.35 if graph.is_extension(n) else 1.0
+            spheres.append(logs.sphere(graph.position(n), size, logs.color(*rgb, alpha)))
+        if d.allocation is not None:
+            for u, m in d.allocation.medoid.items():
+                rgb = _PALETTE[u % len(_PALETTE)]
+                spheres.append(logs.sphere(graph.position(m), 1.0, logs.color(*rgb, 0.5)))
+        edge_pts = []
+        for a, b, _ in graph.edges():
+            edge_pts += [graph.position(a), graph.position(b)]
+        lines = [logs.line_list(edge_pts, logs.color(0.3, 0.3, 0.3, 0.6), 0.03)]
+        path = np.asarray(d.path)
+        if len(path) >= 2:
+            seg = np.repeat(path, 2, axis=0)[1:-1]
+            lines.append(logs.line_list(seg, logs.color(1, 0, 0), 0.08))
+        return logs.scene_update(
+            [logs.entity(f"uav{self.uav}/graph", t, spheres=spheres, lines=lines)]
+        )
+
+    def _close(self) -> None:
+        ex = self.explorer
+        self.log.write(
+            "/agent/summary",
+            self.done * self.s.world.dt if self.done > 0 else 0.0,
+            {
+                "uav": self.uav,
+                "ticks": self.done + 1,
+                "allocations": len(ex.taus),
+                "tau_ms_mean": float(np.mean(ex.taus)) if ex.taus else None,
+                "bytes_sent": ex.knowledge.bytes_sent,
+                "merged_batches": ex.merged_batches,
+                "drops": dict(self.drops + self.bus.drops),
+                "stop_reason": self.stop_reason,
+                "wall_time": time.time(),
+            },
+        )
+        self.log.close()
+        self.bus.close()
