@@ -5,6 +5,10 @@ voxel, all rays of a tick at once, one numpy pass per axis (no Python loop over 
 grid is padded by one voxel and samples are clipped into it, so a ray leaving the box lands
 in padding, which is never free. Voxels that are not free start out "seen", so the voxels a
 tick newly sees are exactly those still unseen: counting them keeps the fraction incremental.
+
+With ``uavs > 0`` the grid also keeps, per voxel, a bit per UAV that has seen it, so the
+overlap metric (share of the seen volume seen by more than one UAV) is counted incrementally
+too: only samples a UAV has not seen before are looked at again.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from worldsim.worlds import World
 
 
 class CoverageGrid:
-    def __init__(self, world: World, voxel: float, max_range: float) -> None:
+    def __init__(self, world: World, voxel: float, max_range: float, uavs: int = 0) -> None:
         free = world.free_grid(voxel)
         self.voxel = voxel
         self._free = free
@@ -28,6 +32,10 @@ class CoverageGrid:
         """True for free voxels not seen yet."""
         self.free_count = int(np.count_nonzero(free))
         self.seen_count = 0
+        self.multi_count = 0
+        """Free voxels seen by at least two UAVs (counted only with ``uavs > 0``)."""
+        self._seen_by = _bit_array(uavs, padded.size)
+        self._free_flat = padded.ravel().copy() if uavs > 0 else None
         self._origin = world.box_min.astype(np.float32) - np.float32(voxel)
         self._hi = np.array(self.shape, dtype=np.float32) - 1
         self._strides = (self.shape[1] * self.shape[2], self.shape[2], 1)
@@ -44,11 +52,18 @@ class CoverageGrid:
         return self.seen_count * self.voxel**3
 
     @property
+    def multi_seen_m3(self) -> float:
+        return self.multi_count * self.voxel**3
+
+    @property
     def free_m3(self) -> float:
         return self.free_count * self.voxel**3
 
-    def mark(self, origins: np.ndarray, ends: np.ndarray) -> int:
-        """Mark voxels along rays ``origins[i] -> ends[i]`` (n, 3); returns how many are new."""
+    def mark(self, origins: np.ndarray, ends: np.ndarray, owners: np.ndarray | None = None,
+             ) -> int:
+        """Mark voxels along rays ``origins[i] -> ends[i]`` (n, 3); returns how many are new.
+
+        ``owners[i]`` is the UAV that cast ray i; it feeds the overlap count (when enabled)."""
         if len(ends) == 0:
             return 0
         o = (np.asarray(origins, dtype=np.float32) - self._origin) / np.float32(self.voxel)
@@ -63,6 +78,8 @@ class CoverageGrid:
         flat = self._axis(o[:, 0], unit[:, 0], t, 0, clip)
         flat += self._axis(o[:, 1], unit[:, 1], t, 1, clip)
         flat += self._axis(o[:, 2], unit[:, 2], t, 2, clip)
+        if owners is not None and self._seen_by is not None:
+            self._mark_owners(flat, np.asarray(owners))
         flat = flat.ravel()
         new = flat[self._unseen[flat]]
         if len(new) == 0:
@@ -71,6 +88,22 @@ class CoverageGrid:
         self._unseen[new] = False
         self.seen_count += len(new)
         return len(new)
+
+    def _mark_owners(self, flat: np.ndarray, owners: np.ndarray) -> None:
+        """Set each UAV's bit on the free voxels its rays sample; count voxels gaining a
+        second UAV. One UAV at a time, so two UAVs seeing a voxel in one tick count too."""
+        assert self._seen_by is not None and self._free_flat is not None
+        for uav in np.unique(owners):
+            bit = self._seen_by.dtype.type(1 << int(uav))
+            vox = flat[owners == uav].ravel()
+            vox = vox[self._free_flat[vox]]
+            vox = np.unique(vox[(self._seen_by[vox] & bit) == 0])
+            if len(vox) == 0:
+                continue
+            prev = self._seen_by[vox]
+            single = (prev != 0) & ((prev & (prev - 1)) == 0)
+            self.multi_count += int(np.count_nonzero(single))
+            self._seen_by[vox] = prev | bit
 
     def _axis(self, o: np.ndarray, u: np.ndarray, t: np.ndarray, axis: int, clip: bool,
               ) -> np.ndarray:
@@ -87,6 +120,16 @@ class CoverageGrid:
         """Bool (nx, ny, nz) of free voxels seen so far (for tests and pictures)."""
         unseen = self._unseen.reshape(self.shape)[1:-1, 1:-1, 1:-1]
         return self._free & ~unseen
+
+
+def _bit_array(uavs: int, size: int) -> np.ndarray | None:
+    """The narrowest unsigned integer array with one bit per UAV, or None when not tracking."""
+    if uavs <= 0:
+        return None
+    for dtype in (np.uint8, np.uint16, np.uint32, np.uint64):
+        if uavs <= np.iinfo(dtype).bits:
+            return np.zeros(size, dtype=dtype)
+    raise ValueError(f"overlap tracking supports at most 64 UAVs, not {uavs}")
 
 
 def first_time(curve: list[tuple[float, float]], goal: float = 0.95) -> float | None:

@@ -261,7 +261,8 @@ class WorldServer:
             for s in sim.states()]})
         c = sim.coverage_msg()
         self.log.write("/world/coverage", t, {"k": c.k, "t": t, "fraction": c.fraction,
-                                              "seen_m3": c.seen_m3, "free_m3": c.free_m3})
+                                              "seen_m3": c.seen_m3, "free_m3": c.free_m3,
+                                              "multi_seen_m3": sim.coverage.multi_seen_m3})
         if _every(sim.k, sim.s.dt, TRAJ_SAMPLE):
             for m in sim.uavs:
                 self.traj[m.uav].append(tuple(float(v) for v in m.position))  # type: ignore[arg-type]

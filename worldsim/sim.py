@@ -28,7 +28,8 @@ class Simulation:
         self.bullet = BulletWorld(world, settings.uav_radius, n_uavs)
         self.motion = Motion(self.bullet, settings)
         self.pattern = RayPattern.from_settings(settings)
-        self.coverage = CoverageGrid(world, settings.coverage_voxel, settings.sense_range)
+        self.coverage = CoverageGrid(world, settings.coverage_voxel, settings.sense_range,
+                                     uavs=n_uavs)
         self.uavs = [UavMotion(i, world.starts[i].astype(float).copy()) for i in range(n_uavs)]
         self.k = 0
         self.rays_cast = 0
@@ -52,7 +53,8 @@ class Simulation:
         t0 = time.perf_counter()
         ends, hits = cast(self.bullet, origins, np.concatenate(dirs), self.s.sense_range)
         self.cast_seconds += time.perf_counter() - t0
-        self.coverage.mark(origins, ends)
+        owners = np.repeat(np.asarray(uavs), [len(d) for d in dirs])
+        self.coverage.mark(origins, ends, owners)
         self.rays_cast += len(ends)
         n = self.pattern.count
         return [
