@@ -1,93 +1,282 @@
 """The paper's metrics (Section IV-A), from a run directory's logs alone.
 
-T_tot: sim time when ground-truth coverage first reaches the goal (95%). D_avg, D_std: mean
-and (population) standard deviation over UAVs of the distance flown until T_tot (until the
-end when the goal was not reached). tau: mean wall time of one allocation, in seconds.
-rho_conn: mean over ticks up to T_tot of the number of partners in range per UAV, divided by
-N-1. B_tot: megabits an agent handed to its radio over the run, averaged over UAVs (a
-broadcast counts once: bytes sent, not bytes delivered).
+T_tot: sim time when ground-truth coverage first reaches the goal (95%). The horizon of the
+other metrics is T_tot, or the end of the run when the goal was not reached.
+D_avg, D_std: mean and (population) standard deviation over UAVs of the distance flown until
+the horizon. tau: mean wall time of one allocation, in seconds. rho_conn: mean over ticks up
+to the horizon of the number of partners in range per UAV, divided by N-1. B_tot: megabits an
+agent handed to its radio over the run, averaged over UAVs (a broadcast counts once: bytes
+sent, not bytes delivered).
+
+V_s,disc and V_c,disc (K-medoids only, None for Voronoi). At each allocation t_k of agent i
+up to the horizon, with the window W_k = [t_k - w, t_k] (w = 10 s by default, clipped at 0):
+- V_s^i(t_k) = tr Cov{x^i_i(t_j) : t_j in W_k}, x^i_i the medoid agent i computed for itself;
+- V_c^i(t_k) = tr Cov{xbar^i(t_j) : t_j in W_k}, xbar^i(t_j) the mean over agents a of the
+  medoid a holds for UAV i at t_j (a's latest allocation at or before t_j, if no older than
+  w and naming UAV i);
+with the sample covariance (ddof 1, so at least two samples; smaller windows are skipped).
+c^i(t_k) = 1 when ``/netem/contacts`` gives UAV i at least one partner at some tick in W_k.
+V_phi,disc^i = mean of V_phi^i(t_k) over the t_k with c^i(t_k) = 0; the run's V_phi,disc is
+the mean over the UAVs that had such ticks (None if none did).
+
+Overlap: share of the volume seen by the horizon that more than one UAV has seen
+(``multi_seen_m3 / seen_m3`` of ``/world/coverage``; None for logs without the field).
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 import tomllib
 from collections import defaultdict
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from swarm.logs import LogReader
+import numpy as np
+
+from swarm.logs import LogReader, Record
+
+DEFAULT_WINDOW = 10.0
+"""Seconds of the sliding window of V_s and V_c (paper: tau; our choice: 10 s)."""
+CURVE_STEP = 1.0
+"""Seconds between two points of the stored coverage curve."""
+_EPS = 1e-9
 
 
-def _records(path: Path, topics: list[str]) -> tuple[list, bool]:
-    if not path.exists():
-        return [], False
-    reader = LogReader(path)
-    recs = list(reader.records(topics))
-    return recs, reader.interrupted
+@dataclass
+class LogSet:
+    """Records of the run's logs, and which files were cut short or missing."""
+
+    interrupted: list[str] = field(default_factory=list)
+    interrupted_at: dict[str, dict[str, Any]] = field(default_factory=dict)
+    missing: list[str] = field(default_factory=list)
+
+    def read(self, path: Path, topics: list[str]) -> list[Record]:
+        """Every record of ``topics``; notes an interruption with its last readable time."""
+        if not path.exists():
+            self.missing.append(path.name)
+            return []
+        reader = LogReader(path)
+        recs = list(reader.records(topics))
+        if reader.interrupted:
+            self.interrupted.append(path.name)
+            self.interrupted_at[path.name] = {
+                "last_t": max((r.t for r in recs), default=None), "error": reader.error}
+        return recs
 
 
-def compute(run_dir: str | Path) -> dict[str, Any]:
+def compute(run_dir: str | Path, window: float = DEFAULT_WINDOW) -> dict[str, Any]:
+    """All metrics of a run directory (config.toml and the MCAP logs), JSON-ready."""
     run_dir = Path(run_dir)
     cfg = tomllib.loads((run_dir / "config.toml").read_text())
     n = int(cfg["run"]["agents"])
     goal = float(cfg["run"]["goal"])
-    interrupted: list[str] = []
+    method = cfg.get("agent", {}).get("method", "")
+    logs = LogSet()
 
-    world, cut = _records(run_dir / "world.mcap", ["/world/coverage", "/world/poses"])
-    if cut:
-        interrupted.append("world.mcap")
-    coverage = [(r.t, r.data["fraction"]) for r in world if r.topic == "/world/coverage"]
+    world = logs.read(run_dir / "world.mcap", ["/world/coverage", "/world/poses", "/world/events"])
+    coverage = [r for r in world if r.topic == "/world/coverage"]
     poses = [r for r in world if r.topic == "/world/poses"]
-    t_tot = next((t for t, f in coverage if f >= goal), None)
-    sim_time = max([t for t, _ in coverage] + [r.t for r in poses], default=0.0)
+    events = [r for r in world if r.topic == "/world/events"]
+    t_tot = next((r.t for r in coverage if r.data["fraction"] >= goal), None)
+    sim_time = max([r.t for r in coverage] + [r.t for r in poses], default=0.0)
     horizon = t_tot if t_tot is not None else sim_time
 
+    net = logs.read(run_dir / "netem.mcap", ["/netem/sent", "/netem/contacts"])
+    contacts = [r for r in net if r.topic == "/netem/contacts"]
+    sent = [r for r in net if r.topic == "/netem/sent"]
+    status = {i: [r for r in logs.read(run_dir / f"agent-{i}.mcap", ["/agent/status"])
+                  if r.data.get("allocated")] for i in range(n)}
+
+    out: dict[str, Any] = {"T_tot": t_tot}
+    out |= distance_metrics(poses, n, horizon)
+    taus = [r.data["tau_ms"] / 1000 for recs in status.values() for r in recs]
+    out["tau"] = sum(taus) / len(taus) if taus else None
+    out["rho_conn"] = connectivity_ratio(contacts, n, horizon)
+    out |= bandwidth_metrics(sent, n)
+    if method == "voronoi":
+        out |= {"V_s_disc": None, "V_c_disc": None, "V_s_disc_uav": {}, "V_c_disc_uav": {}}
+    else:
+        out |= medoid_variance(status, contacts, n, horizon, window)
+    out |= coverage_metrics(coverage, horizon)
+    out |= {
+        "collisions": sum(out["collisions_uav"].values()),
+        "lost_uavs": lost_uavs(events),
+        "sim_time": sim_time,
+        "goal": goal,
+        "agents": n,
+        "method": method,
+        "window": window,
+        "interrupted_logs": logs.interrupted,
+        "interrupted_at": logs.interrupted_at,
+        "missing_logs": logs.missing,
+    }
+    return out
+
+
+# --------------------------------------------------------------------------- motion
+
+
+def distance_metrics(poses: list[Record], n: int, horizon: float) -> dict[str, Any]:
+    """D_avg, D_std (population) of the odometer at the horizon; collisions per UAV."""
     distance: dict[int, float] = {}
     collisions: dict[int, int] = {}
     for r in poses:
         for u in r.data["uavs"]:
-            if r.t <= horizon + 1e-9:
+            if r.t <= horizon + _EPS:
                 distance[u["uav"]] = u["distance"]
             collisions[u["uav"]] = max(collisions.get(u["uav"], 0), u["collisions"])
     dists = [distance.get(i, 0.0) for i in range(n)]
     d_avg = sum(dists) / n if n else 0.0
     d_std = math.sqrt(sum((d - d_avg) ** 2 for d in dists) / n) if n else 0.0
+    return {"D_avg": d_avg, "D_std": d_std,
+            "distance": {str(i): d for i, d in enumerate(dists)},
+            "collisions_uav": {str(i): collisions.get(i, 0) for i in range(n)}}
 
-    net, cut = _records(run_dir / "netem.mcap", ["/netem/sent", "/netem/contacts"])
-    if cut:
-        interrupted.append("netem.mcap")
-    sent: dict[int, int] = defaultdict(int)
-    partner_ratios: list[float] = []
-    for r in net:
-        if r.topic == "/netem/sent":
-            sent[r.data["src"]] += r.data["bytes"]
-        elif r.t <= horizon + 1e-9 and n > 1:
-            partners = r.data["partners"]
-            partner_ratios.append(
-                sum(partners.get(str(i), 0) for i in range(n)) / (n * (n - 1)))
-    b_tot = sum(sent.get(i, 0) for i in range(n)) * 8 / 1e6 / n if n else 0.0
 
-    taus: list[float] = []
+def lost_uavs(events: list[Record]) -> list[dict[str, Any]]:
+    """The world's ``lost`` events: which UAV, when, and why."""
+    return [{"uav": r.data["uav"], "t": r.t, "detail": r.data.get("detail", "")}
+            for r in events if r.data.get("event") == "lost"]
+
+
+# --------------------------------------------------------------------------- communication
+
+
+def connectivity_ratio(contacts: list[Record], n: int, horizon: float) -> float:
+    """rho_conn: mean over ticks up to the horizon of partners per UAV over N-1."""
+    if n < 2:
+        return 0.0
+    ratios = [sum(r.data["partners"].get(str(i), 0) for i in range(n)) / (n * (n - 1))
+              for r in contacts if r.t <= horizon + _EPS]
+    return sum(ratios) / len(ratios) if ratios else 0.0
+
+
+def bandwidth_metrics(sent: list[Record], n: int) -> dict[str, Any]:
+    """B_tot: megabits handed to the radio per UAV (a broadcast counts once)."""
+    per: dict[int, int] = defaultdict(int)
+    for r in sent:
+        per[r.data["src"]] += r.data["bytes"]
+    b_tot = sum(per.get(i, 0) for i in range(n)) * 8 / 1e6 / n if n else 0.0
+    return {"B_tot": b_tot, "bytes_sent": {str(i): per.get(i, 0) for i in range(n)}}
+
+
+class ContactIndex:
+    """Answers "did UAV i have a partner at some tick of [a, b]?" by binary search."""
+
+    def __init__(self, contacts: list[Record], n: int) -> None:
+        self.times = [r.t for r in contacts]
+        self._connected = {i: np.cumsum([r.data["partners"].get(str(i), 0) > 0
+                                         for r in contacts]) for i in range(n)}
+
+    def known(self, a: float, b: float) -> bool:
+        lo, hi = self._span(a, b)
+        return hi > lo
+
+    def connected(self, uav: int, a: float, b: float) -> bool:
+        lo, hi = self._span(a, b)
+        if hi <= lo:
+            return False
+        c = self._connected[uav]
+        return int(c[hi - 1] - (c[lo - 1] if lo > 0 else 0)) > 0
+
+    def _span(self, a: float, b: float) -> tuple[int, int]:
+        return (bisect.bisect_left(self.times, a - _EPS),
+                bisect.bisect_right(self.times, b + _EPS))
+
+
+# --------------------------------------------------------------------------- medoids
+
+
+def trace_cov(points: np.ndarray) -> float | None:
+    """tr Cov of (m, 3) samples with ddof 1 (the sum of per-axis variances); None if m < 2."""
+    if len(points) < 2:
+        return None
+    return float(np.var(points, axis=0, ddof=1).sum())
+
+
+def own_medoids(status: dict[int, list[Record]], uav: int, horizon: float,
+                ) -> list[tuple[float, np.ndarray]]:
+    """(t, x^i_i(t)): the medoid agent ``uav`` computed for itself, up to the horizon."""
+    return [(r.t, np.asarray(r.data["medoids"][str(uav)], dtype=float))
+            for r in status.get(uav, []) if r.t <= horizon + _EPS
+            and str(uav) in r.data.get("medoids", {})]
+
+
+def mean_estimates(status: dict[int, list[Record]], uav: int, times: list[float],
+                   window: float) -> list[tuple[float, np.ndarray]]:
+    """(t, xbar^i(t)) at ``times``: the mean over agents of their latest estimate of UAV i's
+    medoid (at or before t, no older than the window); times with no estimate are left out."""
+    per_agent = []
+    for recs in status.values():
+        kept = [(r.t, r.data["medoids"][str(uav)]) for r in recs
+                if str(uav) in r.data.get("medoids", {})]
+        per_agent.append(([t for t, _ in kept], [x for _, x in kept]))
+    out = []
+    for t in times:
+        picks = []
+        for ts, xs in per_agent:
+            j = bisect.bisect_right(ts, t + _EPS) - 1
+            if j >= 0 and ts[j] >= t - window - _EPS:
+                picks.append(xs[j])
+        if picks:
+            out.append((t, np.mean(np.asarray(picks, dtype=float), axis=0)))
+    return out
+
+
+def windowed_disc_mean(series: list[tuple[float, np.ndarray]], uav: int,
+                       contacts: ContactIndex, window: float) -> float | None:
+    """Mean of tr Cov over each sample's window [t - w, t], over the disconnected samples."""
+    times = [t for t, _ in series]
+    pts = np.asarray([x for _, x in series], dtype=float).reshape(-1, 3)
+    values = []
+    for k, t in enumerate(times):
+        a = max(0.0, t - window)
+        if not contacts.known(a, t) or contacts.connected(uav, a, t):
+            continue
+        lo = bisect.bisect_left(times, a - _EPS)
+        v = trace_cov(pts[lo:k + 1])
+        if v is not None:
+            values.append(v)
+    return sum(values) / len(values) if values else None
+
+
+def medoid_variance(status: dict[int, list[Record]], contacts: list[Record], n: int,
+                    horizon: float, window: float) -> dict[str, Any]:
+    """V_s,disc and V_c,disc per UAV and for the run (the mean over UAVs that have one)."""
+    index = ContactIndex(contacts, n)
+    v_s: dict[str, float | None] = {}
+    v_c: dict[str, float | None] = {}
     for i in range(n):
-        recs, cut = _records(run_dir / f"agent-{i}.mcap", ["/agent/status"])
-        if cut:
-            interrupted.append(f"agent-{i}.mcap")
-        taus += [r.data["tau_ms"] / 1000 for r in recs if r.data.get("allocated")]
+        own = own_medoids(status, i, horizon)
+        v_s[str(i)] = windowed_disc_mean(own, i, index, window)
+        mean = mean_estimates(status, i, [t for t, _ in own], window)
+        v_c[str(i)] = windowed_disc_mean(mean, i, index, window)
+    return {"V_s_disc": _mean_defined(v_s.values()), "V_c_disc": _mean_defined(v_c.values()),
+            "V_s_disc_uav": v_s, "V_c_disc_uav": v_c}
 
-    return {
-        "T_tot": t_tot,
-        "D_avg": d_avg,
-        "D_std": d_std,
-        "distance": {str(i): d for i, d in enumerate(dists)},
-        "tau": sum(taus) / len(taus) if taus else None,
-        "rho_conn": sum(partner_ratios) / len(partner_ratios) if partner_ratios else 0.0,
-        "B_tot": b_tot,
-        "bytes_sent": {str(i): sent.get(i, 0) for i in range(n)},
-        "collisions": sum(collisions.values()),
-        "coverage_final": max((f for _, f in coverage), default=0.0),
-        "sim_time": sim_time,
-        "goal": goal,
-        "agents": n,
-        "interrupted_logs": interrupted,
-    }
+
+def _mean_defined(values: Any) -> float | None:
+    vals = [v for v in values if v is not None]
+    return sum(vals) / len(vals) if vals else None
+
+
+# --------------------------------------------------------------------------- coverage
+
+
+def coverage_metrics(coverage: list[Record], horizon: float) -> dict[str, Any]:
+    """Final coverage, the curve sampled every CURVE_STEP s, and the overlap at the horizon."""
+    curve: list[list[float]] = []
+    for r in coverage:
+        if not curve or r.t >= curve[-1][0] + CURVE_STEP - _EPS:
+            curve.append([r.t, r.data["fraction"]])
+    if coverage and curve[-1][0] < coverage[-1].t:
+        curve.append([coverage[-1].t, coverage[-1].data["fraction"]])
+    at = [r for r in coverage if r.t <= horizon + _EPS]
+    overlap = None
+    if at and "multi_seen_m3" in at[-1].data:
+        seen = at[-1].data["seen_m3"]
+        overlap = at[-1].data["multi_seen_m3"] / seen if seen > 0 else 0.0
+    return {"coverage_final": max((r.data["fraction"] for r in coverage), default=0.0),
+            "coverage_curve": curve, "overlap": overlap}
