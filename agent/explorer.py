@@ -114,6 +114,8 @@ class Explorer:
         self._unreachable: dict[tuple[int, int, int], int] = {}
         self._retry_k = 0
         self._dwell_since: int | None = None
+        self._final_leg = False
+        self._peer_pos: dict[int, np.ndarray] = {}
         self.taus: list[float] = []
         self.merged_batches = 0
 
@@ -135,7 +137,7 @@ class Explorer:
         report = self.updater.step(position, deltas)
         for h in report.added_history:
             self._pending.history.append(self.graph.position(h))
-        self._sync_peers(t)
+        self._sync_peers(t, relink=k % self.alloc_ticks == 0)
         goal = None if self.target_ges is None else self.map.ges_center(self.target_ges)
         self.knowledge.update_self(t, tuple(position), None if goal is None else tuple(goal))
         if k % self.knowledge.params.beacon_ticks == 0:
@@ -150,6 +152,8 @@ class Explorer:
                 self._retry_k = k + self.alloc_ticks  # nothing to do: wait for the next period
         elif self._at_path_end(position):
             self._next_leg(k, position)
+        elif not self._path_clear(position) and not self._plan(position):
+            self.target_ges = None  # new obstacles cut the path and no other way is known
         packets = self.knowledge.outgoing(k, t)
         goal = None if self.target_ges is None else self.map.ges_center(self.target_ges)
         return Decision(self.path, packets, allocated, tau_ms, goal, self.allocation, self.extended)
@@ -203,15 +207,19 @@ class Explorer:
         )
         self._pending = _Pending()
 
-    def _sync_peers(self, t: float) -> None:
+    def _sync_peers(self, t: float, relink: bool) -> None:
         """M nodes for the peers worth allocating to, at their last known position."""
         known = self.knowledge.known_uavs(t, self.s.knowledge_timeout)
         for uav, node in list(self.graph.uavs().items()):
             if uav != self.uav and uav not in known:
                 self.graph.remove_node(node)
         for uav, rec in known.items():
-            if uav != self.uav:
-                self.updater.set_peer_uav(uav, np.asarray(rec.position, float))
+            pos = np.asarray(rec.position, float)
+            last = self._peer_pos.get(uav)
+            moved = last is None or float(np.linalg.norm(last - pos)) > 0.05
+            if uav != self.uav and (moved or relink or self.graph.uav_node(uav) is None):
+                self.updater.set_peer_uav(uav, pos)
+                self._peer_pos[uav] = pos
 
     # ------------------------------------------------------------------ allocation, planning
     def _target_valid(self) -> bool:
@@ -246,7 +254,12 @@ class Explorer:
         for _ in range(MAX_TARGET_TRIES):
             target = choose_target(ext, alloc, self.uav, w_uav=self.s.w_uav,
                                    w_medoid=self.s.w_medoid, exclude=excluded)
-            self.target_ges = None if target is None else ext.ges_of(target)
+            ges = None if target is None else ext.ges_of(target)
+            if ges is not None and ges == self.target_ges and len(self.path) \
+                    and self._path_clear(position):
+                return  # same target, path still good: keep flying it
+            self.target_ges = ges
+            self._dwell_since = None
             if target is None or self._plan(position):
                 return
             self._unreachable[self.target_ges] = k + UNREACHABLE_TICKS
@@ -257,16 +270,27 @@ class Explorer:
     def _at_path_end(self, position: np.ndarray) -> bool:
         return bool(len(self.path)) and float(np.linalg.norm(self.path[-1] - position)) < 0.4
 
+    def _path_clear(self, position: np.ndarray) -> bool:
+        """Whether the rest of the path is still free (new obstacles may have been mapped)."""
+        if not len(self.path):
+            return True
+        pts = np.vstack([position, self.path]).astype(np.float64)
+        ahead = int(np.argmin(np.linalg.norm(pts[1:] - position, axis=1))) + 1
+        rest = np.vstack([position, pts[ahead:]])
+        return all(self.free.line_of_sight(a, b) for a, b in zip(rest[:-1], rest[1:],
+                                                                  strict=True))
+
     def _next_leg(self, k: int, position: np.ndarray) -> None:
         """At the end of the path: plan the next leg; if there is none to fly (the UAV is in
         its target GES) and the GES stays unfinished for DWELL_TICKS of scanning, what is left
         of it cannot be seen from its free space: deem it infeasible (paper stage 3), and tell
         the peers through the next batch."""
-        if not self._plan(position):
-            self.target_ges = None
-        if self.target_ges is None or not self._at_path_end(position):
-            self._dwell_since = None
-            return
+        if not self._final_leg:
+            if not self._plan(position):
+                self.target_ges = None
+            if self.target_ges is None or not self._at_path_end(position):
+                self._dwell_since = None
+                return
         if self._dwell_since is None:
             self._dwell_since = k
         elif k - self._dwell_since >= DWELL_TICKS:
@@ -292,11 +316,15 @@ class Explorer:
         if route is None:
             return False
         nodes, dist = route
-        if dist[-1] <= LOCAL_PLAN:
-            path = self.updater.path_to_ges(position, self.target_ges, dist[-1] * 1.5 + 2.0)
+        reach = float(dist[-1])
+        self._final_leg = reach <= LOCAL_PLAN
+        if self._final_leg:
+            path = self.updater.path_to_ges(position, self.target_ges, reach * 1.25 + 1.0)
         else:
-            via = nodes[int(np.searchsorted(dist, LOCAL_PLAN, side="right")) - 1]
-            path = self.free.path(position, self.graph.position(via), LOCAL_PLAN * 1.5 + 2.0)
+            i = int(np.searchsorted(dist, LOCAL_PLAN, side="right")) - 1
+            via = nodes[max(i, 1)]
+            path = self.free.path(position, self.graph.position(via),
+                                  float(dist[max(i, 1)]) * 1.25 + 1.0)
         if path is None:
             return False
         self.path = np.asarray(path, np.float32)
@@ -305,7 +333,7 @@ class Explorer:
 
 DWELL_TICKS = 20
 """Ticks a UAV scans from inside its target GES before it deems the rest unobservable."""
-LOCAL_PLAN = 8.0
+LOCAL_PLAN = 6.0
 """Graph distance (m) within which a target gets a direct free-space path."""
 MAX_TARGET_TRIES = 4
 UNREACHABLE_TICKS = 50

@@ -348,6 +348,8 @@ class GraphUpdater:
         for h in list(self._unlinked):
             if budget == 0:
                 break
+            if h not in self._unlinked:  # linked meanwhile, as the partner of another
+                continue
             if not self.graph.has_node(h):
                 del self._unlinked[h]
                 continue
