@@ -1,0 +1,352 @@
+"""The paper's experiment grid: every configuration x seed as one whole ``swarm launch`` run.
+
+{voronoi, kmedoids} x {glob, loc} x {std, ext, samp} (x {geodesic, euclidean}) x seeds, per
+world. A run is one ``python -m launch.cli launch`` subprocess in its own process group (so an
+interrupted grid can stop it and everything it started), writing ``DIR/runs/<config>/<seed>``;
+``swarm launch`` gives each run its own run id and router port, so runs never hear each other.
+
+The grid is resumable because a run directory holding ``metrics.json`` is complete and never
+redone; one without it is a run that was cut short and is started again from scratch. Runs
+that fail are recorded in ``DIR/failures.jsonl`` and the grid goes on.
+
+With ``--cluster`` the same runs go to an existing Dask cluster: each task runs one launch on a
+worker, in a scratch directory, and returns the run directory's files, written back into DIR.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+METHODS = ("voronoi", "kmedoids")
+COMMS = ("glob", "loc")
+EXTS = ("std", "ext", "samp")
+METRICS = ("geodesic", "euclidean")
+PAPER_WORLDS = ("maze", "subt")
+GRACE = 20.0
+"""Seconds a stopped run gets to finish its logs before its process group is killed."""
+DEFAULT_TIMEOUT = 6 * 3600.0
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of the grid: a configuration and a seed, and the launch flags that make it."""
+
+    world: str
+    method: str
+    metric: str
+    comm: str
+    ext: str
+    seed: int
+    agents: int | None = None
+    max_time: float | None = None
+    wall_limit: float | None = None
+
+    @property
+    def config(self) -> str:
+        return f"{self.world}-{self.method}-{self.metric}-{self.comm}-{self.ext}"
+
+    @property
+    def rel_dir(self) -> Path:
+        return Path("runs") / self.config / str(self.seed)
+
+    @property
+    def name(self) -> str:
+        return f"{self.config}/{self.seed}"
+
+    def argv(self, out: Path) -> list[str]:
+        """The launch command; the interpreter running the grid, so no PATH is needed."""
+        argv = [sys.executable, "-m", "launch.cli", "launch", "--world", self.world,
+                "--method", self.method, "--metric", self.metric, "--comm", self.comm,
+                "--ext", self.ext, "--seed", str(self.seed), "--out", str(out), "--quiet"]
+        for flag, value in (("--agents", self.agents), ("--max-time", self.max_time),
+                            ("--wall-limit", self.wall_limit)):
+            if value is not None:
+                argv += [flag, str(value)]
+        return argv
+
+    @property
+    def timeout(self) -> float:
+        return (self.wall_limit or DEFAULT_TIMEOUT) + 2 * GRACE + 60.0
+
+
+def grid(worlds: Iterable[str], runs: int, *, metrics: Iterable[str] = ("geodesic",),
+         methods: Iterable[str] = METHODS, comms: Iterable[str] = COMMS,
+         exts: Iterable[str] = EXTS, agents: int | None = None, max_time: float | None = None,
+         wall_limit: float | None = None) -> list[RunSpec]:
+    """Every run, seeds innermost-last so early results already cover every configuration."""
+    configs = [(w, m, d, c, e) for w in worlds for d in metrics for c in comms for e in exts
+               for m in methods]
+    return [RunSpec(w, m, d, c, e, s, agents, max_time, wall_limit)
+            for s in range(runs) for (w, m, d, c, e) in configs]
+
+
+def is_done(out: Path, spec: RunSpec) -> bool:
+    return (out / spec.rel_dir / "metrics.json").exists()
+
+
+# --------------------------------------------------------------------------- one run
+
+
+@dataclass
+class Outcome:
+    spec: RunSpec
+    ok: bool
+    returncode: int | None
+    wall: float
+    reason: str = ""
+    tail: str = ""
+
+
+class ProcessGroups:
+    """The launch subprocesses running now, so an interrupt can stop exactly those."""
+
+    def __init__(self) -> None:
+        self._procs: set[subprocess.Popen] = set()
+        self._lock = threading.Lock()
+        self.stopping = threading.Event()
+
+    def add(self, proc: subprocess.Popen) -> None:
+        with self._lock:
+            self._procs.add(proc)
+
+    def discard(self, proc: subprocess.Popen) -> None:
+        with self._lock:
+            self._procs.discard(proc)
+
+    def stop_all(self) -> None:
+        """SIGTERM every group (launch then finishes its logs), SIGKILL what is left."""
+        self.stopping.set()
+        with self._lock:
+            procs = list(self._procs)
+        for p in procs:
+            _signal_group(p, signal.SIGTERM)
+        end = time.monotonic() + GRACE
+        for p in procs:
+            try:
+                p.wait(max(0.0, end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                _signal_group(p, signal.SIGKILL)
+                p.wait()
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def execute(spec: RunSpec, run_dir: Path, groups: ProcessGroups | None = None) -> Outcome:
+    """Run one launch into ``run_dir`` (cleared first), as its own process group."""
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True)
+    log_path = run_dir / "launch.log"
+    t0 = time.monotonic()
+    if groups is not None and groups.stopping.is_set():
+        return Outcome(spec, False, None, 0.0, "grid interrupted before the start")
+    with open(log_path, "wb") as log:
+        proc = subprocess.Popen(spec.argv(run_dir), stdout=log, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True,
+                                cwd=run_dir.parent)
+    if groups is not None:
+        groups.add(proc)
+    reason = ""
+    try:
+        proc.wait(spec.timeout)
+    except subprocess.TimeoutExpired:
+        reason = f"timeout after {spec.timeout:.0f} s"
+        _signal_group(proc, signal.SIGTERM)
+        try:
+            proc.wait(GRACE)
+        except subprocess.TimeoutExpired:
+            _signal_group(proc, signal.SIGKILL)
+            proc.wait()
+    finally:
+        if groups is not None:
+            groups.discard(proc)
+    if reason or (groups is not None and groups.stopping.is_set()):
+        # launch writes metrics.json even when stopped; a cut run must be redone, not kept.
+        reason = reason or "grid interrupted"
+        (run_dir / "metrics.json").unlink(missing_ok=True)
+    ok = (run_dir / "metrics.json").exists()
+    if not ok and not reason:
+        reason = f"no metrics.json (exit {proc.returncode})"
+    return Outcome(spec, ok, proc.returncode, time.monotonic() - t0, reason,
+                   "" if ok else _tail(log_path))
+
+
+def _tail(path: Path, lines: int = 12) -> str:
+    try:
+        with open(path, errors="replace") as f:
+            return "".join(deque(f, maxlen=lines))
+    except OSError:
+        return ""
+
+
+def remote_run(spec_fields: dict[str, Any]) -> dict[str, Any]:
+    """A Dask task: one launch in a scratch directory; the run directory's files as bytes."""
+    spec = RunSpec(**spec_fields)
+    scratch = Path(tempfile.mkdtemp(prefix="swarm-bench-"))
+    try:
+        out = execute(spec, scratch / "run")
+        files = {str(p.relative_to(scratch / "run")): p.read_bytes()
+                 for p in sorted((scratch / "run").rglob("*")) if p.is_file()}
+        return {"ok": out.ok, "returncode": out.returncode, "wall": out.wall,
+                "reason": out.reason, "tail": out.tail, "files": files}
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def write_files(run_dir: Path, files: dict[str, bytes]) -> None:
+    """A run gathered from a worker: metrics.json last, so a cut copy is never 'done'."""
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    for rel in sorted(files, key=lambda r: r == "metrics.json"):
+        path = run_dir / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(files[rel])
+
+
+# --------------------------------------------------------------------------- the grid
+
+
+class Progress:
+    """One line per finished run, with counts and an ETA from this session's run times."""
+
+    def __init__(self, total: int, already: int, jobs: int,
+                 echo: Callable[[str], None]) -> None:
+        self.total, self.done, self.jobs, self.echo = total, already, max(1, jobs), echo
+        self.failed = 0
+        self.walls: list[float] = []
+
+    def record(self, out: Outcome) -> None:
+        self.done += 1
+        self.failed += 0 if out.ok else 1
+        self.walls.append(out.wall)
+        remaining = self.total - self.done
+        eta = remaining * (sum(self.walls) / len(self.walls)) / self.jobs
+        status = "ok  " if out.ok else "FAIL"
+        self.echo(f"[{self.done:>{len(str(self.total))}}/{self.total}] {status} {out.spec.name}"
+                  f"  {out.wall:6.1f} s  | {self.failed} failed  ETA {_duration(eta)}"
+                  + ("" if out.ok else f"  ({out.reason})"))
+
+
+def _duration(seconds: float) -> str:
+    s = int(round(seconds))
+    h, rem = divmod(s, 3600)
+    return f"{h}h{rem // 60:02d}m" if h else f"{rem // 60}m{rem % 60:02d}s"
+
+
+def record_failure(out_dir: Path, out: Outcome) -> None:
+    entry = {"run": out.spec.name, "spec": asdict(out.spec), "returncode": out.returncode,
+             "reason": out.reason, "wall": out.wall, "tail": out.tail, "when": time.time()}
+    with open(out_dir / "failures.jsonl", "a") as f:
+        f.write(json.dumps(entry) + "\n")
+
+
+def write_grid_file(out_dir: Path, specs: list[RunSpec], cluster: str | None) -> None:
+    """What was asked for (for the record; the report reads the run directories only)."""
+    worlds = sorted({s.world for s in specs})
+    configs = sorted({s.config for s in specs})
+    info = {"worlds": worlds, "configs": configs, "runs": max(s.seed for s in specs) + 1,
+            "agents": specs[0].agents, "max_time": specs[0].max_time, "cluster": cluster}
+    (out_dir / "grid.json").write_text(json.dumps(info, indent=2) + "\n")
+
+
+def run_grid(specs: list[RunSpec], out_dir: Path, *, jobs: int, cluster: str | None = None,
+             echo: Callable[[str], None] | None = None) -> list[Outcome]:
+    """Every run not done yet, ``jobs`` at once; returns this session's outcomes."""
+    echo = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_grid_file(out_dir, specs, cluster)
+    todo = [s for s in specs if not is_done(out_dir, s)]
+    echo(f"grid: {len(specs)} runs, {len(specs) - len(todo)} already done, {len(todo)} to run"
+         f" ({jobs} at once{' on ' + cluster if cluster else ''})")
+    progress = Progress(len(specs), len(specs) - len(todo), jobs, echo)
+    if not todo:
+        return []
+    runner = _run_on_cluster if cluster else _run_locally
+    return runner(todo, out_dir, jobs, progress, cluster)
+
+
+def _finish(out_dir: Path, outcome: Outcome, progress: Progress) -> Outcome:
+    if not outcome.ok:
+        record_failure(out_dir, outcome)
+    progress.record(outcome)
+    return outcome
+
+
+def _run_locally(todo: list[RunSpec], out_dir: Path, jobs: int, progress: Progress,
+                 _cluster: str | None) -> list[Outcome]:
+    groups = ProcessGroups()
+    outcomes: list[Outcome] = []
+    pool = ThreadPoolExecutor(max_workers=jobs)
+    try:
+        pending: set[Future] = {pool.submit(execute, s, out_dir / s.rel_dir, groups)
+                                for s in todo}
+        while pending:
+            finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                outcomes.append(_finish(out_dir, fut.result(), progress))
+    except KeyboardInterrupt:
+        pool.shutdown(wait=False, cancel_futures=True)
+        groups.stop_all()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    return outcomes
+
+
+def _run_on_cluster(todo: list[RunSpec], out_dir: Path, jobs: int, progress: Progress,
+                    cluster: str | None) -> list[Outcome]:
+    from distributed import Client, as_completed
+
+    outcomes: list[Outcome] = []
+    with Client(cluster, timeout="30s") as client:
+        queue = deque(todo)
+        specs: dict[str, RunSpec] = {}
+
+        def submit() -> Any:
+            spec = queue.popleft()
+            fut = client.submit(remote_run, asdict(spec), pure=False,
+                                key=f"swarm-run-{spec.config}-{spec.seed}-{time.time_ns()}")
+            specs[fut.key] = spec
+            return fut
+
+        running = as_completed([submit() for _ in range(min(jobs, len(queue)))])
+        try:
+            for fut in running:
+                spec = specs.pop(fut.key)
+                outcomes.append(_finish(out_dir, _gather(fut, spec, out_dir), progress))
+                if queue:
+                    running.add(submit())
+        except KeyboardInterrupt:
+            client.cancel([f for f in running.futures])
+            raise
+    return outcomes
+
+
+def _gather(fut: Any, spec: RunSpec, out_dir: Path) -> Outcome:
+    """Write a finished task's files into DIR; a task that raised is a failed run."""
+    try:
+        res = fut.result()
+    except Exception as exc:  # noqa: BLE001 - any worker error is one failed run
+        return Outcome(spec, False, None, 0.0, f"task failed: {type(exc).__name__}: {exc}")
+    write_files(out_dir / spec.rel_dir, res["files"])
+    ok = res["ok"] and is_done(out_dir, spec)
+    return Outcome(spec, ok, res["returncode"], res["wall"], res["reason"], res["tail"])

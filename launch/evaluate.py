@@ -1,0 +1,228 @@
+"""``swarm report``, ``swarm plot`` and ``swarm bench paper``: the evaluation commands.
+
+Kept out of launch/cli.py so the heavy imports (matplotlib, dask) happen only when one of
+these runs; ``register`` adds them to the app.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from swarm.cliutil import fail
+
+LAUNCH_KEYS = ("wall_time", "speedup", "stop_reason", "lost_processes", "failed_processes")
+"""metrics.json keys only the launcher knows; a recompute keeps them."""
+SUMMARY_KEYS = ("T_tot", "D_avg", "D_std", "tau", "rho_conn", "B_tot", "V_s_disc", "V_c_disc",
+                "overlap", "collisions", "coverage_final", "sim_time", "wall_time",
+                "stop_reason")
+
+
+def register(app: typer.Typer, bench: typer.Typer) -> None:
+    app.command("report")(report)
+    app.command("plot")(plot)
+    bench.command("paper")(bench_paper)
+
+
+# --------------------------------------------------------------------------- report
+
+
+def report(
+    path: str = typer.Argument(..., help="A run directory, or a grid directory (with runs/)."),
+    json_out: bool = typer.Option(False, "--json", help="One JSON object on stdout."),
+    window: float = typer.Option(10.0, "--window", help="Seconds of the V_s / V_c window."),
+) -> None:
+    """Recompute a run's metrics (rewrites metrics.json), or rebuild a grid's outputs."""
+    target = Path(path)
+    if window <= 0:
+        fail("--window: must be > 0")
+    if (target / "config.toml").is_file():
+        _report_run(target, json_out, window)
+    elif (target / "runs").is_dir():
+        _report_grid(target, json_out)
+    else:
+        fail(f"{path}: neither a run directory (config.toml) nor a grid directory (runs/)")
+
+
+def recompute(run_dir: Path, window: float = 10.0) -> dict[str, Any]:
+    """compute() plus what the launcher had recorded, written back to metrics.json."""
+    from swarm.metrics import compute
+
+    old_path = run_dir / "metrics.json"
+    old: dict[str, Any] = {}
+    if old_path.exists():
+        try:
+            old = json.loads(old_path.read_text())
+        except json.JSONDecodeError:
+            old = {}
+    metrics = compute(run_dir, window=window)
+    metrics |= {k: old[k] for k in LAUNCH_KEYS if k in old}
+    old_path.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    return metrics
+
+
+def _report_run(run_dir: Path, json_out: bool, window: float) -> None:
+    try:
+        metrics = recompute(run_dir, window)
+    except (OSError, ValueError, KeyError) as exc:
+        fail(f"{run_dir}: cannot compute metrics: {type(exc).__name__}: {exc}")
+    if json_out:
+        typer.echo(json.dumps(metrics, sort_keys=True))
+        return
+    for key in SUMMARY_KEYS:
+        v = metrics.get(key)
+        typer.echo(f"{key:15s} {v:.4g}" if isinstance(v, float) else f"{key:15s} {v}")
+    typer.echo(f"{'distance':15s} " + " ".join(f"{u}:{d:.1f}m"
+                                              for u, d in metrics["distance"].items()))
+    lost = ", ".join(f"UAV {e['uav']} at {e['t']:.1f} s ({e['detail']})"
+                     for e in metrics["lost_uavs"]) or "none"
+    typer.echo(f"{'lost UAVs':15s} {lost}")
+    cut = ", ".join(f"{name} after t = {info['last_t']}"
+                    for name, info in metrics["interrupted_at"].items()) or "none"
+    typer.echo(f"{'interrupted':15s} {cut}")
+    if metrics["missing_logs"]:
+        typer.echo(f"{'missing logs':15s} {', '.join(metrics['missing_logs'])}")
+
+
+def _report_grid(grid_dir: Path, json_out: bool) -> None:
+    from launch.report import build
+
+    try:
+        info = build(grid_dir)
+    except (OSError, ValueError, KeyError) as exc:
+        fail(f"{grid_dir}: cannot build the report: {type(exc).__name__}: {exc}")
+    if json_out:
+        typer.echo(json.dumps(info, sort_keys=True))
+        return
+    typer.echo(f"{info['runs']} runs -> {grid_dir / info['csv']}, {grid_dir / info['table']}, "
+               + ", ".join(info["figures"]))
+    typer.echo((grid_dir / info["table"]).read_text(), nl=False)
+
+
+# --------------------------------------------------------------------------- plot
+
+
+def plot(
+    run_dir: str = typer.Argument(..., help="A run directory."),
+    png: str = typer.Option(..., "--png", help="Output PNG file."),
+    time_s: float = typer.Option(None, "--time", help="Sim time to draw (default: the end)."),
+    uav: int = typer.Option(0, "--uav", help="Whose graph and partition to draw."),
+) -> None:
+    """Top view: walls and trajectories, and UAV I's (extended) graph and partition at T."""
+    from launch.plot import PlotError, plot_run
+
+    target = Path(run_dir)
+    if not (target / "config.toml").is_file():
+        fail(f"{run_dir}: not a run directory (no config.toml)")
+    try:
+        info = plot_run(target, Path(png), time_s, uav)
+    except PlotError as exc:
+        fail(str(exc))
+    except ValueError as exc:  # a world that cannot be rebuilt, a bad config
+        fail(f"{run_dir}: {exc}")
+    typer.echo(f"{png}: t = {info['t']:.1f} s, UAV {uav}'s graph at "
+               f"{info['graph_t']} s ({info['nodes']} nodes, {info['extension_nodes']} "
+               f"extension, {info['medoids']} medoids)")
+
+
+# --------------------------------------------------------------------------- bench paper
+
+
+def bench_paper(
+    world: str = typer.Option("all", "--world", help="maze | subt | small | all (maze+subt)."),
+    runs: int = typer.Option(20, "--runs", help="Seeds 0..RUNS-1 per configuration."),
+    jobs: int = typer.Option(1, "--jobs", "-j", help="Runs at once."),
+    out: str = typer.Option(..., "--out", help="Grid directory (resumed if it exists)."),
+    metric: str = typer.Option("geodesic", "--metric", help="geodesic | euclidean | both."),
+    agents: int = typer.Option(None, "--agents", help="UAVs per run (default: the world's)."),
+    max_time: float = typer.Option(None, "--max-time", help="Simulated seconds per run."),
+    wall_limit: float = typer.Option(None, "--wall-limit", help="Wall seconds per run."),
+    cluster: str = typer.Option(None, "--cluster", help="Dask scheduler, tcp://HOST:8786."),
+    method: list[str] = typer.Option(None, "--method", help="Only these methods (repeat)."),
+    comm: list[str] = typer.Option(None, "--comm", help="Only these comm scopes (repeat)."),
+    ext: list[str] = typer.Option(None, "--ext", help="Only these extensions (repeat)."),
+    no_report: bool = typer.Option(False, "--no-report", help="Skip table and figures."),
+) -> None:
+    """The paper's grid: {voronoi,kmedoids} x {glob,loc} x {std,ext,samp} x seeds, per world."""
+    from launch import bench
+
+    if runs < 1:
+        fail("--runs: must be at least 1")
+    if jobs < 1:
+        fail("--jobs: must be at least 1")
+    specs = bench.grid(_worlds(world), runs, metrics=_metrics(metric),
+                       methods=_subset("--method", method, bench.METHODS),
+                       comms=_subset("--comm", comm, bench.COMMS),
+                       exts=_subset("--ext", ext, bench.EXTS),
+                       agents=_positive("--agents", agents),
+                       max_time=_positive("--max-time", max_time),
+                       wall_limit=_positive("--wall-limit", wall_limit))
+    if cluster is not None:
+        _check_cluster(cluster)
+    out_dir = Path(out)
+    if out_dir.exists() and not out_dir.is_dir():
+        fail(f"--out: {out} exists and is not a directory")
+    try:
+        outcomes = bench.run_grid(specs, out_dir, jobs=jobs, cluster=cluster)
+    except KeyboardInterrupt:
+        typer.echo("grid interrupted: run the same command again to continue", err=True)
+        raise typer.Exit(130) from None
+    except OSError as exc:
+        fail(f"--cluster: cannot reach {cluster}: {exc}")
+    if not no_report and any(out_dir.glob("runs/*/*/metrics.json")):
+        from launch.report import build
+
+        info = build(out_dir)
+        typer.echo(f"report: {info['runs']} runs -> results.csv, table.md, "
+                   + ", ".join(info["figures"]), err=True)
+    failed = [o for o in outcomes if not o.ok]
+    if failed:
+        typer.echo(f"{len(failed)} runs failed (see {out_dir / 'failures.jsonl'})", err=True)
+        raise typer.Exit(1)
+
+
+def _worlds(world: str) -> list[str]:
+    shipped = Path(__file__).resolve().parent / "scenarios"
+    if world == "all":
+        return ["maze", "subt"]
+    if not (shipped / f"{world}.toml").exists():
+        names = sorted(p.stem for p in shipped.glob("*.toml"))
+        fail(f"--world: unknown world {world!r} (one of {', '.join(names)}, all)")
+    return [world]
+
+
+def _metrics(metric: str) -> list[str]:
+    from launch.bench import METRICS
+
+    if metric == "both":
+        return list(METRICS)
+    if metric not in METRICS:
+        fail(f"--metric: {metric!r} is not geodesic, euclidean or both")
+    return [metric]
+
+
+def _subset(flag: str, chosen: list[str] | None, allowed: tuple[str, ...]) -> list[str]:
+    if not chosen:
+        return list(allowed)
+    bad = [c for c in chosen if c not in allowed]
+    if bad:
+        fail(f"{flag}: {bad[0]!r} is not one of {', '.join(allowed)}")
+    return list(dict.fromkeys(chosen))
+
+
+def _positive(flag: str, value: float | None) -> Any:
+    if value is not None and value <= 0:
+        fail(f"{flag}: must be > 0")
+    return value
+
+
+def _check_cluster(address: str) -> None:
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        fail("--cluster needs dask.distributed: pip install 'swarm-explore[cluster]'")
+    if not address.startswith(("tcp://", "tls://", "inproc://", "ws://", "wss://")):
+        fail(f"--cluster: {address!r} is not a scheduler address like tcp://HOST:8786")

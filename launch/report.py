@@ -1,0 +1,296 @@
+"""Grid outputs from the run directories alone: results.csv, table.md, and the figures.
+
+Everything is rebuilt from ``DIR/runs/*/*/metrics.json`` and each run's config.toml (the
+configuration is read from the config, never parsed from a directory name), so a report can
+be remade at any time, and resampling is seeded so it is the same every time.
+
+- results.csv: one tidy row per run.
+- table.md: the layout of the paper's Table III, one table per world and distance metric:
+  means over runs with bootstrap 95% CIs, best bold and second underlined where lower is
+  better (T_tot, D_avg, D_std, B_tot, V_c,disc; rho_conn, V_s,disc and tau are not ranked,
+  as in the paper). T_tot is averaged over the runs that reached the goal; a cell says how
+  many did when not all.
+- fig_T_tot*.png, fig_D_avg*.png: box plots per configuration, Glob and Loc side by side, one
+  row per world (the paper's Fig. 5): whiskers min-max, box Q1-Q3, median line, mean marker;
+  Ext filled, the others hatched. fig_coverage*.png: coverage vs time per configuration,
+  median and interquartile band over seeds.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import tomllib
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from launch.bench import COMMS, EXTS, METHODS
+
+BOOTSTRAP = 2000
+SEED = 0
+METHOD_LABEL = {"voronoi": "Voronoi", "kmedoids": "K-medoid"}
+EXT_LABEL = {"std": "Std", "ext": "Ext (ours)", "samp": "Samp"}
+COMM_LABEL = {"glob": "Glob", "loc": "Loc"}
+METRIC_COLUMNS = ("T_tot", "D_avg", "D_std", "tau", "rho_conn", "B_tot", "V_s_disc",
+                  "V_c_disc", "overlap", "collisions", "coverage_final", "sim_time")
+CSV_COLUMNS = ("world", "method", "metric", "comm", "ext", "seed", "config", *METRIC_COLUMNS,
+               "lost_uavs", "interrupted_logs", "failed_processes", "stop_reason", "wall_time",
+               "run_dir")
+TABLE_COLUMNS = (("glob", "T_tot"), ("glob", "D_avg"), ("loc", "T_tot"), ("loc", "D_avg"),
+                 ("loc", "D_std"), ("loc", "rho_conn"), ("loc", "B_tot"), ("loc", "V_s_disc"),
+                 ("loc", "V_c_disc"), ("loc", "tau"))
+RANKED = {"T_tot", "D_avg", "D_std", "B_tot", "V_c_disc"}
+HEADER = {"T_tot": "T_tot", "D_avg": "D_avg", "D_std": "D_std", "rho_conn": "rho_conn",
+          "B_tot": "B_tot", "V_s_disc": "V_s,disc", "V_c_disc": "V_c,disc", "tau": "tau"}
+
+
+# --------------------------------------------------------------------------- rows
+
+
+def run_dirs(grid_dir: Path) -> list[Path]:
+    """Completed run directories (those with metrics.json), in a stable order."""
+    return sorted(p.parent for p in (grid_dir / "runs").glob("*/*/metrics.json"))
+
+
+def row_of(run_dir: Path, grid_dir: Path) -> dict[str, Any]:
+    cfg = tomllib.loads((run_dir / "config.toml").read_text())
+    m = json.loads((run_dir / "metrics.json").read_text())
+    agent, world = cfg.get("agent", {}), cfg.get("world", {})
+    row: dict[str, Any] = {
+        "world": world.get("name", ""), "method": agent.get("method", ""),
+        "metric": agent.get("metric", ""), "comm": cfg.get("netem", {}).get("comm", ""),
+        "ext": agent.get("ext", ""), "seed": cfg.get("run", {}).get("seed", 0)}
+    row["config"] = f"{row['world']}-{row['method']}-{row['metric']}-{row['comm']}-{row['ext']}"
+    row |= {k: m.get(k) for k in METRIC_COLUMNS}
+    row["lost_uavs"] = len(m.get("lost_uavs", []))
+    row["interrupted_logs"] = " ".join(m.get("interrupted_logs", []))
+    row["failed_processes"] = " ".join(m.get("failed_processes", []))
+    row["stop_reason"] = m.get("stop_reason", "")
+    row["wall_time"] = m.get("wall_time")
+    row["run_dir"] = str(run_dir.relative_to(grid_dir))
+    row["_curve"] = m.get("coverage_curve", [])
+    return row
+
+
+def collect(grid_dir: Path) -> list[dict[str, Any]]:
+    return [row_of(d, grid_dir) for d in run_dirs(grid_dir)]
+
+
+def write_csv(rows: list[dict[str, Any]], path: Path) -> None:
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: "" if row.get(k) is None else row.get(k) for k in CSV_COLUMNS})
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+def bootstrap_ci(values: list[float], n: int = BOOTSTRAP, seed: int = SEED,
+                 ) -> tuple[float, float, float] | None:
+    """Mean and percentile 95% CI of the mean by resampling (seeded: the same every time)."""
+    vals = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if len(vals) == 0:
+        return None
+    rng = np.random.default_rng(seed)
+    means = vals[rng.integers(0, len(vals), size=(n, len(vals)))].mean(axis=1)
+    return float(vals.mean()), float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+
+
+def fmt(v: float) -> str:
+    a = abs(v)
+    if a >= 100:
+        return f"{v:.1f}"
+    if a >= 1:
+        return f"{v:.2f}"
+    return f"{v:.2g}" if a >= 1e-3 or a == 0 else f"{v:.1e}"
+
+
+def ranks(means: dict[Any, float | None]) -> dict[Any, int]:
+    """1 for the lowest mean, 2 for the second (ties share a rank)."""
+    vals = sorted({v for v in means.values() if v is not None})
+    return {k: vals.index(v) + 1 for k, v in means.items() if v is not None and
+            vals.index(v) < 2}
+
+
+# --------------------------------------------------------------------------- table.md
+
+
+def table_markdown(rows: list[dict[str, Any]]) -> str:
+    """One Table III per (world, distance metric) present in the rows."""
+    parts = ["# Results\n",
+             "Means over runs with bootstrap 95% CIs (seeded); **best**, <u>second</u> "
+             "(lower is better) per column. T_tot over the runs that reached the goal "
+             "(count shown when not all did). `--`: no value (V_s, V_c: K-medoids only).\n"]
+    keys = sorted({(r["world"], r["metric"]) for r in rows})
+    for world, metric in keys:
+        sub = [r for r in rows if r["world"] == world and r["metric"] == metric]
+        parts.append(f"\n## {world}, {metric}\n\n" + _table(sub))
+    return "\n".join(parts)
+
+
+def _table(rows: list[dict[str, Any]]) -> str:
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        groups[(r["comm"], r["ext"], r["method"])].append(r)
+    lines = ["| Scope | Method | " + " | ".join(f"{COMM_LABEL[c]} {HEADER[k]}"
+                                                for c, k in TABLE_COLUMNS) + " |",
+             "|---|---|" + "---|" * len(TABLE_COLUMNS)]
+    cells: dict[tuple[str, str], dict[tuple[str, str], str]] = defaultdict(dict)
+    for comm, key in TABLE_COLUMNS:
+        stats = {(e, m): _stat(groups.get((comm, e, m), []), key) for e in EXTS for m in METHODS}
+        rank = ranks({k: s[0] if s else None for k, s in stats.items()}) if key in RANKED else {}
+        for em, s in stats.items():
+            cells[em][(comm, key)] = _cell(s, groups.get((comm, *em), []), key, rank.get(em))
+    for e in EXTS:
+        for m in METHODS:
+            lines.append(f"| {EXT_LABEL[e]} | {METHOD_LABEL[m]} | "
+                         + " | ".join(cells[(e, m)][ck] for ck in TABLE_COLUMNS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _stat(rows: list[dict[str, Any]], key: str) -> tuple[float, float, float] | None:
+    return bootstrap_ci([r[key] for r in rows if r.get(key) is not None])
+
+
+def _cell(stat: tuple[float, float, float] | None, rows: list[dict[str, Any]], key: str,
+          rank: int | None) -> str:
+    if stat is None:
+        return f"-- (0/{len(rows)})" if key == "T_tot" and rows else "--"
+    mean, lo, hi = stat
+    text = fmt(mean)
+    text = f"**{text}**" if rank == 1 else f"<u>{text}</u>" if rank == 2 else text
+    text += f" [{fmt(lo)}, {fmt(hi)}]"
+    have = sum(1 for r in rows if r.get(key) is not None)
+    if key == "T_tot" and have < len(rows):
+        text += f" ({have}/{len(rows)})"
+    return text
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+CONFIG_ORDER = [(m, e) for m in METHODS for e in EXTS]
+METHOD_COLOR = {"voronoi": "#3b75af", "kmedoids": "#e08b35"}
+
+
+def box_figure(rows: list[dict[str, Any]], key: str, path: Path, ylabel: str) -> None:
+    """Fig. 5 style: one row per world, Glob and Loc groups of configuration boxes."""
+    plt = _pyplot()
+    worlds = sorted({r["world"] for r in rows})
+    fig, axes = plt.subplots(len(worlds), 1, figsize=(10, 3.4 * len(worlds)), squeeze=False)
+    for ax, world in zip(axes[:, 0], worlds, strict=True):
+        _boxes(ax, [r for r in rows if r["world"] == world], key)
+        ax.set_title(world)
+        ax.set_ylabel(ylabel)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _boxes(ax: Any, rows: list[dict[str, Any]], key: str) -> None:
+    data, pos, labels, styles = [], [], [], []
+    for g, comm in enumerate(COMMS):
+        for j, (m, e) in enumerate(CONFIG_ORDER):
+            vals = [r[key] for r in rows if (r["comm"], r["method"], r["ext"]) == (comm, m, e)
+                    and r.get(key) is not None]
+            data.append(vals if vals else [np.nan])
+            pos.append(g * (len(CONFIG_ORDER) + 1) + j)
+            labels.append(f"{METHOD_LABEL[m]}-{COMM_LABEL[comm]}-{EXT_LABEL[e].split()[0]}")
+            styles.append((m, e))
+    bp = ax.boxplot(data, positions=pos, whis=(0, 100), widths=0.7, patch_artist=True,
+                    showmeans=True, meanprops={"marker": "D", "markerfacecolor": "white",
+                                               "markeredgecolor": "black", "markersize": 5},
+                    medianprops={"color": "black", "linewidth": 1.5})
+    for patch, (m, e) in zip(bp["boxes"], styles, strict=True):
+        patch.set_facecolor(METHOD_COLOR[m] if e == "ext" else "white")
+        patch.set_edgecolor(METHOD_COLOR[m])
+        patch.set_linewidth(2.0 if e == "ext" else 1.0)
+        if e != "ext":
+            patch.set_hatch("//" if e == "std" else "..")
+    ax.set_xticks(pos)
+    ax.set_xticklabels(labels, rotation=40, ha="right", fontsize=8)
+    for tick, (_, e) in zip(ax.get_xticklabels(), styles, strict=True):
+        tick.set_fontweight("bold" if e == "ext" else "normal")
+    ax.grid(axis="y", alpha=0.3)
+
+
+def coverage_figure(rows: list[dict[str, Any]], path: Path) -> None:
+    """Coverage vs time per configuration: median and interquartile band over seeds."""
+    plt = _pyplot()
+    worlds = sorted({r["world"] for r in rows})
+    fig, axes = plt.subplots(len(worlds), len(COMMS), figsize=(11, 3.6 * len(worlds)),
+                             squeeze=False, sharey=True)
+    for a, world in enumerate(worlds):
+        for b, comm in enumerate(COMMS):
+            ax = axes[a, b]
+            for m, e in CONFIG_ORDER:
+                runs = [r["_curve"] for r in rows if (r["world"], r["comm"], r["method"],
+                                                      r["ext"]) == (world, comm, m, e)]
+                _curve_band(ax, runs, f"{METHOD_LABEL[m]}-{EXT_LABEL[e].split()[0]}", m, e)
+            ax.set_title(f"{world}, {COMM_LABEL[comm]}")
+            ax.set_xlabel("sim time [s]")
+            ax.grid(alpha=0.3)
+        axes[a, 0].set_ylabel("coverage")
+    axes[0, -1].legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def resample_curves(curves: list[list[list[float]]], step: float = 1.0,
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Curves on one time grid; a run that ended holds its last value (it stopped there)."""
+    end = max(c[-1][0] for c in curves)
+    grid = np.arange(0.0, end + step / 2, step)
+    values = np.array([np.interp(grid, [p[0] for p in c], [p[1] for p in c]) for c in curves])
+    return grid, values
+
+
+def _curve_band(ax: Any, curves: list, label: str, method: str, ext: str) -> None:
+    curves = [c for c in curves if c]
+    if not curves:
+        return
+    t, v = resample_curves(curves)
+    style = "-" if ext == "ext" else "--" if ext == "std" else ":"
+    ax.plot(t, np.median(v, axis=0), style, color=METHOD_COLOR[method], label=label,
+            linewidth=2.0 if ext == "ext" else 1.2)
+    ax.fill_between(t, np.percentile(v, 25, axis=0), np.percentile(v, 75, axis=0),
+                    color=METHOD_COLOR[method], alpha=0.15)
+
+
+# --------------------------------------------------------------------------- all of it
+
+
+def build(grid_dir: Path) -> dict[str, Any]:
+    """(Re)build results.csv, table.md and the figures; returns what was written."""
+    rows = collect(grid_dir)
+    write_csv(rows, grid_dir / "results.csv")
+    (grid_dir / "table.md").write_text(table_markdown(rows))
+    figures: list[str] = []
+    metrics = sorted({r["metric"] for r in rows})
+    for metric in metrics:
+        sub = [r for r in rows if r["metric"] == metric]
+        suffix = f"_{metric}" if len(metrics) > 1 else ""
+        for key, label in (("T_tot", "T_tot [s]"), ("D_avg", "D_avg [m]")):
+            name = f"fig_{key}{suffix}.png"
+            box_figure(sub, key, grid_dir / name, label)
+            figures.append(name)
+        name = f"fig_coverage{suffix}.png"
+        coverage_figure(sub, grid_dir / name)
+        figures.append(name)
+    return {"runs": len(rows), "csv": "results.csv", "table": "table.md", "figures": figures}
