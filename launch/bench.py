@@ -183,11 +183,23 @@ def execute(spec: RunSpec, run_dir: Path, groups: ProcessGroups | None = None) -
         # launch writes metrics.json even when stopped; a cut run must be redone, not kept.
         reason = reason or "grid interrupted"
         (run_dir / "metrics.json").unlink(missing_ok=True)
-    ok = (run_dir / "metrics.json").exists()
-    if not ok and not reason:
-        reason = f"no metrics.json (exit {proc.returncode})"
+    ok, why = _completed(run_dir)
+    reason = reason or why or ("" if ok else f"no metrics.json (exit {proc.returncode})")
     return Outcome(spec, ok, proc.returncode, time.monotonic() - t0, reason,
                    "" if ok else _tail(log_path))
+
+
+def _completed(run_dir: Path) -> tuple[bool, str]:
+    """A run succeeded when it wrote metrics.json and none of its processes died; one whose
+    process died is still complete (kept, not redone) but recorded as a failure."""
+    path = run_dir / "metrics.json"
+    if not path.exists():
+        return False, ""
+    try:
+        died = json.loads(path.read_text()).get("failed_processes") or []
+    except (OSError, json.JSONDecodeError):
+        return False, "unreadable metrics.json"
+    return not died, f"process died: {', '.join(died)}" if died else ""
 
 
 def _tail(path: Path, lines: int = 12) -> str:
@@ -348,5 +360,5 @@ def _gather(fut: Any, spec: RunSpec, out_dir: Path) -> Outcome:
     except Exception as exc:  # noqa: BLE001 - any worker error is one failed run
         return Outcome(spec, False, None, 0.0, f"task failed: {type(exc).__name__}: {exc}")
     write_files(out_dir / spec.rel_dir, res["files"])
-    ok = res["ok"] and is_done(out_dir, spec)
+    ok = res["ok"] and _completed(out_dir / spec.rel_dir)[0]
     return Outcome(spec, ok, res["returncode"], res["wall"], res["reason"], res["tail"])
