@@ -13,6 +13,7 @@ import typer
 import agent.cli
 import netem.cli
 import worldsim.cli
+from launch import evaluate
 from swarm import config
 from swarm.cliutil import fail, load_scenario
 
@@ -28,6 +29,7 @@ app.add_typer(scenario_app, name="scenario")
 agent.cli.register(app, bench_app)
 worldsim.cli.register(app, bench_app)
 netem.cli.register(app, bench_app)
+evaluate.register(app, bench_app)  # report, plot, bench paper
 
 
 @app.command()
