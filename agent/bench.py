@@ -121,7 +121,10 @@ class _Undiscovered:
 
     def many(self, cells: np.ndarray) -> np.ndarray:
         cells = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
-        return (cells[:, 2] == 0) & ~np.isin(pack_ges(cells), self._packed)
+        keys = pack_ges(cells)
+        at = np.minimum(np.searchsorted(self._packed, keys), max(len(self._packed) - 1, 0))
+        known = self._packed[at] == keys if len(self._packed) else np.zeros(len(keys), bool)
+        return (cells[:, 2] == 0) & ~known
 
 
 def time_allocation(

@@ -28,7 +28,7 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from agent.graph import GES, ExplorationGraph, ges_center
+from agent.graph import GES, ExplorationGraph
 from agent.registry import Registry
 
 Undiscovered = Callable[[GES], bool]
@@ -79,32 +79,102 @@ def ask_undiscovered(undiscovered: Undiscovered, cells: np.ndarray) -> np.ndarra
     )
 
 
-def candidate_parents(graph: ExplorationGraph, undiscovered: Undiscovered) -> dict[GES, list[int]]:
-    """Candidate GES -> its F parents, from the frontiers of `graph` only (sorted GES keys).
+def candidate_arrays(
+    graph: ExplorationGraph, undiscovered: Undiscovered
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(cells (c, 3) in sorted GES order, offsets (c + 1), parent F ids) of the candidates.
 
-    Vectorized: all frontier x offset pairs at once, `undiscovered` asked once per distinct GES.
+    Candidate i has the sorted F parents `parents[offsets[i]:offsets[i + 1]]`. Vectorized: all
+    frontier x offset pairs at once, `undiscovered` asked once per distinct GES.
     """
     frontiers = graph.frontier_ges()
+    none = (np.empty((0, 3), dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty(0, np.int64))
     if not frontiers:
-        return {}
+        return none
     ges = np.array(list(frontiers), dtype=np.int64)
     fids = np.fromiter(frontiers.values(), dtype=np.int64, count=len(frontiers))
     cand = (ges[:, None, :] + np.array(NEIGHBOURS_18, dtype=np.int64)[None, :, :]).reshape(-1, 3)
     parent = np.repeat(fids, len(NEIGHBOURS_18))
-    uniq, first, inverse = np.unique(pack_ges(cand), return_index=True, return_inverse=True)
-    free = ~np.isin(uniq, pack_ges(ges))
-    ok = np.zeros(len(uniq), dtype=bool)
-    ok[free] = ask_undiscovered(undiscovered, cand[first[free]])
-    sel = ok[inverse]
-    order = np.lexsort((parent[sel], inverse[sel]))
-    inv_s, par_s = inverse[sel][order], parent[sel][order]
-    if len(inv_s) == 0:
-        return {}
-    starts = np.flatnonzero(np.r_[True, inv_s[1:] != inv_s[:-1]])
-    bounds = np.r_[starts, len(inv_s)].tolist()
-    cells = cand[first[inv_s[starts]]].tolist()
-    pars = par_s.tolist()
-    return {(c[0], c[1], c[2]): pars[bounds[i] : bounds[i + 1]] for i, c in enumerate(cells)}
+    key = pack_ges(cand)
+    order = np.lexsort((parent, key))  # by GES, then parent id
+    key, parent = key[order], parent[order]
+    new = np.empty(len(key), dtype=bool)
+    new[0] = True
+    np.not_equal(key[1:], key[:-1], out=new[1:])
+    starts = np.flatnonzero(new)
+    cells = cand[order[starts]]
+    known = np.sort(pack_ges(ges))
+    at = np.minimum(np.searchsorted(known, key[starts]), len(known) - 1)
+    ok = known[at] != key[starts]  # no node in the graph yet
+    ok[ok] = ask_undiscovered(undiscovered, cells[ok])
+    sizes = np.diff(np.r_[starts, len(key)])
+    sel = np.repeat(ok, sizes)
+    if not sel.any():
+        return none
+    return cells[ok], np.r_[0, np.cumsum(sizes[ok])], parent[sel]
+
+
+def candidate_parents(graph: ExplorationGraph, undiscovered: Undiscovered) -> dict[GES, list[int]]:
+    """Candidate GES -> its F parents, from the frontiers of `graph` only (sorted GES keys)."""
+    cells, offsets, parents = candidate_arrays(graph, undiscovered)
+    bounds, pars = offsets.tolist(), parents.tolist()
+    return {
+        (c[0], c[1], c[2]): pars[bounds[i] : bounds[i + 1]] for i, c in enumerate(cells.tolist())
+    }
+
+
+def connected_parent_sets(
+    graph: ExplorationGraph, offsets: np.ndarray, parents: np.ndarray
+) -> np.ndarray:
+    """Per candidate: is the subgraph induced by U = P_F | P_H connected (`induced_connected`)?
+
+    All candidates at once on the CSR export: list the (candidate, node) pairs of every U,
+    keep the graph edges whose both ends are in the same U, and spread the smallest pair
+    index along them until nothing changes (each U is a handful of nodes, so a few rounds);
+    U is connected when all its pairs end with the same label.
+    """
+    n_cand = len(offsets) - 1
+    ok = np.ones(n_cand, dtype=bool)
+    if n_cand == 0 or len(parents) == 0:
+        return ok
+    ids, csr, _ = graph.to_csr()
+    n = len(ids)
+    indptr, indices = csr.indptr, csr.indices
+    is_f = np.zeros(n, dtype=bool)
+    is_f[graph.rows_of(list(graph.frontier_ges().values()))] = True
+    cand = np.repeat(np.arange(n_cand), np.diff(offsets))
+    frow = graph.rows_of(parents)
+    c_nb, nb = _expand(cand, frow, indptr, indices)
+    hist = ~is_f[nb]
+    keys = np.sort(np.concatenate([cand * n + frow, c_nb[hist] * n + nb[hist]]))
+    keys = keys[np.r_[True, keys[1:] != keys[:-1]]]
+    c_u, x_u = np.divmod(keys, n)
+    c_e, y_e = _expand(c_u, x_u, indptr, indices)
+    want = c_e * n + y_e
+    pos = np.minimum(np.searchsorted(keys, want), len(keys) - 1)
+    inside = keys[pos] == want
+    src = np.repeat(np.arange(len(keys)), np.diff(indptr)[x_u])[inside]
+    dst = pos[inside]  # edges come in both directions: each end sees the other
+    label = np.arange(len(keys))
+    while True:
+        new = label.copy()
+        np.minimum.at(new, src, label[dst])
+        if np.array_equal(new, label):
+            break
+        label = new
+    first = np.searchsorted(c_u, np.arange(n_cand))
+    split = label != label[first[c_u]]
+    return np.bincount(c_u, weights=split, minlength=n_cand) == 0
+
+
+def _expand(
+    tag: np.ndarray, rows: np.ndarray, indptr: np.ndarray, indices: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(tag, neighbour row) for every neighbour of every row, in CSR order."""
+    deg = indptr[rows + 1] - indptr[rows]
+    start = np.repeat(indptr[rows] - np.cumsum(deg) + deg, deg)
+    flat = start + np.arange(int(deg.sum()))
+    return np.repeat(tag, deg), indices[flat].astype(np.int64)
 
 
 def _history_parents(graph: ExplorationGraph, frontier: int) -> frozenset[int]:
@@ -180,34 +250,25 @@ def _ext(
 ) -> ExplorationGraph:
     """Ext (Algorithm 2): add a candidate only when its parent set U is connected on its own."""
     penalty = _check_penalty(penalty)
-    parents = candidate_parents(graph, undiscovered)
-    hist = {f: _history_parents(graph, f) for f in graph.frontier_ges().values()}
-    verdict: dict[tuple[int, ...], bool] = {}
-    accepted: list[tuple[GES, list[int]]] = []
-    for ges, pf in parents.items():  # sorted GES order
-        if len(pf) == 1:
-            accepted.append((ges, pf))
-            continue
-        key = tuple(pf)  # sorted parent ids
-        ok = verdict.get(key)
-        if ok is None:
-            ok = verdict[key] = parents_connected(graph, pf, hist)
-        if ok:
-            accepted.append((ges, pf))
+    cells, offsets, parents = candidate_arrays(graph, undiscovered)
+    counts = np.diff(offsets)
+    ok = counts == 1  # a lone F parent is adjacent to all of its H parents
+    multi = np.flatnonzero(~ok)
+    graph.to_csr()  # warm before the copy: the copy splices its export from this one
+    if len(multi):
+        pick = np.flatnonzero(np.repeat(~ok, counts))
+        sub = np.r_[0, np.cumsum(counts[multi])]
+        ok[multi] = connected_parent_sets(graph, sub, parents[pick])
     out = graph.copy()
-    if not accepted:
+    if not ok.any():
         return out
-    cells = [ges for ges, _ in accepted]
-    centres = np.asarray(origin, dtype=float) + (np.array(cells, dtype=float) + 0.5) * ges_size
-    new = out.add_frontiers(cells, centres, extension=True)
-    index = graph.row_index()
-    coords = graph.coords()
-    child = np.repeat(np.arange(len(new)), [len(pf) for _, pf in accepted])
-    par = np.fromiter((f for _, pf in accepted for f in pf), dtype=np.int64, count=len(child))
-    rows = np.fromiter((index[int(f)] for f in par), dtype=np.int64, count=len(par))
-    lengths = penalty * np.linalg.norm(coords[rows] - centres[child], axis=1)
-    ids = np.asarray(new, dtype=np.int64)[child]
-    out.add_edges(zip(ids.tolist(), par.tolist(), lengths.tolist(), strict=True))
+    keep = np.repeat(ok, counts)
+    cells, counts, parents = cells[ok], counts[ok], parents[keep]
+    centres = np.asarray(origin, dtype=float) + (cells + 0.5) * ges_size
+    rows = graph.rows_of(parents)
+    child = np.repeat(np.arange(len(cells)), counts)
+    lengths = penalty * np.linalg.norm(graph.coords()[rows] - centres[child], axis=1)
+    out.add_linked_frontiers(cells, centres, counts, parents, lengths, extension=True)
     return out
 
 
@@ -270,29 +331,34 @@ def _samp(
         raise ValueError("samp needs a numpy.random.Generator (rng=...) for reproducibility")
     if samples < 0:
         raise ValueError(f"samples must be >= 0, got {samples}")
-    out = graph.copy()
     if len(graph) == 0:
-        return out
+        return graph.copy()
     org = np.asarray(origin, dtype=float)
     coords = graph.coords()
-    ids, _, _ = graph.to_csr()
-    taken: set[GES] = set()
+    ids, _, _ = graph.to_csr()  # warm before the copy: the copy splices its export from it
+    out = graph.copy()
+    taken: dict[GES, None] = {}  # drawn GES, in drawing order
     for point in _uav_points(graph, uav_positions):
-        pool = [
-            g
-            for g in _window_ges(point, window, ges_size, org)
-            if g not in taken and graph.frontier_of(g) is None and undiscovered(g)
-        ]
+        window_ges = [g for g in _window_ges(point, window, ges_size, org) if g not in taken]
+        window_ges = [g for g in window_ges if graph.frontier_of(g) is None]
+        if not window_ges:
+            continue
+        ask = ask_undiscovered(undiscovered, np.array(window_ges, dtype=np.int64).reshape(-1, 3))
+        pool = [g for g, free in zip(window_ges, ask.tolist(), strict=True) if free]
         if not pool or samples == 0:
             continue
         picks = rng.choice(len(pool), size=min(samples, len(pool)), replace=False)
-        for i in sorted(int(p) for p in picks):
-            ges = pool[i]
-            taken.add(ges)
-            centre = ges_center(ges, ges_size, org)
-            row = _nearest_node(coords, centre)
-            nid = out.add_frontier(ges, centre, extension=True)
-            out.add_edge(nid, int(ids[row]), penalty * float(np.linalg.norm(coords[row] - centre)))
+        taken.update((pool[i], None) for i in sorted(int(p) for p in picks))
+    if not taken:
+        return out
+    cells = np.array(list(taken), dtype=np.int64)
+    centres = org + (cells + 0.5) * ges_size
+    rows = np.array([_nearest_node(coords, c) for c in centres], dtype=np.int64)
+    lengths = [  # 1-D norms, as one edge at a time gave
+        penalty * float(np.linalg.norm(coords[r] - c)) for r, c in zip(rows, centres, strict=True)
+    ]
+    ones = np.ones(len(cells), dtype=np.int64)
+    out.add_linked_frontiers(cells, centres, ones, ids[rows], lengths, extension=True)
     return out
 
 

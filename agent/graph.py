@@ -34,6 +34,13 @@ def _as_ges(ges: Iterable[int]) -> GES:
     return (t[0], t[1], t[2])
 
 
+def _lookup(ids: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """Rows of `nodes` in the id array `ids` (all present)."""
+    lut = np.zeros(int(ids.max()) + 1 if len(ids) else 0, dtype=np.int64)
+    lut[ids] = np.arange(len(ids))
+    return lut[nodes]
+
+
 def ges_of_position(
     pos: npt.ArrayLike, ges_size: float, origin: npt.ArrayLike = (0.0, 0.0, 0.0)
 ) -> GES:
@@ -73,6 +80,7 @@ class ExplorationGraph:
         self._csr: tuple[np.ndarray, csr_matrix, dict[int, int]] | None = None
         self._coords: np.ndarray | None = None
         self._index: dict[int, int] | None = None
+        self._lut: np.ndarray | None = None
 
     # ----------------------------------------------------------------- construction
     def _new_node(self, kind: str, pos: npt.ArrayLike, node_id: int | None) -> int:
@@ -117,13 +125,23 @@ class ExplorationGraph:
         return nid
 
     def add_frontiers(
-        self, ges: Sequence[GES], positions: npt.ArrayLike, *, extension: bool = False
+        self,
+        ges: Sequence[GES] | np.ndarray,
+        positions: npt.ArrayLike,
+        *,
+        extension: bool = False,
     ) -> list[int]:
-        """Add many F nodes at once (extensions add hundreds per allocation); returns ids."""
+        """Add many F nodes at once (extensions add hundreds per allocation); returns ids.
+
+        `ges` may be a (k, 3) integer array, which skips the per-key conversion.
+        """
         pos = np.asarray(positions, dtype=float).reshape(len(ges), 3)
         if not np.all(np.isfinite(pos)):
             raise ValueError("positions must be finite")
-        keys = [_as_ges(g) for g in ges]
+        if isinstance(ges, np.ndarray) and ges.dtype.kind in "iu" and ges.shape[1:] == (3,):
+            keys: list[GES] = list(map(tuple, ges.tolist()))  # already ints: skip the checks
+        else:
+            keys = [_as_ges(g) for g in ges]
         if len(set(keys)) != len(keys) or any(k in self._ges_to_id for k in keys):
             raise ValueError("a GES is given twice or already has a node")
         first = self._next_id
@@ -154,6 +172,85 @@ class ExplorationGraph:
             adj[a][b] = w
             adj[b][a] = w
         self._touch(topology=True, coords=False)
+
+    def add_linked_frontiers(
+        self,
+        ges: Sequence[GES] | np.ndarray,
+        positions: npt.ArrayLike,
+        counts: npt.ArrayLike,
+        parents: npt.ArrayLike,
+        lengths: npt.ArrayLike,
+        *,
+        extension: bool = False,
+    ) -> list[int]:
+        """Add F nodes, node i linked to the next `counts[i]` ids of `parents` (existing nodes).
+
+        Same result as `add_frontiers` then `add_edges` (ids, neighbour order), for the bulk
+        adds of an extension: when the CSR export was cached, the new export is spliced from
+        it with numpy instead of being rebuilt from the dicts at the next `to_csr`.
+        """
+        counts = np.asarray(counts, dtype=np.int64).reshape(-1)
+        par = np.asarray(parents, dtype=np.int64).reshape(-1)
+        w = np.asarray(lengths, dtype=float).reshape(-1)
+        if len(counts) != len(ges) or counts.sum() != len(par) or len(w) != len(par):
+            raise ValueError("counts, parents and lengths do not match")
+        if not np.all(np.isfinite(w) & (w >= 0.0)):
+            raise ValueError("edge lengths must be finite and >= 0")
+        adj = self._adj
+        if not all(map(adj.__contains__, par.tolist())):
+            raise ValueError("parents must be existing nodes")
+        child = np.repeat(np.arange(len(counts)), counts)
+        if len(np.unique(child * (int(par.max()) + 1 if len(par) else 1) + par)) != len(par):
+            raise ValueError("a parent is given twice for one node")
+        old_csr, old_coords, old_index = self._csr, self._coords, self._index
+        ids = self.add_frontiers(ges, positions, extension=extension)
+        self._lut = None
+        new = np.asarray(ids, dtype=np.int64)[child]
+        for a, b, x in zip(new.tolist(), par.tolist(), w.tolist(), strict=True):
+            adj[a][b] = x
+            adj[b][a] = x
+        if old_csr is not None and old_index is not None:
+            self._splice_csr(old_csr, old_index, ids, child, par, w)
+        if old_coords is not None and self._csr is not None:
+            pos = np.asarray(positions, dtype=float).reshape(len(ids), 3)
+            coords = np.concatenate([old_coords, pos])
+            coords.setflags(write=False)
+            self._coords = coords
+        return ids
+
+    def _splice_csr(
+        self,
+        old: tuple[np.ndarray, csr_matrix, dict[int, int]],
+        old_index: dict[int, int],
+        ids: list[int],
+        child: np.ndarray,
+        par: np.ndarray,
+        w: np.ndarray,
+    ) -> None:
+        """CSR of the graph after `add_linked_frontiers`, from the export before it.
+
+        New nodes take the next rows; every row keeps its old entries and gets the new ones
+        appended in edge order, exactly the dict order `to_csr` would export.
+        """
+        old_ids, mat, _ = old
+        n, k = len(old_ids), len(ids)
+        index = dict(old_index)
+        index.update(zip(ids, range(n, n + k), strict=True))
+        prow = _lookup(old[0], par)
+        crow = n + child
+        deg = np.diff(mat.indptr)
+        rows = np.concatenate([np.repeat(np.arange(n), deg), prow, crow])
+        cols = np.concatenate([mat.indices, crow, prow])
+        data = np.concatenate([mat.data, w, w])
+        order = np.argsort(rows, kind="stable")
+        indptr = np.zeros(n + k + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=n + k), out=indptr[1:])
+        matrix = csr_matrix(
+            (data[order], cols[order].astype(mat.indices.dtype), indptr), shape=(n + k, n + k)
+        )
+        all_ids = np.concatenate([old_ids, np.asarray(ids, dtype=np.int64)])
+        self._csr = (all_ids, matrix, index)
+        self._index = index
 
     def add_uav(self, uav: int, pos: npt.ArrayLike, *, node_id: int | None = None) -> int:
         """Add the M node of UAV `uav`; one M node per UAV."""
@@ -211,6 +308,7 @@ class ExplorationGraph:
         if topology:
             self._csr = None
             self._index = None
+            self._lut = None
         if coords:
             self._coords = None
 
@@ -309,6 +407,7 @@ class ExplorationGraph:
         g._csr = self._csr
         g._coords = self._coords
         g._index = self._index
+        g._lut = self._lut
         return g
 
     # ----------------------------------------------------------------- exports
@@ -337,6 +436,21 @@ class ExplorationGraph:
             matrix = csr_matrix((data, cols, indptr), shape=(n, n))
             self._csr = (ids, matrix, index)
         return self._csr
+
+    def rows_of(self, nodes: npt.ArrayLike) -> np.ndarray:
+        """Rows of `to_csr()` of many node ids at once (no per-id dict lookups)."""
+        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
+        if len(nodes) and not all(n in self._kind for n in (int(nodes.min()), int(nodes.max()))):
+            raise KeyError("unknown node id")
+        ids = self.to_csr()[0]
+        if self._lut is None:
+            lut = np.full(int(ids.max()) + 1 if len(ids) else 0, -1, dtype=np.int64)
+            lut[ids] = np.arange(len(ids))
+            self._lut = lut
+        rows = self._lut[nodes]
+        if (rows < 0).any():
+            raise KeyError("unknown node id")
+        return rows
 
     def row_index(self) -> dict[int, int]:
         """Node id -> row of `to_csr()` / `coords()` (insertion order); cached, read-only."""

@@ -277,3 +277,50 @@ def test_vectorized_predicate_is_used_when_offered() -> None:
     added = {out.ges_of(n) for n in out.nodes() if out.is_extension(n)}
     assert calls and added and all(c[2] == 0 for c in added)
     assert (1, 0, 0) in added
+
+
+def test_vectorized_parent_sets_agree_with_the_graph_walk() -> None:
+    from agent.extension import _history_parents, connected_parent_sets, induced_connected
+
+    rng = np.random.default_rng(9)
+    for _ in range(60):
+        g = ExplorationGraph()
+        hs = [g.add_history((float(i), 0.0, 1.0)) for i in range(int(rng.integers(1, 7)))]
+        fs = [frontier(g, (i, 3, 0)) for i in range(int(rng.integers(2, 7)))]
+        nodes = hs + fs
+        for _ in range(int(rng.integers(0, 14))):
+            a, b = (nodes[int(i)] for i in rng.choice(len(nodes), 2, replace=False))
+            g.add_edge(a, b, 1.0)
+        sets = [sorted(rng.choice(fs, int(rng.integers(2, len(fs) + 1)), replace=False).tolist())
+                for _ in range(8)]
+        offsets = np.r_[0, np.cumsum([len(p) for p in sets])]
+        got = connected_parent_sets(g, offsets, np.concatenate(sets))
+        hist = {f: _history_parents(g, f) for f in fs}
+        want = [induced_connected(g, set(p).union(*(hist[f] for f in p))) for p in sets]
+        assert got.tolist() == want
+
+
+def test_ext_on_bench_graphs_matches_the_one_candidate_at_a_time_reading() -> None:
+    """Algorithm 2 spelled out per candidate (dict walk) against the vectorized extension."""
+    from agent.bench import make_exploration_graph
+    from agent.extension import _history_parents, candidate_parents, parents_connected
+
+    for seed in range(3):
+        g, undiscovered = make_exploration_graph(300, 3, np.random.default_rng(seed))
+        hist = {f: _history_parents(g, f) for f in g.frontier_ges().values()}
+        want = {
+            ges: pf
+            for ges, pf in candidate_parents(g, undiscovered).items()
+            if len(pf) == 1 or parents_connected(g, pf, hist)
+        }
+        out = extend(g, "ext", undiscovered=undiscovered, penalty=RHO, ges_size=S)
+        new = [n for n in out.nodes() if out.is_extension(n)]
+        assert [out.ges_of(n) for n in new] == sorted(want)
+        for n in new:
+            parents = want[out.ges_of(n)]
+            assert list(out.neighbors(n)) == parents
+            centre = ges_center(out.ges_of(n), S)
+            for p in parents:
+                assert out.edge_length(n, p) == pytest.approx(
+                    RHO * np.linalg.norm(g.position(p) - centre), rel=1e-12
+                )

@@ -110,3 +110,45 @@ def test_bulk_adds_match_single_adds() -> None:
     with pytest.raises(ValueError):
         g.add_edges([(ids[0], h2, 1.0), (ids[0], 999, 1.0)])
     assert not g.has_edge(ids[0], h2)  # nothing applied from a refused batch
+
+
+def _fresh_export(g: ExplorationGraph) -> tuple:
+    h = g.copy()
+    h._csr = h._index = h._coords = h._lut = None  # force the export from the dicts
+    return h.to_csr(), h.coords()
+
+
+def test_linked_frontiers_match_bulk_adds_and_splice_the_cached_export() -> None:
+    rng = np.random.default_rng(2)
+    for warm in (True, False):
+        g, h1, h2, f, m = small()
+        if warm:
+            g.to_csr()
+            g.coords()
+        twin = g.copy()
+        cells = np.array([[0, 0, 0], [1, 0, 0], [2, 5, 0]])
+        pos = rng.normal(size=(3, 3))
+        counts, parents = [2, 1, 3], [h1, f, h2, h1, m, f]
+        lengths = [1.0, 2.0, 0.0, 3.0, 4.0, 5.0]
+        ids = g.add_linked_frontiers(cells, pos, counts, parents, lengths, extension=True)
+        tid = twin.add_frontiers([tuple(c) for c in cells.tolist()], pos, extension=True)
+        child = np.repeat(tid, counts)
+        twin.add_edges(zip(child.tolist(), parents, lengths, strict=True))
+        assert ids == tid
+        assert [list(g.iter_neighbors(n)) for n in g.nodes()] == [
+            list(twin.iter_neighbors(n)) for n in twin.nodes()
+        ]
+        (ids_a, csr_a, index_a), coords_a = g.to_csr(), g.coords()
+        (ids_b, csr_b, index_b), coords_b = _fresh_export(g)
+        assert np.array_equal(ids_a, ids_b) and index_a == index_b
+        assert np.array_equal(csr_a.indptr, csr_b.indptr)
+        assert np.array_equal(csr_a.indices, csr_b.indices)
+        assert np.array_equal(csr_a.data, csr_b.data)
+        assert np.array_equal(coords_a, coords_b)
+        assert np.array_equal(g.rows_of(ids), [index_a[i] for i in ids])
+    with pytest.raises(ValueError):
+        g.add_linked_frontiers(np.array([[9, 9, 9]]), [[0, 0, 0]], [2], [h1, h1], [1.0, 1.0])
+    with pytest.raises(ValueError):
+        g.add_linked_frontiers(np.array([[9, 9, 9]]), [[0, 0, 0]], [1], [12345], [1.0])
+    with pytest.raises(KeyError):
+        g.rows_of([12345])
