@@ -258,8 +258,9 @@ class Explorer:
             if ges is not None and ges == self.target_ges and len(self.path) \
                     and self._path_clear(position):
                 return  # same target, path still good: keep flying it
+            if ges != self.target_ges:
+                self._dwell_since = None
             self.target_ges = ges
-            self._dwell_since = None
             if target is None or self._plan(position):
                 return
             self._unreachable[self.target_ges] = k + UNREACHABLE_TICKS
@@ -271,14 +272,24 @@ class Explorer:
         return bool(len(self.path)) and float(np.linalg.norm(self.path[-1] - position)) < 0.4
 
     def _path_clear(self, position: np.ndarray) -> bool:
-        """Whether the rest of the path is still free (new obstacles may have been mapped)."""
-        if not len(self.path):
+        """Whether the rest of the path is still traversable (new obstacles may have been
+        mapped): its segments sampled every 0.1 m must lie in traversable cells.
+
+        Sampled from the waypoint behind the UAV on, never from the path's first point (where
+        the UAV was when it planned, possibly within the clearance of a wall it flies along).
+        """
+        if len(self.path) < 3:
             return True
-        pts = np.vstack([position, self.path]).astype(np.float64)
-        ahead = int(np.argmin(np.linalg.norm(pts[1:] - position, axis=1))) + 1
-        rest = np.vstack([position, pts[ahead:]])
-        return all(self.free.line_of_sight(a, b) for a, b in zip(rest[:-1], rest[1:],
-                                                                  strict=True))
+        pts = self.path.astype(np.float64)
+        ahead = int(np.argmin(np.linalg.norm(pts - position, axis=1)))
+        rest = pts[max(ahead - 1, 1):]
+        if len(rest) < 2:
+            return True
+        seg = np.diff(rest, axis=0)
+        n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / 0.1).astype(int), 1)
+        samples = np.vstack([a + np.outer(np.arange(m) / m, d)
+                             for a, d, m in zip(rest[:-1], seg, n, strict=True)] + [rest[-1:]])
+        return bool(self.free.is_traversable(samples).all())
 
     def _next_leg(self, k: int, position: np.ndarray) -> None:
         """At the end of the path: plan the next leg; if there is none to fly (the UAV is in
