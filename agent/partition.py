@@ -47,6 +47,10 @@ from agent.registry import Registry
 DEFAULT_MAX_ITER = 30
 _BATCH = 8
 _MAX_ANCHORS = 16
+_LANDMARKS = 16  # landmark rows per cluster for the core medoid bounds
+_TIGHT_BATCH = 64  # candidates per pass of the per-target bound
+_DENSE_CORE = 400  # 2-core sizes whose rows are all computed up front
+_CHUNK = 32  # candidates per (chunk, targets) work array
 _MAX_DELTA = 4  # changed members worth one Dijkstra each to carry bounds over
 _TIE_RTOL = 1e-9  # bounds come from other float sums: never prune a candidate that may tie
 _TIE_ATOL = 1e-9
@@ -76,6 +80,11 @@ class Space:
         """Pendant trees and 2-core of the graph (computed once per allocation, on demand)."""
         return Pendants.of(self.csr)
 
+    @functools.cached_property
+    def core_rows(self) -> CoreRows:
+        """Cache of Dijkstra rows on the 2-core (shared by full rows and medoid search)."""
+        return CoreRows(self.pendants.core_csr)
+
 
 class Metric(Protocol):
     def rows(self, space: Space, sources: np.ndarray) -> np.ndarray:
@@ -104,10 +113,8 @@ class GeodesicMetric:
         out = np.empty((len(src), len(space)))
         peeled = comp.peeled[src]
         if (~peeled).any():
-            core_rows = dijkstra(
-                comp.core_csr, directed=True, indices=comp.core_local[src[~peeled]]
-            )
-            out[~peeled] = np.atleast_2d(core_rows)[:, comp.root_local] + comp.delta
+            core_rows = space.core_rows.get(comp.core_local[src[~peeled]])
+            out[~peeled] = core_rows[:, comp.root_local] + comp.delta
         if peeled.any():
             out[peeled] = dijkstra(space.csr, directed=True, indices=src[peeled])
         return out
@@ -133,7 +140,9 @@ class EuclideanMetric:
         """Exact medoid by convexity: f(v) = sum_u |v - u| is convex, so the tangent plane at
         any evaluated member a, f(a) + g(a).(v - a) with g(a) = sum_{u != a} (a - u) / |a - u|,
         bounds f everywhere. Members are evaluated nearest the geometric median first, and the
-        planes of those around it prune everything farther out."""
+        planes of those around it prune everything farther out. Distances are computed among
+        the members only, element by element as `rows` computes them, so the sums are the
+        ones the all-pairs reference adds up."""
         pts = ctx.space.coords[members]
         y = _weiszfeld(pts)
         order = np.argsort(np.linalg.norm(pts - y, axis=1), kind="stable")
@@ -148,21 +157,21 @@ class EuclideanMetric:
         while queue:
             take = np.asarray(queue, dtype=np.int64)
             open_mask[take] = False
-            cols = members[take]
-            rows = ctx.dist.rows(cols)[:, members]
+            diff = pts[take][:, None, :] - pts[None, :, :]
+            rows = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
             sums = rows.sum(axis=1)
-            cols_seen.append(cols)
+            cols_seen.append(members[take])
             sums_seen.append(sums)
             best_sum = min(best_sum, float(sums.min()))
-            with np.errstate(divide="ignore", invalid="ignore"):
-                unit = (pts[take][:, None, :] - pts[None, :, :]) / rows[:, :, None]
-            grads = np.nan_to_num(unit, nan=0.0, posinf=0.0, neginf=0.0).sum(axis=1)
             rest = np.flatnonzero(open_mask)
             if len(rest) == 0:
                 break
-            planes = sums[:, None] + np.einsum(
-                "jk,jrk->jr", grads, pts[rest][None] - pts[take][:, None]
-            )
+            with np.errstate(divide="ignore"):
+                inv = np.where(rows > 0.0, 1.0 / rows, 0.0)
+            grads = pts[take] * inv.sum(axis=1)[:, None] - inv @ pts  # (k, 3)
+            planes = (sums - np.einsum("jk,jk->j", grads, pts[take]))[:, None] + grads @ pts[
+                rest
+            ].T
             bound[rest] = np.maximum(bound[rest], planes.max(axis=0))
             limit = best_sum * (1.0 + _TIE_RTOL) + _TIE_ATOL
             live = rest[bound[rest] <= limit]
@@ -170,7 +179,7 @@ class EuclideanMetric:
         return _best(np.concatenate(cols_seen), np.concatenate(sums_seen), current, ctx.rank)[0]
 
 
-def _weiszfeld(pts: np.ndarray, iterations: int = 12) -> np.ndarray:
+def _weiszfeld(pts: np.ndarray, iterations: int = 3) -> np.ndarray:
     """Approximate geometric median (only orders the search: exactness never depends on it)."""
     y = pts.mean(axis=0)
     for _ in range(iterations):
@@ -178,6 +187,41 @@ def _weiszfeld(pts: np.ndarray, iterations: int = 12) -> np.ndarray:
         w = 1.0 / np.maximum(d, 1e-9)
         y = (pts * w[:, None]).sum(axis=0) / w.sum()
     return y
+
+
+class CoreRows:
+    """Dijkstra rows of 2-core nodes over the 2-core only (core-local columns), cached.
+
+    The medoid search works on the 2-core (pendant members folded into their roots as
+    weights), so its rows are core-length; full rows are these plus the pendant offsets.
+    One growing matrix, gathered by fancy indexing, no per-row Python work.
+    """
+
+    def __init__(self, core_csr: csr_matrix) -> None:
+        self.csr = core_csr
+        n = core_csr.shape[0]
+        self.slot = np.full(n, -1, dtype=np.int64)
+        self.mat = np.empty((min(n, 32), n))
+        self.used = 0
+
+    def get(self, local: np.ndarray) -> np.ndarray:
+        """Rows (len(local), n_core) of the core-local nodes `local`."""
+        local = np.asarray(local, dtype=np.int64).reshape(-1)
+        need = np.unique(local[self.slot[local] < 0])
+        if len(need):
+            block = np.atleast_2d(dijkstra(self.csr, directed=True, indices=need))
+            end = self.used + len(need)
+            if end > len(self.mat):
+                grown = np.empty((max(end, 2 * len(self.mat)), self.mat.shape[1]))
+                grown[: self.used] = self.mat[: self.used]
+                self.mat = grown
+            self.mat[self.used : end] = block
+            self.slot[need] = np.arange(self.used, end)
+            self.used = end
+        return self.mat[self.slot[local]]
+
+    def has(self, local: np.ndarray) -> np.ndarray:
+        return self.slot[local] >= 0
 
 
 class Distances:
@@ -272,32 +316,38 @@ class Pendants:
 
     @staticmethod
     def of(csr: csr_matrix) -> Pendants:
+        """Peel all current leaves at once, round by round (numpy, no loop over nodes).
+
+        Two adjacent leaves (a one-edge tree left over) would peel each other: the larger
+        row stays, as the smaller one is peeled first.
+        """
         n = csr.shape[0]
-        indptr, indices, data = csr.indptr, csr.indices, csr.data
-        deg = np.diff(indptr).tolist()
-        alive = [True] * n
+        indptr, indices, data = csr.indptr, csr.indices.astype(np.int64), csr.data
+        deg = np.diff(indptr).astype(np.int64)
+        alive = np.ones(n, dtype=bool)
         parent = np.full(n, -1, dtype=np.int64)
         length = np.zeros(n)
         rounds: list[np.ndarray] = []
-        leaves = [i for i in range(n) if deg[i] == 1]
-        while leaves:
-            peeled, nxt = [], []
-            for x in leaves:
-                if not alive[x] or deg[x] != 1:
-                    continue
-                alive[x] = False
-                peeled.append(x)
-                for j in range(indptr[x], indptr[x + 1]):
-                    y = int(indices[j])
-                    if alive[y]:
-                        parent[x], length[x] = y, data[j]
-                        deg[y] -= 1
-                        if deg[y] == 1:
-                            nxt.append(y)
-                        break
-            if peeled:
-                rounds.append(np.asarray(peeled, dtype=np.int64))
-            leaves = nxt
+        leaves = np.flatnonzero(deg == 1)
+        leaf = np.zeros(n, dtype=bool)
+        while len(leaves):
+            span = indptr[leaves + 1] - indptr[leaves]
+            pos = np.repeat(indptr[leaves] - np.cumsum(span) + span, span) + np.arange(span.sum())
+            owner = np.repeat(leaves, span)
+            live = alive[indices[pos]]
+            pos, owner = pos[live], owner[live]  # one live neighbour per leaf
+            nb = indices[pos]
+            leaf[leaves] = True
+            go = ~(leaf[nb] & (nb < owner))
+            leaf[leaves] = False
+            x, y = owner[go], nb[go]
+            alive[x] = False
+            parent[x], length[x] = y, data[pos[go]]
+            np.subtract.at(deg, y, 1)
+            deg[x] = 0
+            rounds.append(x)
+            cand = np.unique(y)
+            leaves = cand[alive[cand] & (deg[cand] == 1)]
         is_peeled = ~np.asarray(alive, dtype=bool)
         core = np.flatnonzero(~is_peeled)
         core_local = np.full(n, -1, dtype=np.int64)
@@ -340,6 +390,8 @@ class Context:
     medoid_update: Callable[[Context, np.ndarray, int], int]
     memo: dict[tuple[int, bytes], int] = field(default_factory=dict)
     carry: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    landmarks: list[int] = field(default_factory=list)  # landmark rows so far, oldest first
+    landmark_set: set[int] = field(default_factory=set)
 
     @property
     def pendants(self) -> Pendants | None:
@@ -516,6 +568,8 @@ def pruned_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
         ctx.memo[key] = best
         return best
     own = getattr(ctx.dist.metric, "medoid", None)
+    if own is None and ctx.pendants is not None:
+        own = core_medoid
     if own is not None:
         best = ctx.memo[key] = own(ctx, members, current)
         return best
@@ -577,6 +631,206 @@ def pruned_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
     return best
 
 
+def weighted_abs_sums(
+    vals: np.ndarray, w: np.ndarray, q: np.ndarray, group: np.ndarray | None = None
+) -> np.ndarray:
+    """out[a, g, k] = sum over j in group g of w[j] |vals[a, j] - q[a, k]|.
+
+    One sort of all (landmark, group) blocks laid end to end and shifted apart, one
+    searchsorted of the (sorted) queries; a sum is then q (2 W_below - W) + P - 2 P_below
+    from prefix sums of w and w * x. O(A (m log m + G k log m)).
+    """
+    n_land, m = vals.shape
+    group = np.zeros(m, dtype=np.int64) if group is None else group
+    n_groups = int(group.max()) + 1 if m else 1
+    lo = float(min(vals.min(), q.min())) if m else 0.0
+    step = float(max(vals.max(), q.max())) - lo + 1.0 if m else 1.0
+    block = np.arange(n_land)[:, None] * n_groups + group[None, :]
+    keys = (vals - lo) + block * step
+    order = np.argsort(keys, axis=None, kind="stable")
+    keys = keys.ravel()[order]
+    x = (vals - lo).ravel()[order]
+    ww = np.tile(w, n_land)[order]
+    cw = np.zeros(n_land * m + 1)
+    cx = np.zeros(n_land * m + 1)
+    np.cumsum(ww, out=cw[1:])
+    np.cumsum(ww * x, out=cx[1:])
+    sizes = np.tile(np.bincount(group, minlength=n_groups), n_land)
+    starts = np.zeros(n_land * n_groups + 1, dtype=np.int64)
+    np.cumsum(sizes, out=starts[1:])
+    qs_order = np.argsort(q, axis=1, kind="stable")
+    qs = np.take_along_axis(q, qs_order, axis=1) - lo  # (a, k) sorted
+    shift = (np.arange(n_land * n_groups) * step).reshape(n_land, n_groups, 1)
+    i = np.searchsorted(keys, (qs[:, None, :] + shift).ravel()).reshape(n_land, n_groups, -1)
+    s0 = starts[:-1].reshape(n_land, n_groups, 1)
+    s1 = starts[1:].reshape(n_land, n_groups, 1)
+    w_below = cw[i] - cw[s0]
+    x_below = cx[i] - cx[s0]
+    w_all = cw[s1] - cw[s0]
+    x_all = cx[s1] - cx[s0]
+    qq = qs[:, None, :]
+    val = qq * (2 * w_below - w_all) + x_all - 2 * x_below
+    out = np.empty_like(val)
+    np.put_along_axis(out, np.broadcast_to(qs_order[:, None, :], val.shape), val, axis=2)
+    return out
+
+
+def pair_bounds(vals: np.ndarray, w: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """out[k] = sum_j w[j] max_a |vals[a, j] - q[a, k]|: the best landmark for each pair.
+
+    The tightest of these bounds and the dearest, O(k m A): for the last few candidates.
+    """
+    out = np.empty(q.shape[1])
+    for lo in range(0, q.shape[1], _CHUNK):
+        part = q[:, lo : lo + _CHUNK]
+        best = np.abs(vals[0][None, :] - part[0][:, None])
+        for a in range(1, len(vals)):
+            np.maximum(best, np.abs(vals[a][None, :] - part[a][:, None]), out=best)
+        out[lo : lo + _CHUNK] = best @ w
+    return out
+
+
+def _core_landmarks(ctx: Context, core_members: np.ndarray, start: int) -> np.ndarray:
+    """Up to `_LANDMARKS` core members spread over the cluster (graph rows).
+
+    Peripheral landmarks make |d(a, u) - d(a, v)| tight (v on the way from a to u), so they
+    are picked farthest-first in space from the landmarks of earlier iterations still in the
+    cluster (their rows are cached) or from `start`. Any choice keeps the result exact.
+    """
+    mask = ctx.member_mask(core_members)
+    chosen = [c for c in ctx.landmarks if mask[c]]
+    pts = ctx.space.coords[core_members]
+    seeds = ctx.space.coords[chosen or [start]]
+    near = np.sqrt(((pts[:, None, :] - seeds[None, :, :]) ** 2).sum(axis=2)).min(axis=1)
+    while len(chosen) < min(_LANDMARKS, len(core_members)):
+        i = int(np.argmax(near))
+        if near[i] <= 0.0:
+            break
+        chosen.append(int(core_members[i]))
+        np.minimum(near, np.sqrt(((pts - pts[i]) ** 2).sum(axis=1)), out=near)
+    for c in chosen:
+        if c not in ctx.landmark_set:
+            ctx.landmark_set.add(c)
+            ctx.landmarks.append(c)
+    return np.asarray(chosen, dtype=np.int64)
+
+
+def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
+    """Exact medoid for a shortest-path metric, searched on the 2-core.
+
+    For a 2-core node v, a pendant member u is reached through its root r(u):
+    S(v) = sum_u d(v, r(u)) + sum_u depth(u), a weighted sum over core nodes only, so rows
+    are core-length. Pendant members are candidates only when `Pendants.dominated` does not
+    rule them out (then summed from full rows). Core candidates are sorted out by lower
+    bounds of increasing cost and tightness from landmark rows L (all valid by the triangle
+    inequality |L(a, x) - L(a, v)| <= d(x, v)): one landmark for the whole sum, the best
+    landmark per group of targets, the best landmark per target; the survivors are summed
+    exactly, lowest bound first, until every bound exceeds the best sum (with the tie slack).
+    The contenders within the slack are finally summed from full rows exactly as
+    `brute_medoid` sums them, and the same tie rule picks among them, so the answer is the
+    reference's to the last bit.
+    """
+    space = ctx.space
+    pend = space.pendants
+    cr = space.core_rows
+    m = len(members)
+    mask = ctx.member_mask(members)
+    peeled = pend.peeled[members]
+    dom = pend.dominated(mask, m)[members]
+    w_all = np.bincount(pend.root_local[members], minlength=cr.csr.shape[0]).astype(float)
+    targets = np.flatnonzero(w_all)
+    w = w_all[targets]
+    const = float(pend.delta[members].sum())
+    cols: list[np.ndarray] = []
+    sums: list[np.ndarray] = []
+    extra = members[peeled & ~dom]
+    if len(extra):
+        cols.append(extra)
+        sums.append(ctx.dist.rows(extra)[:, members].sum(axis=1))
+    cand = members[~peeled]
+    local = pend.core_local[cand]
+    have = cr.has(local)
+    if have.any():
+        cols.append(cand[have])
+        sums.append(cr.get(local[have])[:, targets] @ w + const)
+    best_sum = min((float(x.min()) for x in sums if len(x)), default=np.inf)
+    cand, local = cand[~have], local[~have]
+    lower = np.zeros(len(space))
+    for c, x in zip(cols, sums, strict=True):
+        lower[c] = x
+    if len(cand):
+        bound = np.zeros(len(cand))
+        carried = _carried_bound(ctx, mask, members, cand, current)
+        if carried is not None:
+            bound = np.maximum(bound, carried)
+        land = None
+        level = np.zeros(len(cand), dtype=np.int8)  # bounds so far: 0 none, 1 single,
+        group = None  # 2 grouped, 3 per target
+        while len(cand):
+            limit = best_sum * (1.0 + _TIE_RTOL) + _TIE_ATOL
+            keep = bound <= limit
+            lower[cand[~keep]] = bound[~keep]
+            cand, local, bound, level = cand[keep], local[keep], bound[keep], level[keep]
+            if len(cand) == 0:
+                break
+            order = np.argsort(bound, kind="stable")
+            head = int(level[order[:_BATCH]].min())
+            if head == 1 and not np.isfinite(best_sum):
+                head = 3  # probe: one exact batch first, so the limit is worth pruning with
+            if head < 3:
+                if land is None:
+                    start = int(cand[order[0]]) if not np.isfinite(best_sum) else current
+                    pick = _core_landmarks(ctx, members[~peeled], start)
+                    land = cr.get(pend.core_local[pick])
+                    land = land[np.all(np.isfinite(land[:, targets]), axis=1)]
+                if len(land) == 0:
+                    level[:] = 3
+                    continue
+                vals, q = land[:, targets], land[:, local]
+                if head == 0:
+                    fresh = np.flatnonzero(level == 0)
+                    single = weighted_abs_sums(vals, w, q[:, fresh])[:, 0, :].max(axis=0)
+                    bound[fresh] = np.maximum(bound[fresh], single + const)
+                    level[fresh] = 1
+                    group = None
+                elif head == 1:
+                    if group is None:
+                        ref = int(order[0])
+                        gap = np.abs(vals - q[:, [ref]])
+                        gap[q[:, ref] <= 0.0] = -1.0
+                        group = np.argmax(gap, axis=0)
+                    loose = order[level[order] == 1][: 4 * _TIGHT_BATCH]
+                    grouped = weighted_abs_sums(vals, w, q[:, loose], group)
+                    bound[loose] = np.maximum(bound[loose], grouped.max(axis=0).sum(axis=0) + const)
+                    level[loose] = 2
+                else:
+                    loose = order[level[order] == 2][:_TIGHT_BATCH]
+                    tight = pair_bounds(vals, w, q[:, loose]) + const
+                    bound[loose] = np.maximum(bound[loose], tight)
+                    level[loose] = 3
+                continue
+            take, rest = order[:_BATCH], order[_BATCH:]
+            block = cr.get(local[take])
+            got = block[:, targets] @ w + const
+            cols.append(cand[take])
+            sums.append(got)
+            lower[cand[take]] = got
+            best_sum = min(best_sum, float(got.min()))
+            cand, local, bound, level = cand[rest], local[rest], bound[rest], level[rest]
+            if len(cand):  # new rows lie among the candidates: tight for their neighbours
+                block = block[np.all(np.isfinite(block[:, targets]), axis=1)]
+                if len(block):
+                    near = weighted_abs_sums(block[:, targets], w, block[:, local])
+                    bound = np.maximum(bound, near[:, 0, :].max(axis=0) + const)
+    allc, alls = np.concatenate(cols), np.concatenate(sums)
+    limit = float(alls.min()) * (1.0 + _TIE_RTOL) + _TIE_ATOL
+    contenders = allc[alls <= limit]
+    exact = ctx.dist.rows(contenders)[:, members].sum(axis=1)  # as brute_medoid sums
+    best, _ = _best(contenders, exact, current, ctx.rank)
+    ctx.carry[best] = (mask, lower)
+    return best
+
+
 def brute_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
     """Reference medoid update: every member's exact distance sum, same tie rule."""
     sums = ctx.dist.rows(members)[:, members].sum(axis=1)
@@ -607,6 +861,11 @@ def _kmedoids(ctx: Context, *, rng: np.random.Generator | None, max_iter: int) -
     k = min(len(ctx.uav_cols), len(domain))
     if k == 0:
         return MethodResult(owner, {})
+    pend = ctx.pendants
+    if pend is not None and ctx.medoid_update is pruned_medoid:
+        core = pend.core_csr.shape[0]
+        if core <= _DENSE_CORE:  # one Dijkstra call for every core row beats any pruning
+            ctx.space.core_rows.get(np.arange(core))
     medoids = farthest_first(ctx, domain, k)
     labels = _assign_to_medoids(ctx, domain, medoids)
     iterations = 0
@@ -665,9 +924,9 @@ def _run(
         raise ValueError(f"max_iter must be >= 0, got {max_iter}")
     space = Space.of(graph)
     dist: Distances = FullDistances(space, met) if full else Distances(space, met)
-    kinds = [graph.kind(int(i)) for i in space.ids]
-    mobile = np.fromiter((k == "M" for k in kinds), dtype=bool, count=len(kinds))
     uav_cols = {u: space.index[nid] for u, nid in graph.uavs().items()}
+    mobile = np.zeros(len(space), dtype=bool)
+    mobile[list(uav_cols.values())] = True
     ctx = Context(
         space=space,
         dist=dist,
