@@ -92,7 +92,8 @@ class Explorer:
                 explored_fraction=settings.explored_fraction,
             )
         )
-        self.free = FreeSpace(self.map, FreeSpaceParams(robot_radius=robot_radius))
+        self.free = FreeSpace(self.map, FreeSpaceParams(
+            robot_radius=robot_radius + settings.safety_margin))
         self.graph = ExplorationGraph()
         self.updater = GraphUpdater(
             self.graph,
@@ -296,6 +297,8 @@ class Explorer:
         its target GES) and the GES stays unfinished for DWELL_TICKS of scanning, what is left
         of it cannot be seen from its free space: deem it infeasible (paper stage 3), and tell
         the peers through the next batch."""
+        if self.target_ges is None:
+            return
         if not self._final_leg:
             if not self._plan(position):
                 self.target_ges = None

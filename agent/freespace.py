@@ -5,12 +5,14 @@ the coarsest size that keeps cells aligned with voxels and still leaves the thin
 passages several cells wide (maze4's narrowest doorway is about 1.7 m), while cutting the node
 count 8x against voxels so that a 6 m Dijkstra window stays near 60k cells.
 
-Traversable cell: no OCCUPIED voxel in it, at least ``min_free_voxels`` FREE voxels (half by
-default: a few voxels missed between diverging rays do not punch holes in seen free space),
-and no occupied cell whose box comes closer than ``robot_radius`` to its centre. With
+Traversable cell: every cell whose box comes closer than ``robot_radius`` to its centre
+(itself included) is *clear*: no OCCUPIED voxel, and at least ``min_free_voxels`` FREE voxels
+(half by default: a few voxels missed between diverging rays do not punch holes in seen free
+space). Unknown space is inflated like obstacles, because an unseen wall may stand in it: a
+path along the edge of the known free space would otherwise graze walls not yet mapped. With
 r = 0.25 m and 0.2 m cells that is the 3x3x3 neighbourhood, so a cell centre keeps at least
-0.3 m from any occupied voxel. Cells within the same margin of the exploration box faces are
-never traversable (the box bounds the flight volume).
+0.3 m from any occupied or unknown cell. Cells within the same margin of the exploration box
+faces are never traversable (the box bounds the flight volume).
 
 Connectivity: 26-neighbour, edge length = centre distance (chamfer, within 8 % of Euclidean);
 paths are then shortcut by line of sight. A sample point is in line of sight when all 8 cells
@@ -28,6 +30,7 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import convolve
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -103,6 +106,8 @@ class DistanceField:
     def cell_distance(self, flat_cells: np.ndarray) -> np.ndarray:
         """Distance to global cells (inf if unreachable or outside the window)."""
         node = self._nodes(np.asarray(flat_cells, np.int64))
+        if self.dist.size == 0:  # the source had no traversable cell: nothing is reachable
+            return np.full(node.shape, np.inf)
         return np.where(node >= 0, self.dist[np.maximum(node, 0)], np.inf)
 
     def _best_cells(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -169,11 +174,12 @@ class FreeSpace:
             else (cv**3 + 1) // 2
         )
         self.kernel = self._inflation_kernel()
+        self._reach = int(np.abs(self.kernel).max()) if self.kernel.size else 0
         self._cell_voxels = np.array(list(itertools.product(range(cv), repeat=3)), np.int64)
         self.inner = self._inner_mask()
         self.n_free = np.zeros(self.shape, np.uint8)
         self.n_occ = np.zeros(self.shape, np.uint8)
-        self.occ_near = np.zeros(self.shape, np.uint16)
+        self.bad_near = np.zeros(self.shape, np.uint16)  # non-clear cells within the kernel
         self.trav = np.zeros(self.shape, bool)
         self._weights = np.zeros(0)
         self._indptr = np.zeros(1, np.int32)
@@ -224,41 +230,46 @@ class FreeSpace:
         blocks = padded.reshape(self.shape[0], cv, self.shape[1], cv, self.shape[2], cv)
         self.n_free[...] = (blocks == FREE).sum(axis=(1, 3, 5))
         self.n_occ[...] = (blocks == OCCUPIED).sum(axis=(1, 3, 5))
-        self.occ_near[...] = 0
-        occ_cells = np.flatnonzero(self.n_occ.reshape(-1) > 0)
-        self._add_occupied(occ_cells)
+        bad = ~self._clear(np.arange(self.trav.size)).reshape(self.shape)
+        weights = np.zeros((2 * self._reach + 1,) * 3, np.uint16)
+        weights[tuple((self.kernel + self._reach).T)] = 1
+        self.bad_near[...] = convolve(bad.astype(np.uint16), weights, mode="constant", cval=0)
         self.trav[...] = self._trav_of(np.arange(self.trav.size)).reshape(self.shape)
 
-    def _add_occupied(self, cells: np.ndarray) -> np.ndarray:
-        """Count newly occupied cells in their inflation neighbourhood; returns touched cells."""
+    def _spread(self, cells: np.ndarray, step: int) -> np.ndarray:
+        """Add ``step`` to the non-clear count of every cell within the kernel of ``cells``."""
         if cells.size == 0:
             return np.zeros(0, np.int64)
         ijk = np.stack(np.unravel_index(cells, self.shape), axis=1)
         around = (ijk[:, None, :] + self.kernel[None, :, :]).reshape(-1, 3)
         ok = np.all((around >= 0) & (around < self.shape_arr), axis=1)
         flat = self.flat_of(around[ok])
-        np.add.at(self.occ_near.reshape(-1), flat, 1)
+        counts = self.bad_near.reshape(-1)
+        if step > 0:
+            np.add.at(counts, flat, np.uint16(step))
+        else:
+            np.subtract.at(counts, flat, np.uint16(-step))
         return flat
 
+    def _clear(self, cells: np.ndarray) -> np.ndarray:
+        return (self.n_free.reshape(-1)[cells] >= self.min_free) & (
+            self.n_occ.reshape(-1)[cells] == 0)
+
     def _trav_of(self, cells: np.ndarray) -> np.ndarray:
-        return (
-            (self.n_free.reshape(-1)[cells] >= self.min_free)
-            & (self.n_occ.reshape(-1)[cells] == 0)
-            & (self.occ_near.reshape(-1)[cells] == 0)
-            & self.inner.reshape(-1)[cells]
-        )
+        return (self.bad_near.reshape(-1)[cells] == 0) & self.inner.reshape(-1)[cells]
 
     def update(self, delta: ScanDelta) -> FreeChange:
-        """Refresh the cells holding changed voxels and the neighbourhoods of new obstacles."""
+        """Refresh the cells holding changed voxels and the neighbourhoods whose count moved."""
         if len(delta) == 0:
             return FreeChange(np.zeros(0, np.int64), np.zeros(0, np.int64))
         vm = self.vmap
         vijk = np.stack(np.unravel_index(delta.indices, vm.shape), axis=1)
         cells = np.unique(self.flat_of(vijk // self.cv))
-        was_occ = self.n_occ.reshape(-1)[cells] > 0
+        was_clear = self._clear(cells)
         self._recount(cells)
-        now_occ = self.n_occ.reshape(-1)[cells] > 0
-        spread = self._add_occupied(cells[now_occ & ~was_occ])
+        now_clear = self._clear(cells)
+        spread = np.concatenate([self._spread(cells[now_clear & ~was_clear], -1),
+                                 self._spread(cells[was_clear & ~now_clear], +1)])
         touched = np.unique(np.concatenate([cells, spread]))
         flat_trav = self.trav.reshape(-1)
         before = flat_trav[touched]

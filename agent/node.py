@@ -180,6 +180,7 @@ class AgentNode:
                 for old in [k for k in store if k <= tick.k]:
                     del store[old]
         shares = []
+        rx.sort(key=lambda m: (m.k_sent, m.src, m.payload))  # arrival order must not matter
         for msg in rx:
             try:
                 shares.append(wire.decode(msg.payload, wire.Share))
@@ -254,6 +255,19 @@ class AgentNode:
             self.log.write(
                 "/agent/graph", tick.t, self._scene(tick.t, d), schema_name=logs.SCENE_UPDATE
             )
+
+    def _graph_data(self, t: float, d: Decision) -> dict:
+        """The extended graph as plain data, for plots and analysis (the scene is for eyes)."""
+        graph = d.extended if d.extended is not None else self.explorer.graph
+        owner = d.allocation.owner if d.allocation is not None else {}
+        nodes = [{"id": n, "pos": [round(float(c), 3) for c in graph.position(n)],
+                  "kind": graph.kind(n), "ext": graph.is_extension(n), "owner": owner.get(n)}
+                 for n in graph.nodes()]
+        medoids = {} if d.allocation is None else {str(u): m for u, m in
+                                                   d.allocation.medoid.items()}
+        return {"t": t, "uav": self.uav, "nodes": nodes,
+                "edges": [[a, b] for a, b, _ in graph.edges()], "medoids": medoids,
+                "path": np.asarray(d.path).round(3).tolist()}
 
     def _scene(self, t: float, d: Decision) -> dict:
         """The extended graph coloured by owner, medoids large, the path as a line."""

@@ -195,7 +195,7 @@ def test_incremental_update_matches_rebuild() -> None:
         change = fs.update(delta)
         ref = FreeSpace(vm)
         np.testing.assert_array_equal(fs.trav, ref.trav)
-        np.testing.assert_array_equal(fs.occ_near, ref.occ_near)
+        np.testing.assert_array_equal(fs.bad_near, ref.bad_near)
         assert np.all(ref.trav.reshape(-1)[change.opened])
         assert not np.any(ref.trav.reshape(-1)[change.closed])
         origin = origin + np.array([0.8, 0.0, 0.0])
