@@ -47,8 +47,9 @@ from agent.registry import Registry
 DEFAULT_MAX_ITER = 30
 _BATCH = 8
 _MAX_ANCHORS = 16
-_LANDMARKS = 16  # landmark rows per cluster for the core medoid bounds
-_TIGHT_BATCH = 64  # candidates per pass of the per-target bound
+_LANDMARKS = 12  # landmark rows per cluster for the core medoid bounds
+_TIGHT_BATCH = 32  # candidates per pass of the per-target bound
+_CORE_BATCH = 4  # exact core sums per round (each round tightens the others)
 _DENSE_CORE = 400  # 2-core sizes whose rows are all computed up front
 _CHUNK = 32  # candidates per (chunk, targets) work array
 _MAX_DELTA = 4  # changed members worth one Dijkstra each to carry bounds over
@@ -631,48 +632,57 @@ def pruned_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
     return best
 
 
+class SortedLandmarks:
+    """Landmark values over weighted targets, sorted once, for many abs-deviation queries.
+
+    query(q)[a, g, k] = sum over targets j in group g of w[j] |vals[a, j] - q[a, k]|: every
+    (landmark, group) block is laid end to end and shifted apart, so one searchsorted finds
+    how many values lie below each query, and a sum is q (2 W_below - W) + X - 2 X_below
+    from prefix sums of w and w * x. O(A m log m) once, O(A G k log m) per query batch.
+    """
+
+    def __init__(self, vals: np.ndarray, w: np.ndarray, group: np.ndarray | None = None):
+        n_land, m = vals.shape
+        group = np.zeros(m, dtype=np.int64) if group is None else group
+        self.n_groups = int(group.max()) + 1 if m else 1
+        self.lo = float(vals.min()) if vals.size else 0.0
+        self.step = float(vals.max()) - self.lo + 1.0 if vals.size else 1.0
+        x = vals - self.lo
+        order = np.argsort(group * self.step + x, axis=1)
+        row_shift = (np.arange(n_land) * self.n_groups * self.step)[:, None]
+        self.keys = (np.take_along_axis(group * self.step + x, order, axis=1) + row_shift).ravel()
+        ww = w[order]
+        self.cw = np.zeros(n_land * m + 1)
+        self.cx = np.zeros(n_land * m + 1)
+        np.cumsum(ww, out=self.cw[1:])
+        np.cumsum(ww * np.take_along_axis(x, order, axis=1), out=self.cx[1:])
+        sizes = np.tile(np.bincount(group, minlength=self.n_groups), n_land)
+        starts = np.zeros(n_land * self.n_groups + 1, dtype=np.int64)
+        np.cumsum(sizes, out=starts[1:])
+        self.s0 = starts[:-1].reshape(n_land, self.n_groups, 1)
+        self.s1 = starts[1:].reshape(n_land, self.n_groups, 1)
+        self.n_land = n_land
+
+    def query(self, q: np.ndarray) -> np.ndarray:
+        x = q - self.lo  # (a, k)
+        key = np.clip(x, -0.5, self.step - 0.5)  # outside the values: all above or all below
+        shift = (np.arange(self.n_land * self.n_groups) * self.step).reshape(
+            self.n_land, self.n_groups, 1
+        )
+        i = np.searchsorted(self.keys, (key[:, None, :] + shift).ravel()).reshape(
+            self.n_land, self.n_groups, -1
+        )
+        cw, cx, s0, s1 = self.cw, self.cx, self.s0, self.s1
+        w_below, x_below = cw[i] - cw[s0], cx[i] - cx[s0]
+        xq = x[:, None, :]
+        return xq * (2 * w_below - (cw[s1] - cw[s0])) + (cx[s1] - cx[s0]) - 2 * x_below
+
+
 def weighted_abs_sums(
     vals: np.ndarray, w: np.ndarray, q: np.ndarray, group: np.ndarray | None = None
 ) -> np.ndarray:
-    """out[a, g, k] = sum over j in group g of w[j] |vals[a, j] - q[a, k]|.
-
-    One sort of all (landmark, group) blocks laid end to end and shifted apart, one
-    searchsorted of the (sorted) queries; a sum is then q (2 W_below - W) + P - 2 P_below
-    from prefix sums of w and w * x. O(A (m log m + G k log m)).
-    """
-    n_land, m = vals.shape
-    group = np.zeros(m, dtype=np.int64) if group is None else group
-    n_groups = int(group.max()) + 1 if m else 1
-    lo = float(min(vals.min(), q.min())) if m else 0.0
-    step = float(max(vals.max(), q.max())) - lo + 1.0 if m else 1.0
-    block = np.arange(n_land)[:, None] * n_groups + group[None, :]
-    keys = (vals - lo) + block * step
-    order = np.argsort(keys, axis=None, kind="stable")
-    keys = keys.ravel()[order]
-    x = (vals - lo).ravel()[order]
-    ww = np.tile(w, n_land)[order]
-    cw = np.zeros(n_land * m + 1)
-    cx = np.zeros(n_land * m + 1)
-    np.cumsum(ww, out=cw[1:])
-    np.cumsum(ww * x, out=cx[1:])
-    sizes = np.tile(np.bincount(group, minlength=n_groups), n_land)
-    starts = np.zeros(n_land * n_groups + 1, dtype=np.int64)
-    np.cumsum(sizes, out=starts[1:])
-    qs_order = np.argsort(q, axis=1, kind="stable")
-    qs = np.take_along_axis(q, qs_order, axis=1) - lo  # (a, k) sorted
-    shift = (np.arange(n_land * n_groups) * step).reshape(n_land, n_groups, 1)
-    i = np.searchsorted(keys, (qs[:, None, :] + shift).ravel()).reshape(n_land, n_groups, -1)
-    s0 = starts[:-1].reshape(n_land, n_groups, 1)
-    s1 = starts[1:].reshape(n_land, n_groups, 1)
-    w_below = cw[i] - cw[s0]
-    x_below = cx[i] - cx[s0]
-    w_all = cw[s1] - cw[s0]
-    x_all = cx[s1] - cx[s0]
-    qq = qs[:, None, :]
-    val = qq * (2 * w_below - w_all) + x_all - 2 * x_below
-    out = np.empty_like(val)
-    np.put_along_axis(out, np.broadcast_to(qs_order[:, None, :], val.shape), val, axis=2)
-    return out
+    """out[a, g, k] = sum over j in group g of w[j] |vals[a, j] - q[a, k]| (`SortedLandmarks`)."""
+    return SortedLandmarks(vals, w, group).query(q)
 
 
 def pair_bounds(vals: np.ndarray, w: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -765,7 +775,7 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
             bound = np.maximum(bound, carried)
         land = None
         level = np.zeros(len(cand), dtype=np.int8)  # bounds so far: 0 none, 1 single,
-        group = None  # 2 grouped, 3 per target
+        grouped: SortedLandmarks | None = None  # 2 grouped, 3 per target
         while len(cand):
             limit = best_sum * (1.0 + _TIE_RTOL) + _TIE_ATOL
             keep = bound <= limit
@@ -774,7 +784,7 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
             if len(cand) == 0:
                 break
             order = np.argsort(bound, kind="stable")
-            head = int(level[order[:_BATCH]].min())
+            head = int(level[order[:_CORE_BATCH]].min())
             if head == 1 and not np.isfinite(best_sum):
                 head = 3  # probe: one exact batch first, so the limit is worth pruning with
             if head < 3:
@@ -789,19 +799,18 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
                 vals, q = land[:, targets], land[:, local]
                 if head == 0:
                     fresh = np.flatnonzero(level == 0)
-                    single = weighted_abs_sums(vals, w, q[:, fresh])[:, 0, :].max(axis=0)
+                    single = SortedLandmarks(vals, w).query(q[:, fresh])[:, 0, :].max(axis=0)
                     bound[fresh] = np.maximum(bound[fresh], single + const)
                     level[fresh] = 1
-                    group = None
                 elif head == 1:
-                    if group is None:
+                    if grouped is None:
                         ref = int(order[0])
                         gap = np.abs(vals - q[:, [ref]])
                         gap[q[:, ref] <= 0.0] = -1.0
-                        group = np.argmax(gap, axis=0)
+                        grouped = SortedLandmarks(vals, w, np.argmax(gap, axis=0))
                     loose = order[level[order] == 1][: 4 * _TIGHT_BATCH]
-                    grouped = weighted_abs_sums(vals, w, q[:, loose], group)
-                    bound[loose] = np.maximum(bound[loose], grouped.max(axis=0).sum(axis=0) + const)
+                    per = grouped.query(q[:, loose]).max(axis=0).sum(axis=0)
+                    bound[loose] = np.maximum(bound[loose], per + const)
                     level[loose] = 2
                 else:
                     loose = order[level[order] == 2][:_TIGHT_BATCH]
@@ -809,7 +818,7 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
                     bound[loose] = np.maximum(bound[loose], tight)
                     level[loose] = 3
                 continue
-            take, rest = order[:_BATCH], order[_BATCH:]
+            take, rest = order[:_CORE_BATCH], order[_CORE_BATCH:]
             block = cr.get(local[take])
             got = block[:, targets] @ w + const
             cols.append(cand[take])
@@ -820,7 +829,7 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
             if len(cand):  # new rows lie among the candidates: tight for their neighbours
                 block = block[np.all(np.isfinite(block[:, targets]), axis=1)]
                 if len(block):
-                    near = weighted_abs_sums(block[:, targets], w, block[:, local])
+                    near = SortedLandmarks(block[:, targets], w).query(block[:, local])
                     bound = np.maximum(bound, near[:, 0, :].max(axis=0) + const)
     allc, alls = np.concatenate(cols), np.concatenate(sums)
     limit = float(alls.min()) * (1.0 + _TIE_RTOL) + _TIE_ATOL
