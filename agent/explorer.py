@@ -78,10 +78,14 @@ class Explorer:
         dt: float,
         seed: int,
         robot_radius: float = 0.25,
+        brake: float = 1.6,
     ) -> None:
         self.uav = uav
         self.s = settings
         self.dt = dt
+        self.brake = brake
+        """Deceleration (m/s^2) the UAV can count on, for stopping-point planning."""
+        self.velocity = np.zeros(3)
         self.box_min = np.asarray(box_min, float)
         self.map = VoxelMap(
             MapParams(
@@ -128,8 +132,10 @@ class Explorer:
         position: np.ndarray,
         scan: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
         shares: list[Share],
+        velocity: np.ndarray | None = None,
     ) -> Decision:
         position = np.asarray(position, float)
+        self.velocity = np.zeros(3) if velocity is None else np.asarray(velocity, float)
         deltas = []
         if scan is not None:
             deltas.append(self._integrate_own(*scan))
@@ -262,7 +268,10 @@ class Explorer:
             if ges != self.target_ges:
                 self._dwell_since = None
             self.target_ges = ges
-            if target is None or self._plan(position):
+            if target is None:
+                self.path = np.zeros((0, 3), np.float32)  # nothing to do: hold
+                return
+            if self._plan(position):
                 return
             self._unreachable[self.target_ges] = k + UNREACHABLE_TICKS
             excluded.add(target)
@@ -332,17 +341,32 @@ class Explorer:
         nodes, dist = route
         reach = float(dist[-1])
         self._final_leg = reach <= LOCAL_PLAN
+        start = self._stopping_point(position)
         if self._final_leg:
-            path = self.updater.path_to_ges(position, self.target_ges, reach * 1.25 + 1.0)
+            path = self.updater.path_to_ges(start, self.target_ges, reach * 1.25 + 1.5)
         else:
             i = int(np.searchsorted(dist, LOCAL_PLAN, side="right")) - 1
             via = nodes[max(i, 1)]
-            path = self.free.path(position, self.graph.position(via),
-                                  float(dist[max(i, 1)]) * 1.25 + 1.0)
+            path = self.free.path(start, self.graph.position(via),
+                                  float(dist[max(i, 1)]) * 1.25 + 1.5)
         if path is None:
             return False
+        if start is not position:
+            path = np.vstack([position, path])
         self.path = np.asarray(path, np.float32)
         return True
+
+    def _stopping_point(self, position: np.ndarray) -> np.ndarray:
+        """Where the UAV would stop braking now; new paths start there, so that a UAV turning
+        at speed drifts along planned free space and not into a wall. The UAV itself when it
+        is (nearly) still or when that drift is not clear."""
+        v = self.velocity
+        speed = float(np.linalg.norm(v))
+        if speed < 0.3:
+            return position
+        stop = position + v * (speed / (2.0 * self.brake))
+        probe = np.linspace(position, stop, max(2, int(np.ceil(speed**2 / self.brake / 0.1))))
+        return stop if bool(self.free.is_traversable(probe[1:]).all()) else position
 
 
 DWELL_TICKS = 20

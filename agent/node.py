@@ -59,6 +59,7 @@ class AgentNode:
             dt=scenario.world.dt,
             seed=scenario.run.seed,
             robot_radius=scenario.world.uav_radius,
+            brake=0.8 * scenario.world.max_accel,
         )
         self.log = logs.McapLog(
             out_dir / f"agent-{uav}.mcap",
@@ -187,7 +188,8 @@ class AgentNode:
             except wire.WireError:
                 self.drops["bad_share"] += 1
         sensed = None if scan is None else (np.asarray(scan.origin), scan.ends, scan.hits)
-        decision = self.explorer.tick(tick.k, tick.t, np.asarray(pose.position), sensed, shares)
+        decision = self.explorer.tick(tick.k, tick.t, np.asarray(pose.position), sensed, shares,
+                                      velocity=np.asarray(pose.velocity))
         self.bus.publish(
             self.keys.tx(self.uav), wire.Tx(k=tick.k, src=self.uav, packets=decision.packets)
         )

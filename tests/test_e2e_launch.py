@@ -1,0 +1,123 @@
+"""`swarm launch` end to end: real processes (router, world, netem, agents) over real Zenoh.
+
+The small test world with two UAVs keeps each run to a few seconds of wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from swarm.logs import LogReader
+
+pytestmark = pytest.mark.e2e
+ROOT = Path(__file__).resolve().parent.parent
+VOLATILE = {"tau", "wall_time", "speedup"}
+
+
+def launch(out: Path, *args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "launch.cli", "launch", "--world", "small", "--agents", "2",
+           "--out", str(out), "--quiet", *args]
+    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+def metrics(run: Path) -> dict:
+    return json.loads((run / "metrics.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def loc_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("e2e") / "loc"
+    proc = launch(out, "--seed", "3")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out
+
+
+def test_small_world_reaches_the_goal_with_real_processes(loc_run: Path) -> None:
+    m = metrics(loc_run)
+    assert m["T_tot"] is not None and m["coverage_final"] >= 0.95
+    assert m["collisions"] == 0
+    assert m["D_avg"] > 0 and m["B_tot"] > 0 and m["tau"] is not None
+    assert m["failed_processes"] == []
+    for name in ("world.mcap", "netem.mcap", "agent-0.mcap", "agent-1.mcap"):
+        reader = LogReader(loc_run / name)
+        assert sum(1 for _ in reader.records()) > 0
+        assert not reader.interrupted, name
+    cfg = (loc_run / "config.toml").read_text()
+    assert 'connect = ["tcp/127.0.0.1:' in cfg and "small-" in cfg
+
+
+def test_same_seed_gives_the_same_metrics(loc_run: Path, tmp_path: Path) -> None:
+    proc = launch(tmp_path / "again", "--seed", "3")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    a, b = metrics(loc_run), metrics(tmp_path / "again")
+    assert {k: v for k, v in a.items() if k not in VOLATILE} == \
+        {k: v for k, v in b.items() if k not in VOLATILE}
+
+
+def test_glob_and_loc_give_different_traffic(tmp_path: Path) -> None:
+    scenario = tmp_path / "short-range.toml"
+    scenario.write_text((ROOT / "launch/scenarios/small.toml").read_text()
+                        .replace("r_c = 6.0", "r_c = 2.0"))
+    loc = launch(tmp_path / "loc", "--scenario", str(scenario), "--comm", "loc")
+    glob = launch(tmp_path / "glob", "--scenario", str(scenario), "--comm", "glob")
+    assert loc.returncode == 0 and glob.returncode == 0, loc.stderr[-2000:] + glob.stderr[-2000:]
+    ml, mg = metrics(tmp_path / "loc"), metrics(tmp_path / "glob")
+    assert mg["rho_conn"] == pytest.approx(1.0)
+    assert ml["rho_conn"] < mg["rho_conn"]
+    assert ml["bytes_sent"] != mg["bytes_sent"]
+
+
+def _pids_of(pattern: str) -> list[int]:
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            if pattern in cmdline:
+                pids.append(int(entry.name))
+    return pids
+
+
+def test_a_killed_agent_is_reported_and_the_run_ends_cleanly(tmp_path: Path) -> None:
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "launch.cli", "launch", "--world", "small", "--agents", "2",
+           "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    marker = f"agent --id 1 --scenario {out}/config.toml"
+    deadline = time.monotonic() + 60
+    victim: list[int] = []
+    while time.monotonic() < deadline and not victim:
+        if (out / "world.mcap").exists():
+            victim = _pids_of(marker)
+        time.sleep(0.2)
+    assert victim, "agent 1 never started"
+    time.sleep(2.0)
+    os.kill(victim[0], signal.SIGKILL)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode != 0
+    assert "agent-1 died" in err
+    assert not _pids_of(str(out)), "a process of the run was left behind"
+    for name in ("world.mcap", "netem.mcap", "agent-0.mcap"):
+        reader = LogReader(out / name)
+        assert sum(1 for _ in reader.records()) > 0
+        assert not reader.interrupted, name
+    assert LogReader(out / "agent-1.mcap").records() is not None
+    assert metrics(out)["failed_processes"] == ["agent-1"]
+
+
+def test_bad_flags_name_the_field(tmp_path: Path) -> None:
+    proc = launch(tmp_path / "bad", "--method", "kmeans", timeout=60)
+    assert proc.returncode == 2
+    assert "agent.method" in proc.stderr and "voronoi, kmedoids" in proc.stderr
+    assert not (tmp_path / "bad").exists()
