@@ -686,18 +686,26 @@ def weighted_abs_sums(
 
 
 def pair_bounds(vals: np.ndarray, w: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """out[k] = sum_j w[j] max_a |vals[a, j] - q[a, k]|: the best landmark for each pair.
+    """out[k] <= sum_j w[j] max_a |vals[a, j] - q[a, k]|: the best landmark for each pair.
 
-    The tightest of these bounds and the dearest, O(k m A): for the last few candidates.
+    The tightest of these bounds and the dearest, O(k m A), so the differences and maxima
+    run in float32 (about 5x faster) and the result is lowered by their worst rounding:
+    each rounded |x - y| is within 2**-22 * max|value| of the true one, so subtracting
+    2**-21 * max|value| * sum(w) keeps it a lower bound (a 1e-6 relative loss). Sums are
+    accumulated in float64.
     """
+    top = float(max(np.abs(vals).max(), np.abs(q).max())) if vals.size and q.size else 0.0
+    margin = 2.0**-21 * top * float(w.sum())
+    v32 = vals.astype(np.float32)
+    q32 = q.astype(np.float32)
     out = np.empty(q.shape[1])
     for lo in range(0, q.shape[1], _CHUNK):
-        part = q[:, lo : lo + _CHUNK]
-        best = np.abs(vals[0][None, :] - part[0][:, None])
-        for a in range(1, len(vals)):
-            np.maximum(best, np.abs(vals[a][None, :] - part[a][:, None]), out=best)
-        out[lo : lo + _CHUNK] = best @ w
-    return out
+        part = q32[:, lo : lo + _CHUNK]
+        best = np.abs(v32[0][None, :] - part[0][:, None])
+        for a in range(1, len(v32)):
+            np.maximum(best, np.abs(v32[a][None, :] - part[a][:, None]), out=best)
+        out[lo : lo + _CHUNK] = best.astype(np.float64) @ w
+    return out - margin
 
 
 def _core_landmarks(ctx: Context, core_members: np.ndarray, start: int) -> np.ndarray:

@@ -243,3 +243,68 @@ def test_fast_equals_reference_on_bench_shaped_graphs(ext: str) -> None:
         )
         for method, metric in COMBOS:
             same(allocate(g, method, metric), allocate_reference(g, method, metric))
+
+
+def test_landmark_bounds_are_exact_sums_and_valid_lower_bounds() -> None:
+    from agent.partition import pair_bounds, weighted_abs_sums
+
+    rng = np.random.default_rng(8)
+    for trial in range(200):
+        a, m, k = (int(x) for x in rng.integers(1, (6, 40, 9)))
+        vals = np.round(rng.random((a, m)) * 20, 1)
+        q = np.round(rng.random((a, k)) * 30 - 5, 1)  # queries below, inside and above
+        if trial % 3 == 0:
+            q[:, 0] = vals[:, 0]  # exact ties
+        w = rng.integers(1, 4, m).astype(float)
+        group = rng.integers(0, int(rng.integers(1, 4)), m)
+        got = weighted_abs_sums(vals, w, q, group)
+        for g in range(int(group.max()) + 1):
+            sel = group == g
+            want = (w[sel] * np.abs(vals[:, None, sel] - q[:, :, None])).sum(axis=2)
+            assert np.allclose(got[:, g, :], want, atol=1e-9)
+        per_pair = (w * np.abs(vals[:, None, :] - q[:, :, None]).max(axis=0)).sum(axis=1)
+        scale = 10.0 ** int(rng.integers(-2, 5))
+        bound = pair_bounds(vals * scale, w, q * scale)  # float32 inside, lowered to stay valid
+        assert np.all(bound <= per_pair * scale)
+        slack = 2.0**-19 * float(max(np.abs(vals).max(), np.abs(q).max())) * scale * w.sum()
+        assert np.all(per_pair * scale - bound <= slack)
+
+
+@pytest.mark.parametrize("ext", ["std", "ext", "samp"])
+def test_kmedoids_equals_reference_on_larger_bench_graphs(ext: str) -> None:
+    """Cores above and below the dense threshold, pendant-heavy and loop-heavy graphs."""
+    from agent.bench import make_exploration_graph
+
+    for seed, size, uavs in ((3, 600, 3), (4, 900, 5)):
+        base, undiscovered = make_exploration_graph(size, uavs, np.random.default_rng(seed))
+        g = extend(
+            base, ext, undiscovered=undiscovered, penalty=1.5, rng=np.random.default_rng(seed)
+        )
+        for metric in ("geodesic", "euclidean"):
+            same(allocate(g, "kmedoids", metric), allocate_reference(g, "kmedoids", metric))
+
+
+def test_geodesic_rows_exact_on_cycles_loops_and_zero_lengths() -> None:
+    from scipy.sparse.csgraph import dijkstra
+
+    from agent.partition import GeodesicMetric, Space
+
+    rng = np.random.default_rng(17)
+    for trial in range(150):
+        g = ExplorationGraph()
+        n = int(rng.integers(1, 30))
+        ids = [g.add_history(rng.normal(size=3)) for _ in range(n)]
+        for _ in range(int(rng.integers(0, 2 * n + 1))):
+            a, b = (int(i) for i in rng.choice(n, 2)) if n > 1 else (0, 0)
+            if a != b:
+                g.add_edge(ids[a], ids[b], 0.0 if rng.random() < 0.1 else float(rng.random()))
+        ring = [g.add_history(rng.normal(size=3)) for _ in range(int(rng.integers(3, 6)))]
+        for a, b in zip(ring, ring[1:] + ring[:1], strict=True):
+            g.add_edge(a, b, float(rng.random()))
+        g.add_edge(ring[0], g.add_history((0.0, 0.0, 0.0)), 1.0)
+        g.add_edge(g.add_history((1.0, 0.0, 0.0)), g.add_history((2.0, 0.0, 0.0)), 1.0)
+        space = Space.of(g)
+        want = dijkstra(space.csr, directed=False)
+        got = GeodesicMetric().rows(space, np.arange(len(space)))
+        assert np.array_equal(np.isinf(got), np.isinf(want)), trial
+        assert np.allclose(got, want, rtol=1e-12, atol=1e-12), trial
