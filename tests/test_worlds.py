@@ -68,8 +68,8 @@ def test_small_world_two_rooms_and_a_door() -> None:
     occ = occupancy_2d(w, 1.25, 0.1)
     column = occ[50, :]  # x = 5.05 m: the dividing wall with its door
     door = np.flatnonzero(~column[1:-1]) * 0.1 + 0.15
-    assert door.min() == pytest.approx(4.45, abs=0.06)
-    assert door.max() == pytest.approx(5.55, abs=0.06)
+    assert door.min() == pytest.approx(4.25, abs=0.06)
+    assert door.max() == pytest.approx(5.75, abs=0.06)
     # outer walls are centred on the box faces (0.1 m inside), the divider is 0.2 m thick
     assert w.free_volume() == pytest.approx(3.2 * (100 - 40 * 0.1 - 8.8 * 0.2), rel=0.01)
 

@@ -25,7 +25,7 @@ BUILTIN = ("maze", "subt", "small")
 DESCRIPTIONS = {
     "maze": "the paper's Maze (Dong et al. 2024, maze4): 20 x 40 x 3.2 m, thin walls",
     "subt": "procedural subterranean tunnel network, 70 x 61.2 x 3.2 m (13709 m^3 box)",
-    "small": "10 x 10 x 3.2 m test world: two rooms and a 1.2 m door",
+    "small": "10 x 10 x 3.2 m test world: two rooms and a 1.6 m door",
 }
 START_CLEARANCE = 0.5
 """Auto-placed starts keep this distance (m) to any wall: a 0.25 m UAV plus a margin."""
@@ -344,7 +344,11 @@ def auto_starts(world: World, count: int = 16, z: float = 1.25, spacing: float =
 
 
 def small_world() -> World:
-    """About 10 x 10 x 3.2 m: two 5 m rooms joined by a 1.2 m door (a 0.25 m UAV fits)."""
+    """About 10 x 10 x 3.2 m: two 5 m rooms joined by a 1.6 m door.
+
+    1.6 m leaves a 0.25 m UAV its planning clearance (radius + margin, 0.35 m, on 0.2 m cells)
+    with room to spare, as real doorways do; a 1.2 m door only opened in the planner once seen
+    from several sides."""
     h = 3.2 + 2 * WALL_OVERLAP
     zc = 1.6
     walls = (
@@ -352,8 +356,8 @@ def small_world() -> World:
         Box((5.0, 10.0, zc), (10.2, 0.2, h)),
         Box((0.0, 5.0, zc), (0.2, 10.2, h)),
         Box((10.0, 5.0, zc), (0.2, 10.2, h)),
-        Box((5.0, 2.2, zc), (0.2, 4.4, h)),
-        Box((5.0, 7.8, zc), (0.2, 4.4, h)),
+        Box((5.0, 2.1, zc), (0.2, 4.2, h)),
+        Box((5.0, 7.9, zc), (0.2, 4.2, h)),
     )
     starts = np.array([[1.5 + 1.0 * (i % 2), 1.5 + 1.0 * (i // 2), 1.25] for i in range(8)])
     return World("small", np.zeros(3), np.array([10.0, 10.0, 3.2]), walls, starts,
