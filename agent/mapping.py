@@ -309,9 +309,21 @@ class VoxelMap:
         self._stages[key] = stage
         return True
 
-    def undiscovered(self, ges: Ges) -> bool:
-        """Callback for graph extension: in the grid and still UNDISCOVERED."""
-        return self.in_grid(ges) and int(self._stages[tuple(ges)]) == UNDISCOVERED
+    @property
+    def undiscovered(self) -> _Undiscovered:
+        """Callback for graph extension: `undiscovered(ges)` is True when the GES is in the grid
+        and still UNDISCOVERED; `undiscovered.many(cells)` answers for a (k, 3) array at once
+        (the extension asks thousands per allocation)."""
+        return _Undiscovered(self)
+
+    def undiscovered_many(self, cells: np.ndarray) -> np.ndarray:
+        """Per row of a (k, 3) integer array of GES indices: in the grid and UNDISCOVERED."""
+        c = np.asarray(cells, np.int64).reshape(-1, 3)
+        inside = np.all((c >= 0) & (c < np.asarray(self.ges_shape)), axis=1)
+        out = np.zeros(len(c), bool)
+        i = c[inside]
+        out[inside] = self._stages[i[:, 0], i[:, 1], i[:, 2]] == UNDISCOVERED
+        return out
 
     def frontiers(self) -> list[Ges]:
         return [(int(a), int(b), int(c)) for a, b, c in np.argwhere(self._stages == FRONTIER)]
@@ -324,6 +336,22 @@ class VoxelMap:
         """(free, occupied, in-box total) voxel counts of a GES."""
         g = int(np.ravel_multi_index(tuple(ges), self.ges_shape))
         return int(self._n_free[g]), int(self._n_occ[g]), int(self._ges_total[g])
+
+
+class _Undiscovered:
+    """`VoxelMap.undiscovered`: a predicate per GES with a vectorized `many` beside it."""
+
+    __slots__ = ("_map",)
+
+    def __init__(self, vmap: VoxelMap) -> None:
+        self._map = vmap
+
+    def __call__(self, ges: Ges) -> bool:
+        m = self._map
+        return m.in_grid(ges) and int(m._stages[tuple(ges)]) == UNDISCOVERED
+
+    def many(self, cells: np.ndarray) -> np.ndarray:
+        return self._map.undiscovered_many(cells)
 
 
 def _traverse(p0: np.ndarray, p1: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:

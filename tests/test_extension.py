@@ -324,3 +324,18 @@ def test_ext_on_bench_graphs_matches_the_one_candidate_at_a_time_reading() -> No
                 assert out.edge_length(n, p) == pytest.approx(
                     RHO * np.linalg.norm(g.position(p) - centre), rel=1e-12
                 )
+
+
+def test_voxel_map_predicate_batches_and_agrees_with_single_calls() -> None:
+    from agent.mapping import MapParams, VoxelMap
+
+    vm = VoxelMap(MapParams(box_min=(0.0, 0.0, 0.0), box_max=(8.0, 6.0, 2.0)))
+    vm.integrate(np.array([1.0, 1.0, 1.0]), np.array([[3.0, 1.0, 1.0]]), np.array([True]))
+    cells = np.array([(i, j, k) for i in range(-1, 6) for j in range(-1, 5) for k in range(-1, 3)])
+    single = [vm.undiscovered(tuple(c)) for c in cells.tolist()]
+    assert vm.undiscovered.many(cells).tolist() == single
+    assert not all(single) and any(single)
+    g, f1, f2 = fig4(shared_ancestry=True)
+    a = extend(g, "ext", undiscovered=vm.undiscovered, penalty=RHO, ges_size=S)
+    b = extend(g, "ext", undiscovered=lambda ges: vm.undiscovered(ges), penalty=RHO, ges_size=S)
+    assert snapshot(a) == snapshot(b)
