@@ -106,6 +106,20 @@ def bench_tau(json_out: bool = typer.Option(False, "--json", help="One JSON obje
     tau_bench(json_out=json_out)
 
 
+@bench_app.command("speed")
+def bench_speed(
+    world: str = typer.Option("maze", "--world", help="maze | subt | small."),
+    json_out: bool = typer.Option(False, "--json", help="One JSON object."),
+    max_time: float = typer.Option(None, "--max-time", help="Stop after this sim time."),
+) -> None:
+    """Run the whole stack (3 agents, voronoi, loc, ext) and report its speed-up."""
+    from launch.speed import speed_bench
+
+    if world not in ("maze", "subt", "small"):
+        fail(f"--world: {world!r} is not one of maze, subt, small")
+    speed_bench(world, json_out, max_time)
+
+
 @bench_app.command("map")
 def bench_map(json_out: bool = typer.Option(False, "--json", help="One JSON object.")) -> None:
     """Time scan integration, GES update, planning-grid update and one graph update."""

@@ -130,6 +130,7 @@ class Launch:
         world = next(c for c in self.sup.children if c.name == "world")
         while True:
             time.sleep(0.1)
+            self.sup.sample_cpu()
             wall = time.monotonic() - self.started
             if on_progress is not None:
                 on_progress(self.snapshot(), wall)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 _PR_SET_PDEATHSIG = 1
+_CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
 
 def _die_with_parent() -> None:  # runs in the child between fork and exec
@@ -36,6 +37,15 @@ class Child:
     name: str
     proc: subprocess.Popen
     log: Path
+    cpu: float = 0.0
+    """CPU seconds (user + system) seen so far, sampled from /proc while it runs."""
+
+    def sample_cpu(self) -> None:
+        try:
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            return
+        self.cpu = max(self.cpu, (int(fields[11]) + int(fields[12])) / _CLOCK_TICKS)
 
     def tail(self, lines: int = 15) -> str:
         try:
@@ -62,6 +72,11 @@ class Supervisor:
         child = Child(name, proc, log)
         self.children.append(child)
         return child
+
+    def sample_cpu(self) -> None:
+        for c in self.children:
+            if c.proc.poll() is None:
+                c.sample_cpu()
 
     def dead(self) -> list[Child]:
         """Children that have exited (for any reason)."""

@@ -1,0 +1,48 @@
+"""``swarm bench speed``: how much faster than real time the whole multi-process stack runs."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import typer
+
+from launch.run import Launch, write_metrics
+from swarm import config
+
+
+def speed_bench(world: str, json_out: bool, max_time: float | None) -> None:
+    """One maze (or other) run, 3 agents, voronoi / loc / ext, timed end to end."""
+    scenario_file = Path(__file__).resolve().parent / "scenarios" / f"{world}.toml"
+    overrides = {"agent.method": "voronoi", "netem.comm": "loc", "agent.ext": "ext",
+                 "run.agents": 3}
+    if max_time is not None:
+        overrides["run.max_time"] = max_time
+    scenario = config.load(scenario_file, overrides)
+    with tempfile.TemporaryDirectory(prefix="swarm-speed-") as tmp:
+        run = Launch(scenario, Path(tmp) / "run")
+        run.start()
+        try:
+            reason, failed = run.watch()
+        finally:
+            wall = time.monotonic() - run.started
+            run.finish()
+        metrics = write_metrics(run.run_dir, wall, {"stop_reason": reason})
+        cpu = {c.name: c.cpu for c in run.sup.children if c.name != "router"}
+    sim = metrics["sim_time"]
+    result = {
+        "world": world, "speedup": sim / wall if wall else 0.0, "sim_time": sim,
+        "wall_time": wall, "T_tot": metrics["T_tot"], "stop_reason": reason,
+        "failed": [c.name for c in failed],
+        "cpu_ms_per_sim_s": {name: 1000 * s / sim if sim else 0.0 for name, s in cpu.items()},
+    }
+    if json_out:
+        typer.echo(json.dumps(result))
+        return
+    typer.echo(f"{world}: {sim:.1f} s simulated in {wall:.1f} s wall = "
+               f"x{result['speedup']:.1f} real time (T_tot {metrics['T_tot']}, {reason})")
+    typer.echo(f"{'process':<10} {'CPU ms per sim s':>18}")
+    for name, ms in result["cpu_ms_per_sim_s"].items():
+        typer.echo(f"{name:<10} {ms:>18.1f}")
