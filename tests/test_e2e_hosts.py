@@ -1,0 +1,102 @@
+"""One swarm across two 'hosts': network namespaces joined by a veth pair.
+
+Host A runs the router, the world and netem; host B runs the agents, which reach the router
+only through the link-local veth link. Skipped, with the reason, where namespaces cannot be
+made (not root, no iproute2, or a sandbox that forbids them).
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from swarm import config
+from swarm.logs import LogReader
+
+pytestmark = pytest.mark.e2e
+ROOT = Path(__file__).resolve().parent.parent
+HOST_A, HOST_B = "169.254.77.1", "169.254.77.2"
+
+
+def _ip(*args: str) -> None:
+    subprocess.run(["ip", *args], check=True, capture_output=True, text=True, timeout=10)
+
+
+@pytest.fixture()
+def hosts() -> Iterator[tuple[str, str]]:
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        pytest.skip("network namespaces need root and iproute2")
+    tag = secrets.token_hex(3)
+    a, b = f"swa-{tag}", f"swb-{tag}"
+    try:
+        _ip("netns", "add", a)
+        _ip("netns", "add", b)
+        _ip("link", "add", f"va{tag}", "netns", a, "type", "veth", "peer", "name", f"vb{tag}",
+            "netns", b)
+        for ns, dev, addr in ((a, f"va{tag}", HOST_A), (b, f"vb{tag}", HOST_B)):
+            _ip("-n", ns, "addr", "add", f"{addr}/30", "dev", dev)
+            _ip("-n", ns, "link", "set", dev, "up")
+            _ip("-n", ns, "link", "set", "lo", "up")
+    except (subprocess.CalledProcessError, OSError) as exc:
+        for ns in (a, b):
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+        detail = getattr(exc, "stderr", "") or str(exc)
+        pytest.skip(f"cannot create network namespaces here: {detail.strip()}")
+    yield a, b
+    for ns in (a, b):
+        subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+
+
+def _start(ns: str, log: Path, *args: str) -> subprocess.Popen:
+    cmd = ["ip", "netns", "exec", ns, sys.executable, "-m", "launch.cli", *args]
+    return subprocess.Popen(cmd, cwd=ROOT, stdout=open(log, "wb"), stderr=subprocess.STDOUT)  # noqa: SIM115
+
+
+def test_agents_on_another_host_explore_through_the_router(hosts: tuple[str, str],
+                                                           tmp_path: Path) -> None:
+    ns_a, ns_b = hosts
+    endpoint = f"tcp/{HOST_A}:7447"
+    scenario = config.load(ROOT / "launch/scenarios/small.toml",
+                           {"run.id": f"hosts-{secrets.token_hex(3)}", "run.agents": 2})
+    cfg = tmp_path / "config.toml"
+    cfg.write_text(config.to_toml(scenario))
+    out_a, out_b = tmp_path / "host-a", tmp_path / "host-b"
+    out_a.mkdir()
+    out_b.mkdir()
+    common = ["--scenario", str(cfg), "--connect", endpoint]
+    procs = [_start(ns_a, tmp_path / "router.log", "router", "--listen", endpoint)]
+    try:
+        time.sleep(1.0)
+        procs.append(_start(ns_a, tmp_path / "netem.log", "netem", *common, "--out", str(out_a)))
+        for i in range(2):
+            procs.append(_start(ns_b, tmp_path / f"agent-{i}.log", "agent", "--id", str(i),
+                                *common, "--out", str(out_b)))
+        world = _start(ns_a, tmp_path / "world.log", "world", *common, "--out", str(out_a))
+        procs.append(world)
+        assert world.wait(timeout=240) == 0, (tmp_path / "world.log").read_text()[-2000:]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    coverage = [r.data["fraction"] for r in LogReader(out_a / "world.mcap").records(
+        ["/world/coverage"])]
+    assert max(coverage) >= scenario.run.goal
+    for i in range(2):  # the agents really ran on host B and talked through netem on host A
+        statuses = list(LogReader(out_b / f"agent-{i}.mcap").records(["/agent/status"]))
+        assert statuses and statuses[-1].data["merged_batches"] > 0
+    delivered = [r for r in LogReader(out_a / "netem.mcap").records(["/netem/messages"])
+                 if r.data["delivered"]]
+    assert {(r.data["src"], r.data["dst"]) for r in delivered} == {(0, 1), (1, 0)}
