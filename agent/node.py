@@ -59,7 +59,7 @@ class AgentNode:
             dt=scenario.world.dt,
             seed=scenario.run.seed,
             robot_radius=scenario.world.uav_radius,
-            brake=0.8 * scenario.world.max_accel,
+            brake=0.5 * scenario.world.max_accel,
         )
         self.log = logs.McapLog(
             out_dir / f"agent-{uav}.mcap",

@@ -128,7 +128,7 @@ class AgentSettings:
     knowledge_timeout: float = field(default=60.0, metadata=_range(0, lo_open=True))
     """Simulated seconds after which a silent peer is no longer allocated work."""
     share_period: float = field(default=1.0, metadata=_range(0, lo_open=True))
-    safety_margin: float = field(default=0.1, metadata=_range(0))
+    safety_margin: float = field(default=0.2, metadata=_range(0))
     """Metres of clearance planned beyond the UAV radius (path following is not exact)."""
 
 

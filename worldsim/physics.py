@@ -24,6 +24,10 @@ from worldsim.worlds import Box, World
 
 CONTACT_EPS = 1e-3
 """Closer than this (m) to a solid counts as touching it."""
+BRAKE_FRACTION = 0.5
+"""Share of max_accel the speed profile plans to brake with: the rest is kept for cancelling
+sideways velocity, which limit_velocity serves first; with 0.8 UAVs overshot path ends by a
+quarter of a metre after turns."""
 PASS_RADIUS = 0.35
 """An intermediate waypoint is passed once the UAV is this close (m): it cuts corners."""
 ARRIVE_EPS = 0.02
@@ -174,7 +178,7 @@ def desired_velocity(m: UavMotion, s: WorldSettings) -> np.ndarray:
     if last and dist < ARRIVE_EPS:
         return np.zeros(3)
     v_end = 0.0 if last else turn_speed(s.max_speed, to, path[m.target + 1] - path[m.target])
-    brake = 0.8 * s.max_accel
+    brake = BRAKE_FRACTION * s.max_accel
     speed = min(s.max_speed, math.sqrt(v_end**2 + 2.0 * brake * max(0.0, dist - ARRIVE_EPS)))
     if last:
         speed = min(speed, dist / s.dt)
