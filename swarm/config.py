@@ -96,10 +96,12 @@ class WorldSettings:
     ray_rotation: bool = True
     """Shift each scan's grid by R2 low-discrepancy fractions of a step (golden-ratio style),
     so sparse scans interleave and coverage fills densely over time."""
-    max_speed: float = field(default=1.5, metadata=_range(0, lo_open=True))
-    max_accel: float = field(default=2.0, metadata=_range(0, lo_open=True))
-    """Choice: with max_speed 1.5 and the slow-down for turns this averages ~1.16 m/s along
-    a path of 2.5-4.5 m legs with 90 degree turns (paper: 1.1 m/s average)."""
+    max_speed: float = field(default=1.3, metadata=_range(0, lo_open=True))
+    max_accel: float = field(default=3.0, metadata=_range(0, lo_open=True))
+    """Choice: with max_speed 1.3 and the slow-down for turns this averages 1.13 m/s along a
+    path of 2.5-4.5 m legs with 90 degree turns (paper: 1.1 m/s average). 3 m/s^2 is well
+    within a quadrotor's means and keeps path tracking tight: with 2.0, UAVs turning at speed
+    grazed walls."""
     uav_radius: float = field(default=0.25, metadata=_range(0, lo_open=True))
     coverage_voxel: float = field(default=0.1, metadata=_range(0, lo_open=True))
     image_resolution: float = field(default=0.1, metadata=_range(0, lo_open=True))
@@ -115,7 +117,10 @@ class AgentSettings:
     alloc_period: float = field(default=1.0, metadata=_range(0, lo_open=True))
     voxel: float = field(default=0.1, metadata=_range(0, lo_open=True))
     ges_size: float = field(default=2.0, metadata=_range(0, lo_open=True))
-    explored_fraction: float = field(default=0.85, metadata=_range(0, 1, lo_open=True))
+    explored_fraction: float = field(default=0.95, metadata=_range(0, 1, lo_open=True))
+    """Known share of its voxels that makes a GES explored. Choice: Dong et al. use 0.85;
+    with a 95% coverage goal that ended runs at 89-92%. Unseeable remainders are handled by
+    the explorer (scanned from inside for 2 s: deemed infeasible)."""
     history_spacing: float = field(default=2.0, metadata=_range(0, lo_open=True))
     """X of Algorithm 1: a History node is added when the UAV is this far from all others."""
     rho_ff: float = field(default=1.5, metadata=_range(1, lo_open=True))
