@@ -401,6 +401,10 @@ def _build(cls: type[M], values: list[Any], where: str) -> M:
     return cls(**kwargs)
 
 
+_SCALARS: dict[type, tuple[type, ...]] = {
+    bool: (bool,), int: (int,), float: (int, float), str: (str,), bytes: (bytes,)}
+
+
 def _check(tp: Any, v: Any, where: str) -> Any:
     """Validate ``v`` against annotation ``tp`` and convert it to its Python form."""
     origin = typing.get_origin(tp)
@@ -416,26 +420,11 @@ def _check(tp: Any, v: Any, where: str) -> Any:
         if not isinstance(v, np.ndarray):
             raise WireError(f"{where}: expected an array")
         return v
-    if tp is bool:
-        if not isinstance(v, bool):
-            raise WireError(f"{where}: expected bool")
-        return v
-    if tp is int:
-        if not isinstance(v, int) or isinstance(v, bool):
-            raise WireError(f"{where}: expected int")
-        return v
-    if tp is float:
-        if not isinstance(v, (int, float)) or isinstance(v, bool):
-            raise WireError(f"{where}: expected float")
-        return float(v)
-    if tp is str:
-        if not isinstance(v, str):
-            raise WireError(f"{where}: expected str")
-        return v
-    if tp is bytes:
-        if not isinstance(v, bytes):
-            raise WireError(f"{where}: expected bytes")
-        return v
+    if tp in _SCALARS:
+        # bool is an int in Python, and an int is a fine float: neither is accepted for int
+        if not isinstance(v, _SCALARS[tp]) or (tp is not bool and isinstance(v, bool)):
+            raise WireError(f"{where}: expected {tp.__name__}")
+        return float(v) if tp is float else v
     if origin is tuple:
         if not isinstance(v, list) or len(v) != len(args):
             raise WireError(f"{where}: expected {len(args)} values")
