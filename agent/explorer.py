@@ -358,29 +358,16 @@ class Explorer:
 
     def _stopping_point(self, position: np.ndarray) -> np.ndarray:
         """Where a new path should start so that momentum is planned for: where the UAV would
-        stop braking now if that drift stays in traversable cells; else the next waypoint of
-        the path it is flying (known free, and roughly where its velocity points); else the
-        UAV itself (nearly still, or nothing better known)."""
+        stop braking now if that drift stays in traversable cells, else the UAV itself."""
         v = self.velocity
         speed = float(np.linalg.norm(v))
         if speed < 0.3:
             return position
         stop = position + v * (speed / (2.0 * self.brake))
         probe = np.linspace(position, stop, max(2, int(np.ceil(speed**2 / self.brake / 0.1))))
-        if bool(self.free.is_traversable(probe[1:]).all()):
-            return stop
-        if len(self.path) >= 2:
-            pts = self.path.astype(np.float64)
-            near = int(np.argmin(np.linalg.norm(pts - position, axis=1)))
-            passed = float(np.linalg.norm(pts[near] - position)) < PASS_RADIUS
-            nxt = pts[min(near + 1, len(pts) - 1)] if passed else pts[near]
-            if float(np.linalg.norm(nxt - position)) > 0.05:
-                return nxt
-        return position
+        return stop if bool(self.free.is_traversable(probe[1:]).all()) else position
 
 
-PASS_RADIUS = 0.35
-"""The world counts a waypoint as passed within this distance (worldsim.physics)."""
 DWELL_TICKS = 20
 """Ticks a UAV scans from inside its target GES before it deems the rest unobservable."""
 LOCAL_PLAN = 6.0
