@@ -77,15 +77,18 @@ def start_world(endpoint: str, run: str, out: Path, *extra: str) -> subprocess.P
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def drive(agent: Agent, ticks: int) -> None:
-    """Lockstep: answer every tick with the same path until the world says stop."""
+def drive(agent: Agent, ticks: int) -> list[list[int]]:
+    """Lockstep: answer every tick with the same path until the world says stop; returns the
+    agent lists of the ticks seen."""
     k = -1
+    seen = []
     while True:
         tick = agent.tick_after(k)
         k = tick.k
         if tick.stop:
-            return
-        assert tick.agents == [agent.uav]
+            return seen
+        assert agent.uav in tick.agents
+        seen.append(tick.agents)
         agent.command(k, [[3.0, 8.0, 1.25], [8.0, 8.0, 1.25]] if k < ticks else [])
 
 
@@ -106,7 +109,7 @@ def test_lockstep_waits_for_the_command_then_runs_to_max_time(router, tmp_path) 
         assert max(agent.poses) == 0
         agent.command(0, [[3.0, 8.0, 1.25]])
         assert agent.tick_after(0).k == 1
-        drive(agent, 1000)
+        assert all(agents == [0] for agents in drive(agent, 1000))
         assert world.wait(30) == 0, world.stderr.read()
     finally:
         world.kill()
@@ -128,7 +131,7 @@ def test_same_config_twice_gives_identical_trajectories(router, tmp_path) -> Non
         agent = Agent(router, f"e2e2{i}", 0)
         world = start_world(router, f"e2e2{i}", tmp_path / str(i), "--max-time", "4")
         try:
-            drive(agent, 25)
+            assert all(agents == [0] for agents in drive(agent, 25))
             assert world.wait(30) == 0
         finally:
             world.kill()
@@ -173,8 +176,12 @@ def test_lost_agent_is_dropped_and_the_run_goes_on(router, tmp_path) -> None:
         a0.command(0, [])
         a1.command(0, [])
         a1.close()  # its liveliness token goes
-        drive(a0, 1000)
+        seen = drive(a0, 1000)
         assert world.wait(30) == 0
+        # the world may start a tick or two before the token's deletion reaches it; from
+        # then on the lost agent is never waited for again
+        first = next(i for i, agents in enumerate(seen) if agents == [0])
+        assert first <= 3 and all(agents == [0] for agents in seen[first:])
     finally:
         world.kill()
         a0.close()
