@@ -226,3 +226,12 @@ def _check_cluster(address: str) -> None:
         fail("--cluster needs dask.distributed: pip install 'swarm-explore[cluster]'")
     if not address.startswith(("tcp://", "tls://", "inproc://", "ws://", "wss://")):
         fail(f"--cluster: {address!r} is not a scheduler address like tcp://HOST:8786")
+
+
+def standalone_app() -> typer.Typer:
+    """Only the evaluation commands (report, plot, bench paper), for tests and notebooks."""
+    app, bench = typer.Typer(), typer.Typer()
+    app.add_typer(bench, name="bench")
+    app.callback()(lambda: None)
+    register(app, bench)
+    return app

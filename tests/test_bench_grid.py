@@ -12,7 +12,6 @@ import tomllib
 from pathlib import Path
 
 import pytest
-import typer
 from typer.testing import CliRunner
 
 import launch.evaluate
@@ -30,12 +29,7 @@ app()
 """
 
 
-def cli() -> typer.Typer:
-    app, bench = typer.Typer(), typer.Typer()
-    app.add_typer(bench, name="bench")
-    app.callback()(lambda: None)
-    launch.evaluate.register(app, bench)
-    return app
+cli = launch.evaluate.standalone_app
 
 
 def test_grid_enumerates_methods_comms_exts_seeds_per_world() -> None:

@@ -8,7 +8,6 @@ import re
 from pathlib import Path
 
 import pytest
-import typer
 from typer.testing import CliRunner
 
 import launch.evaluate
@@ -20,12 +19,7 @@ from swarm.logs import McapLog
 PNG = b"\x89PNG"
 
 
-def cli() -> typer.Typer:
-    app, bench = typer.Typer(), typer.Typer()
-    app.add_typer(bench, name="bench")
-    app.callback()(lambda: None)
-    launch.evaluate.register(app, bench)
-    return app
+cli = launch.evaluate.standalone_app
 
 
 def run_config(run: Path, *, world: str = "small", method: str = "voronoi",
