@@ -35,7 +35,8 @@ class CoverageGrid:
         self.multi_count = 0
         """Free voxels seen by at least two UAVs (counted only with ``uavs > 0``)."""
         self._seen_by = _bit_array(uavs, padded.size)
-        self._free_flat = padded.ravel().copy() if uavs > 0 else None
+        if self._seen_by is not None:  # non-free voxels carry every bit: never counted
+            self._seen_by[~padded.ravel()] = np.iinfo(self._seen_by.dtype).max
         self._origin = world.box_min.astype(np.float32) - np.float32(voxel)
         self._hi = np.array(self.shape, dtype=np.float32) - 1
         self._strides = (self.shape[1] * self.shape[2], self.shape[2], 1)
@@ -91,18 +92,23 @@ class CoverageGrid:
 
     def _mark_owners(self, flat: np.ndarray, owners: np.ndarray) -> None:
         """Set each UAV's bit on the free voxels its rays sample; count voxels gaining a
-        second UAV. One UAV at a time, so two UAVs seeing a voxel in one tick count too."""
-        assert self._seen_by is not None and self._free_flat is not None
-        for uav in np.unique(owners):
-            bit = self._seen_by.dtype.type(1 << int(uav))
-            vox = flat[owners == uav].ravel()
-            vox = vox[self._free_flat[vox]]
-            vox = np.unique(vox[(self._seen_by[vox] & bit) == 0])
+        second UAV. One UAV at a time, so two UAVs seeing a voxel in one tick count too.
+        Rays come grouped by UAV, so each group is a slice, not a mask."""
+        assert self._seen_by is not None
+        cuts = np.flatnonzero(np.diff(owners)) + 1
+        for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(owners)], strict=True):
+            bit = self._seen_by.dtype.type(1 << int(owners[a]))
+            vox = flat[a:b].ravel()
+            prev = self._seen_by[vox]
+            fresh = (prev & bit) == 0
+            vox, prev = vox[fresh], prev[fresh]
             if len(vox) == 0:
                 continue
-            prev = self._seen_by[vox]
+            # Repeats of a voxel in this batch share its previous bits, so only the (rare)
+            # voxels gaining a second UAV need deduplicating before they are counted.
             single = (prev != 0) & ((prev & (prev - 1)) == 0)
-            self.multi_count += int(np.count_nonzero(single))
+            if single.any():
+                self.multi_count += len(np.unique(vox[single]))
             self._seen_by[vox] = prev | bit
 
     def _axis(self, o: np.ndarray, u: np.ndarray, t: np.ndarray, axis: int, clip: bool,
