@@ -15,7 +15,7 @@ import netem.cli
 import worldsim.cli
 from launch import evaluate
 from swarm import config
-from swarm.cliutil import fail, load_scenario
+from swarm.cliutil import fail, load_scenario, shipped_names, shipped_scenario
 
 app = typer.Typer(
     name="swarm", no_args_is_help=True, add_completion=False,
@@ -91,11 +91,7 @@ def launch(
 
 def _shipped_or_default(world: str | None) -> str:
     """The scenario file shipped for a named world (maze, subt, small), else maze's."""
-    from pathlib import Path
-
-    name = world or "maze"
-    shipped = Path(__file__).resolve().parent / "scenarios" / f"{name}.toml"
-    return str(shipped if shipped.exists() else shipped.with_name("maze.toml"))
+    return str(shipped_scenario(world or "maze") or shipped_scenario("maze"))
 
 
 @bench_app.command("tau")
@@ -115,8 +111,8 @@ def bench_speed(
     """Run the whole stack (3 agents, voronoi, loc, ext) and report its speed-up."""
     from launch.speed import speed_bench
 
-    if world not in ("maze", "subt", "small"):
-        fail(f"--world: {world!r} is not one of maze, subt, small")
+    if shipped_scenario(world) is None:
+        fail(f"--world: {world!r} is not one of {', '.join(shipped_names())}")
     speed_bench(world, json_out, max_time)
 
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import typer
 
-from swarm.cliutil import fail
+from swarm.cliutil import fail, shipped_names, shipped_scenario
 
 LAUNCH_KEYS = ("wall_time", "speedup", "stop_reason", "lost_processes", "failed_processes")
 """metrics.json keys only the launcher knows; a recompute keeps them."""
@@ -185,12 +185,10 @@ def bench_paper(
 
 
 def _worlds(world: str) -> list[str]:
-    shipped = Path(__file__).resolve().parent / "scenarios"
     if world == "all":
         return ["maze", "subt"]
-    if not (shipped / f"{world}.toml").exists():
-        names = sorted(p.stem for p in shipped.glob("*.toml"))
-        fail(f"--world: unknown world {world!r} (one of {', '.join(names)}, all)")
+    if shipped_scenario(world) is None:
+        fail(f"--world: unknown world {world!r} (one of {', '.join(shipped_names())}, all)")
     return [world]
 
 

@@ -36,15 +36,6 @@ class Progress:
     stop_reason: str | None = None
 
 
-@dataclass
-class LaunchResult:
-    run_dir: Path
-    goal_reached: bool
-    reason: str
-    failed: list[str]
-    metrics: dict
-
-
 def fresh_run_id(base: str) -> str:
     return f"{base}-{secrets.token_hex(4)}"
 

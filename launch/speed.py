@@ -11,11 +11,13 @@ import typer
 
 from launch.run import Launch, write_metrics
 from swarm import config
+from swarm.cliutil import shipped_scenario
 
 
 def speed_bench(world: str, json_out: bool, max_time: float | None) -> None:
     """One maze (or other) run, 3 agents, voronoi / loc / ext, timed end to end."""
-    scenario_file = Path(__file__).resolve().parent / "scenarios" / f"{world}.toml"
+    scenario_file = shipped_scenario(world)
+    assert scenario_file is not None, f"no shipped scenario {world!r} (the CLI checks)"
     overrides = {"agent.method": "voronoi", "netem.comm": "loc", "agent.ext": "ext",
                  "run.agents": 3}
     if max_time is not None:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -21,16 +19,29 @@ def fail(message: str, code: int = 2) -> NoReturn:
     raise typer.Exit(code)
 
 
+SCENARIOS = Path(__file__).resolve().parent.parent / "launch" / "scenarios"
+"""The scenario files shipped with the package (maze, subt, small)."""
+
+
+def shipped_scenario(name: str) -> Path | None:
+    """The shipped scenario file of that name, if there is one."""
+    path = SCENARIOS / f"{name}.toml"
+    return path if path.exists() else None
+
+
+def shipped_names() -> list[str]:
+    return sorted(p.stem for p in SCENARIOS.glob("*.toml"))
+
+
 def scenario_path(name_or_path: str) -> Path:
     """A scenario file: a path, or the name of one shipped in ``launch/scenarios``."""
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
         return path
-    scenarios = Path(__file__).resolve().parent.parent / "launch" / "scenarios"
-    shipped = scenarios / f"{name_or_path}.toml"
-    if shipped.exists():
-        return shipped
-    fail(f"--scenario: no file {name_or_path!r} and no shipped scenario of that name")
+    shipped = shipped_scenario(name_or_path)
+    if shipped is None:
+        fail(f"--scenario: no file {name_or_path!r} and no shipped scenario of that name")
+    return shipped
 
 
 def load_scenario(scenario: str | None, overrides: dict[str, Any] | None = None, *,
@@ -50,11 +61,3 @@ def load_scenario(scenario: str | None, overrides: dict[str, Any] | None = None,
         return config.load(scenario_path(scenario), merged)
     except ConfigError as exc:
         fail(str(exc))
-
-
-def describe(obj: Any) -> str:
-    return ", ".join(f"{f.name}={getattr(obj, f.name)!r}" for f in dataclasses.fields(obj))
-
-
-def stdout_is_tty() -> bool:
-    return sys.stdout.isatty()
