@@ -103,6 +103,10 @@ class WorldSettings:
     within a quadrotor's means and keeps path tracking tight: with 2.0, UAVs turning at speed
     grazed walls."""
     uav_radius: float = field(default=0.25, metadata=_range(0, lo_open=True))
+    start_jitter: float = field(default=0.3, metadata=_range(0))
+    """Metres: each UAV starts at a seeded random point within this distance (in x, y) of its
+    world start, with a seeded random heading, so runs with different run.seed differ the way
+    the paper's repeated Gazebo runs did. 0 with the same seed gives the world's exact starts."""
     coverage_voxel: float = field(default=0.1, metadata=_range(0, lo_open=True))
     image_resolution: float = field(default=0.1, metadata=_range(0, lo_open=True))
     """Metres per pixel of an occupancy-image world."""

@@ -57,7 +57,7 @@ class WorldServer:
         self.echo = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
         self.keys = Keys(self.run.id)
         self.events: queue.Queue[tuple[Any, ...]] = queue.Queue()
-        self.sim = Simulation(world, scenario.world, self.run.agents)
+        self.sim = Simulation(world, scenario.world, self.run.agents, seed=self.run.seed)
         self.log = logs.McapLog(Path(out_dir) / "world.mcap", flush_every=self.run.log_flush,
                                 metadata={"run": self.run.id, "world": world.name,
                                           "agents": str(self.run.agents)})

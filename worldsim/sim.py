@@ -1,7 +1,8 @@
 """The world's state machine without any network: sense, cover, move, one tick at a time.
 
 The server wraps it in the lockstep protocol; the benchmark and tests drive it directly.
-Nothing here is random, so the same world, settings and commands give the same trajectory.
+The only randomness is the seeded start jitter, so the same world, settings, seed and
+commands give the same trajectory.
 """
 
 from __future__ import annotations
@@ -9,17 +10,18 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from scipy import ndimage
 
 from swarm import wire
 from swarm.config import WorldSettings
 from worldsim.coverage import CoverageGrid
 from worldsim.physics import BulletWorld, Motion, UavMotion
 from worldsim.sensing import RayPattern, cast
-from worldsim.worlds import World, WorldError
+from worldsim.worlds import START_CLEARANCE, World, WorldError, occupancy_2d
 
 
 class Simulation:
-    def __init__(self, world: World, settings: WorldSettings, n_uavs: int) -> None:
+    def __init__(self, world: World, settings: WorldSettings, n_uavs: int, seed: int = 0) -> None:
         if n_uavs > len(world.starts):
             raise WorldError(f"world {world.name} has {len(world.starts)} start positions, "
                              f"{n_uavs} UAVs need more")
@@ -30,7 +32,9 @@ class Simulation:
         self.pattern = RayPattern.from_settings(settings)
         self.coverage = CoverageGrid(world, settings.coverage_voxel, settings.sense_range,
                                      uavs=n_uavs)
-        self.uavs = [UavMotion(i, world.starts[i].astype(float).copy()) for i in range(n_uavs)]
+        rng = np.random.default_rng([seed, 0x57A7])
+        self.uavs = [UavMotion(i, p, yaw=yaw) for i, (p, yaw) in
+                     enumerate(jittered_starts(world, n_uavs, settings.start_jitter, rng))]
         self.k = 0
         self.rays_cast = 0
         self.cast_seconds = 0.0
@@ -92,3 +96,41 @@ class Simulation:
 
 def _vec(v: np.ndarray) -> tuple[float, float, float]:
     return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def jittered_starts(world: World, n: int, jitter: float,
+                    rng: np.random.Generator) -> list[tuple[np.ndarray, float]]:
+    """(position, yaw) per UAV: the world's start moved by up to ``jitter`` in x, y to a point
+    that keeps START_CLEARANCE to every wall (else the start itself), and a random heading."""
+    out = []
+    clear = None
+    for i in range(n):
+        start = world.starts[i].astype(float).copy()
+        yaw = float(rng.uniform(-np.pi, np.pi)) if jitter > 0 else 0.0
+        if jitter > 0:
+            if clear is None:
+                clear = _clearance(world, float(start[2]))
+            for _ in range(50):
+                r, a = jitter * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+                p = start + np.array([r * np.cos(a), r * np.sin(a), 0.0])
+                if clear(p) >= START_CLEARANCE:
+                    start = p
+                    break
+        out.append((start, yaw))
+    return out
+
+
+def _clearance(world: World, z: float, cell: float = 0.05):
+    """Distance (m) from a point at height ``z`` to the nearest wall or box side."""
+    occ = occupancy_2d(world, z, cell)
+    occ[[0, -1], :] = True
+    occ[:, [0, -1]] = True
+    dist = ndimage.distance_transform_edt(~occ) * cell
+
+    def at(p: np.ndarray) -> float:
+        ij = np.floor((p[:2] - world.box_min[:2]) / cell).astype(int)
+        if np.any(ij < 0) or np.any(ij >= dist.shape):
+            return 0.0
+        return float(dist[ij[0], ij[1]])
+
+    return at
