@@ -396,6 +396,13 @@ class FreeSpace:
         a = np.asarray(a, np.float64).reshape(3)
         return bool(self._los_many(a, np.asarray(b, np.float64).reshape(1, 3))[0])
 
+    def lines_of_sight(self, a: np.ndarray, bs: np.ndarray) -> np.ndarray:
+        """Line of sight from ``a`` to each row of ``bs``, in one vectorized pass."""
+        bs = np.asarray(bs, np.float64).reshape(-1, 3)
+        if bs.shape[0] == 0:
+            return np.zeros(0, bool)
+        return self._los_many(np.asarray(a, np.float64).reshape(3), bs)
+
     def _los_many(self, a: np.ndarray, bs: np.ndarray) -> np.ndarray:
         """Line of sight from a to each b: every sample's 8 surrounding cells traversable."""
         seg = bs - a

@@ -522,9 +522,11 @@ class GraphUpdater:
         if ids.size == 0:
             return m
         d = np.linalg.norm(pts - pos, axis=1)
-        order = np.argsort(d)[: 2 * self.params.m_links]
-        chosen = [int(i) for i in order if self.free.line_of_sight(pos, pts[i])]
-        chosen = chosen[: self.params.m_links] or [int(order[0])]
+        k = min(2 * self.params.m_links, d.size)
+        near = np.argpartition(d, k - 1)[:k] if d.size > k else np.arange(d.size)
+        order = near[np.argsort(d[near], kind="stable")]
+        seen = self.free.lines_of_sight(pos, pts[order])  # one batch: this runs every tick
+        chosen = [int(i) for i in order[seen][: self.params.m_links]] or [int(order[0])]
         want = {int(ids[i]): float(d[i]) for i in chosen}
         for n in list(self.graph.neighbors(m)):
             if n not in want:
