@@ -42,6 +42,8 @@ _OFFSETS = np.array(
 _OFFSET_LEN = np.linalg.norm(_OFFSETS, axis=1)
 _CUBE = np.array(list(itertools.product((0, 1), repeat=3)), np.int64)
 _AROUND = np.array(list(itertools.product((-1, 0, 1), repeat=3)), np.int64)
+SNAP_TRIES = 12
+"""Nearest traversable cells tried, in order, for a clear hop when snapping a point."""
 
 
 @dataclass(frozen=True)
@@ -51,7 +53,7 @@ class FreeSpaceParams:
     cell_voxels: int = 2
     robot_radius: float = 0.25
     min_free_voxels: int | None = None  # None: half the voxels of a cell
-    snap_radius: float = 0.45  # how far a start point may sit from a traversable cell centre
+    snap_radius: float = 0.8  # how far a start point may sit from a traversable cell centre
     los_step: float = 0.25  # line-of-sight sampling step, in cells
     path_margin: float = 4.0  # metres around the start/goal box searched first by path()
 
@@ -291,7 +293,12 @@ class FreeSpace:
 
     # ---------------------------------------------------------------- dijkstra
     def _snap(self, point: np.ndarray) -> int:
-        """Traversable cell nearest to ``point`` within the snap radius, or -1."""
+        """Nearest traversable cell within the snap radius that the straight hop from ``point``
+        reaches without crossing an occupied voxel (so never through a thin wall), or -1.
+
+        The radius is generous because a hovering UAV sits in a small unknown bubble: its
+        scanner's vertical fan leaves the voxels right above and below it unseen, and the
+        inflation of unknown space then keeps its nearest traversable cell about 0.6 m away."""
         reach = int(np.ceil(self.params.snap_radius / self.cell)) + 1
         base = np.floor((point - self.origin) / self.cell).astype(np.int64)
         r = np.arange(-reach, reach + 1)
@@ -302,11 +309,22 @@ class FreeSpace:
         ijk = ijk[self.trav[tuple(ijk.T)]]
         if ijk.size == 0:
             return -1
-        d = np.linalg.norm(self.origin + (ijk + 0.5) * self.cell - point, axis=1)
-        best = int(np.argmin(d))
-        if d[best] > self.params.snap_radius + 1e-9:
-            return -1
-        return int(self.flat_of(ijk[best]))
+        centres = self.origin + (ijk + 0.5) * self.cell
+        d = np.linalg.norm(centres - point, axis=1)
+        for i in np.argsort(d, kind="stable")[:SNAP_TRIES]:
+            if d[i] > self.params.snap_radius + 1e-9:
+                break
+            if d[i] <= self.cell or not self._hop_blocked(point, centres[i]):
+                return int(self.flat_of(ijk[i]))
+        return -1
+
+    def _hop_blocked(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether the segment a-b passes through an OCCUPIED voxel (sampled at half voxels)."""
+        vm = self.vmap
+        n = max(2, int(np.ceil(np.linalg.norm(b - a) / (vm.voxel / 2))) + 1)
+        pts = np.linspace(a, b, n)
+        flat, ok = vm.voxel_of_points(pts)
+        return bool(np.any(vm.grid.reshape(-1)[flat[ok]] == OCCUPIED))
 
     def _window_graph(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, csr_matrix]:
         """CSR over the traversable cells of window [lo, hi), 26 slots per row in node order, so

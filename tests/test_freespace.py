@@ -212,3 +212,42 @@ def test_path_search_falls_back_to_the_whole_grid() -> None:
     assert path is not None
     assert path[:, 1].max() > 1.5  # went through the door at y = 2
     assert wall_clearance(dense(path), door_walls(0.9)).min() >= RADIUS
+
+
+def _bubble_world(wall_x: float | None) -> tuple[VoxelMap, FreeSpace, np.ndarray]:
+    """4 x 4 x 2 m, all free except an unknown 0.25 m ball around the hovering UAV (what its
+    scanner's vertical fan leaves unseen) and, optionally, a thin occupied wall at x."""
+    vm = VoxelMap(MapParams((0.0, 0.0, 0.0), (4.0, 4.0, 2.0)))
+    grid = np.full(vm.shape, FREE, np.uint8)
+    c = (np.indices(vm.shape).transpose(1, 2, 3, 0) + 0.5) * vm.voxel
+    uav = np.array([2.0, 2.0, 1.0])
+    grid[np.linalg.norm(c - uav, axis=-1) < 0.25] = 0  # UNKNOWN
+    if wall_x is not None:
+        grid[int(wall_x / vm.voxel)] = OCCUPIED
+    idx = np.flatnonzero(grid.reshape(-1) != 0)
+    vm.apply(idx, grid.reshape(-1)[idx])
+    return vm, FreeSpace(vm, FreeSpaceParams(robot_radius=0.35)), uav
+
+
+def test_a_uav_in_its_unknown_bubble_still_snaps_to_free_space():
+    _, fs, uav = _bubble_world(None)
+    assert not fs.is_traversable(uav[None, :])[0]
+    fld = fs.shortest_paths(uav, 3.0)
+    assert fld.source >= 0 and np.isfinite(fld.dist).sum() > 100
+
+
+def test_snapping_never_hops_through_a_thin_wall():
+    # a 0.1 m wall at x = 1.7 .. 1.8 with free space known only beyond it: cells there lie
+    # within the snap radius of a UAV at x = 2.0, but the hop would cross the wall
+    vm = VoxelMap(MapParams((0.0, 0.0, 0.0), (4.0, 4.0, 2.0)))
+    grid = np.zeros(vm.shape, np.uint8)
+    grid[:17] = FREE
+    grid[17] = OCCUPIED
+    idx = np.flatnonzero(grid.reshape(-1))
+    vm.apply(idx, grid.reshape(-1)[idx])
+    fs = FreeSpace(vm, FreeSpaceParams(robot_radius=0.15))  # slim: cells near the wall
+    beside_wall = np.array([1.95, 2.0, 1.0])
+    trav_x = fs.cell_centers(np.flatnonzero(fs.trav.reshape(-1)))[:, 0]
+    assert np.linalg.norm([beside_wall[0] - trav_x.max()]) < fs.params.snap_radius
+    assert fs._snap(beside_wall) == -1
+    assert fs._snap(np.array([1.2, 2.0, 1.0])) >= 0
