@@ -120,6 +120,8 @@ class Explorer:
         self._retry_k = 0
         self._dwell_since: int | None = None
         self._final_leg = False
+        self._reach = np.inf  # graph distance to the target when the current path was planned
+        self._stalled_legs = 0
         self._peer_pos: dict[int, np.ndarray] = {}
         self.taus: list[float] = []
         self.merged_batches = 0
@@ -266,7 +268,7 @@ class Explorer:
                     and self._path_clear(position):
                 return  # same target, path still good: keep flying it
             if ges != self.target_ges:
-                self._dwell_since = None
+                self._dwell_since, self._stalled_legs = None, 0
             self.target_ges = ges
             if target is None:
                 self.path = np.zeros((0, 3), np.float32)  # nothing to do: hold
@@ -309,8 +311,16 @@ class Explorer:
         if self.target_ges is None:
             return
         if not self._final_leg:
+            before = self._reach
             if not self._plan(position):
                 self.target_ges = None
+            elif self._reach > before - MIN_LEG_PROGRESS:
+                self._stalled_legs += 1
+                if self._stalled_legs >= MAX_STALLED_LEGS:  # routes swing: leave it for a while
+                    self._unreachable[self.target_ges] = k + UNREACHABLE_TICKS
+                    self.target_ges, self.path = None, np.zeros((0, 3), np.float32)
+            else:
+                self._stalled_legs = 0
             if self.target_ges is None or not self._at_path_end(position):
                 self._dwell_since = None
                 return
@@ -340,6 +350,7 @@ class Explorer:
             return False
         nodes, dist = route
         reach = float(dist[-1])
+        self._reach = reach
         self._final_leg = reach <= LOCAL_PLAN
         start = self._stopping_point(position)
         if self._final_leg:
@@ -373,6 +384,10 @@ DWELL_TICKS = 20
 LOCAL_PLAN = 6.0
 """Graph distance (m) within which a target gets a direct free-space path."""
 MAX_TARGET_TRIES = 4
+MIN_LEG_PROGRESS = 1.0
+MAX_STALLED_LEGS = 3
+"""Legs toward a far target that bring it less than MIN_LEG_PROGRESS (m of graph distance)
+closer, in a row, before the target is set aside as unreachable for now."""
 UNREACHABLE_TICKS = 50
 """Ticks a target without a path is left aside before it is tried again."""
 

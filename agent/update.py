@@ -54,6 +54,10 @@ class UpdateParams:
     link_period: int = 10  # ticks between linking rounds: 1 s, the allocation period
     remote_links_per_step: int = 4
     m_links: int = 2
+    m_near: float = 1.0
+    """An H node this close to the UAV is always linked to its M node, in sight or not: H nodes
+    sit where a UAV flew, and one whose cells lost their clearance (a wall mapped later) would
+    otherwise drop out of the UAV's routes while it hovers on it, and routes would swing."""
     field_cache_size: int = 64
     duplicate_tolerance: float = 0.05
 
@@ -526,7 +530,10 @@ class GraphUpdater:
         near = np.argpartition(d, k - 1)[:k] if d.size > k else np.arange(d.size)
         order = near[np.argsort(d[near], kind="stable")]
         seen = self.free.lines_of_sight(pos, pts[order])  # one batch: this runs every tick
-        chosen = [int(i) for i in order[seen][: self.params.m_links]] or [int(order[0])]
+        chosen = [int(i) for i in order[seen][: self.params.m_links]]
+        if d[order[0]] <= self.params.m_near and int(order[0]) not in chosen:
+            chosen = [int(order[0])] + chosen[: self.params.m_links - 1]  # the UAV is at it
+        chosen = chosen or [int(order[0])]
         want = {int(ids[i]): float(d[i]) for i in chosen}
         for n in list(self.graph.neighbors(m)):
             if n not in want:

@@ -234,3 +234,21 @@ def test_peer_uav_node_is_placed_and_linked() -> None:
     assert up.set_peer_uav(7, np.array([2.5, 3.0, Z])) == m
     np.testing.assert_allclose(graph.position(m), [2.5, 3.0, Z])
     assert graph.uav_node(0) != m
+
+
+def test_an_h_node_under_the_uav_stays_linked_when_its_cells_lose_clearance() -> None:
+    # H nodes at x = 1, 3, 5; then a wall is mapped right next to the one at x = 3, so no
+    # line of sight reaches it any more; a UAV half a metre from it must still be linked to it
+    vm, fs, graph, up = make(m_links=1)
+    fly(up, np.arange(1.0, 5.01, 0.1))
+    h3 = min(history(graph), key=lambda h: abs(graph.position(h)[0] - 3.0))
+    wall = np.zeros(vm.shape, bool)
+    wall[31:33, 20:40, 4:16] = True  # x in [3.1, 3.3): 0.1 m from the H node
+    idx = np.flatnonzero(wall.reshape(-1))
+    delta = vm.apply(idx, np.full(idx.size, OCCUPIED, np.uint8))
+    here = np.array([2.5, 3.0, Z])
+    up.step(here, delta)
+    h1 = min(history(graph), key=lambda h: abs(graph.position(h)[0] - 1.0))
+    assert fs.line_of_sight(here, graph.position(h1))  # a farther H node is in sight
+    assert not fs.line_of_sight(here, graph.position(h3))
+    assert h3 in graph.neighbors(graph.uav_node(0))
