@@ -17,6 +17,8 @@ def agent(
     connect: list[str] = typer.Option(None, "--connect", help="Zenoh endpoint(s) to connect."),
     listen: list[str] = typer.Option(None, "--listen", help="Zenoh endpoint(s) to listen on."),
     mode: str = typer.Option(None, "--mode", help="Zenoh mode: client (default) or peer."),
+    rejoin: bool = typer.Option(False, "--rejoin", help="Restart a lost UAV's agent: join at "
+                                "the current tick with an empty map, log to agent-<id>.<n>.mcap."),
 ) -> None:
     """Run one UAV's agent: mapping, graph, extension, allocation, planning, sharing."""
     from agent.node import AgentNode
@@ -33,10 +35,13 @@ def agent(
     out_dir = Path(out) if out else Path("runs") / s.run.id
     stop = stop_on_signals()
     try:
-        node = AgentNode(s, uav, out_dir, world.box_min, world.box_max, stop)
+        node = AgentNode(s, uav, out_dir, world.box_min, world.box_max, stop, rejoin=rejoin)
     except Exception as exc:  # noqa: BLE001 - e.g. zenoh refusing an endpoint
         fail(f"cannot start agent {uav}: {exc}")
     reason = node.run()
+    if node.world_lost:
+        fail(f"agent {uav}: {reason} (its liveliness token went) after tick {node.done}; "
+             f"log {node.log.path} finished", code=1)
     typer.echo(f"agent {uav}: {reason}", err=True)
 
 

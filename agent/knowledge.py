@@ -13,6 +13,12 @@ batches it lacks according to the peer's version vector, its own and relayed one
 Nothing is sent twice to the same peer unless the peer's vector shows it did not arrive after
 ``resend_after`` ticks; so when nothing changed, only beacons are sent. This keeps B_tot low
 without assuming anything about who is in range, which agents cannot know.
+
+A restarted agent (same UAV, empty knowledge) must neither be taken to hold what its previous
+instance held nor reuse its batch numbers. So every instance has an *epoch* (0, or the tick it
+joined at), sent in its shares: a peer hearing a newer epoch forgets what it knew the UAV held,
+and the instance numbers its own batches in a stream of its own (``stream(uav, epoch)``), so the
+old instance's batches stay valid, are relayed as before, and refill the new instance too.
 """
 
 from __future__ import annotations
@@ -27,10 +33,23 @@ from swarm.wire import BROADCAST, Batch, Packet, Share, UavRecord
 Vec = tuple[float, float, float]
 FRAME_BUDGET = 1024 * 1024
 """Bytes of batches per Share frame (well below the wire limit, so frames never fail)."""
+EPOCH_STRIDE = 1 << 16
+"""Batch streams of one UAV are ``uav + EPOCH_STRIDE * epoch`` (more than any swarm size)."""
+
+
+def stream(uav: int, epoch: int) -> int:
+    """The batch origin id of UAV ``uav``'s instance of ``epoch`` (the UAV id for epoch 0)."""
+    return uav + EPOCH_STRIDE * epoch
+
+
+def stream_uav(origin: int) -> int:
+    """The UAV whose instance numbered batches of stream ``origin``."""
+    return origin % EPOCH_STRIDE
 
 
 @dataclass
 class PeerState:
+    epoch: int = 0
     heard_k: int = -(10**9)
     have: dict[int, int] = field(default_factory=dict)
     sent: dict[int, tuple[int, int]] = field(default_factory=dict)
@@ -50,8 +69,10 @@ class ShareParams:
 class Knowledge:
     """One agent's knowledge base and its per-peer sharing state."""
 
-    def __init__(self, me: int, params: ShareParams | None = None) -> None:
+    def __init__(self, me: int, params: ShareParams | None = None, epoch: int = 0) -> None:
         self.me = me
+        self.epoch = epoch
+        self.stream = stream(me, epoch)
         self.params = params or ShareParams()
         self.uavs: dict[int, UavRecord] = {}
         self.batches: dict[int, dict[int, Batch]] = {}
@@ -59,6 +80,12 @@ class Knowledge:
         self._pending: dict[int, dict[int, Batch]] = {}
         self.peers: dict[int, PeerState] = {}
         self.bytes_sent = 0
+
+    def start_epoch(self, epoch: int) -> None:
+        """Become instance ``epoch`` of this UAV; only before anything of its own was kept."""
+        if self.have.get(self.stream):
+            raise RuntimeError("start_epoch after own batches were recorded")
+        self.epoch, self.stream = epoch, stream(self.me, epoch)
 
     # ------------------------------------------------------------------ own observations
     def update_self(self, t: float, position: Vec, goal: Vec | None) -> None:
@@ -70,8 +97,8 @@ class Knowledge:
         """Number and keep this period's own observations; None when there is nothing new."""
         if not map_delta and len(ges_index) == 0 and len(history) == 0:
             return None
-        seq = self.have.get(self.me, 0) + 1
-        batch = Batch(origin=self.me, seq=seq, t=t, map_delta=map_delta,
+        seq = self.have.get(self.stream, 0) + 1
+        batch = Batch(origin=self.stream, seq=seq, t=t, map_delta=map_delta,
                       ges_index=np.asarray(ges_index, np.int16).reshape(-1, 3),
                       ges_stage=np.asarray(ges_stage, np.uint8).reshape(-1),
                       history=np.asarray(history, np.float32).reshape(-1, 3))
@@ -83,9 +110,12 @@ class Knowledge:
         """Merge a peer's share; returns the batches new to us, in per-origin order."""
         if share.src == self.me:
             return []
-        peer = self.peers.setdefault(share.src, PeerState())
-        peer.heard_k = max(peer.heard_k, k)
-        peer.have = _merge_vv(peer.have, share.have)
+        peer = self.peers.get(share.src)
+        if peer is None or share.epoch > peer.epoch:  # a new instance holds nothing yet
+            peer = self.peers[share.src] = PeerState(epoch=share.epoch)
+        if share.epoch == peer.epoch:  # an older instance's late share says nothing of now
+            peer.heard_k = max(peer.heard_k, k)
+            peer.have = _merge_vv(peer.have, share.have)
         for rec in share.uavs:
             if rec.uav == self.me:
                 continue
@@ -94,7 +124,7 @@ class Knowledge:
                 self.uavs[rec.uav] = rec
         fresh: list[Batch] = []
         for batch in share.batches:
-            if batch.origin == self.me or batch.seq <= self.have.get(batch.origin, 0):
+            if batch.origin == self.stream or batch.seq <= self.have.get(batch.origin, 0):
                 continue
             self._pending.setdefault(batch.origin, {})[batch.seq] = batch
             fresh.extend(self._drain(batch.origin))
@@ -144,7 +174,7 @@ class Knowledge:
 
     def _share(self, k: int, t: float, batches: list[Batch]) -> Share:
         return Share(src=self.me, k=k, t=t, uavs=[self.uavs[u] for u in sorted(self.uavs)],
-                     have=dict(self.have), batches=batches)
+                     have=dict(self.have), batches=batches, epoch=self.epoch)
 
     # ------------------------------------------------------------------ queries
     def known_uavs(self, t: float, timeout: float) -> dict[int, UavRecord]:

@@ -7,6 +7,7 @@ there, so the result never depends on arrival order.
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections import Counter, defaultdict
@@ -20,6 +21,8 @@ from swarm.config import Scenario
 from swarm.keys import Keys
 from swarm.transport import Bus
 
+WORLD_GONE = "the world process is gone"
+"""Stop reason when the world's liveliness token goes before a Stop arrived."""
 GRAPH_LOG_PERIOD = 5.0
 """Simulated seconds between two graph snapshots in agent-<i>.mcap (they are large)."""
 
@@ -46,6 +49,8 @@ class AgentNode:
         box_min: np.ndarray,
         box_max: np.ndarray,
         stop: threading.Event,
+        *,
+        rejoin: bool = False,
     ) -> None:
         self.s = scenario
         self.uav = uav
@@ -61,11 +66,14 @@ class AgentNode:
             robot_radius=scenario.world.uav_radius,
             brake=0.5 * scenario.world.max_accel,
         )
+        self.rejoin = rejoin
         self.log = logs.McapLog(
-            out_dir / f"agent-{uav}.mcap",
+            logs.instance_path(out_dir, f"agent-{uav}", rejoin),  # a restart keeps the old log
             flush_every=scenario.run.log_flush,
-            metadata={"run": scenario.run.id, "uav": str(uav)},
+            metadata={"run": scenario.run.id, "uav": str(uav), "rejoin": str(rejoin)},
         )
+        self.joined_k: int | None = None
+        """The first tick this instance took part in (its knowledge epoch when > 0)."""
         self.cv = threading.Condition()
         self.ticks: dict[int, wire.Tick] = {}
         self.scans: dict[int, wire.Scan] = {}
@@ -112,7 +120,7 @@ class AgentNode:
             if alive:
                 self.world_seen = True
             elif self.world_seen and self.stop_reason is None:
-                self.stop_reason = "the world process is gone"
+                self.stop_reason = WORLD_GONE
             self.cv.notify_all()
 
     def _file(self, store, k: int) -> None:
@@ -171,7 +179,22 @@ class AgentNode:
             return None
         return tick
 
+    @property
+    def world_lost(self) -> bool:
+        return self.stop_reason == WORLD_GONE
+
+    def _join(self, tick: wire.Tick) -> None:
+        """First tick taken part in: a late instance (a rejoin) takes it as its epoch, so peers
+        refill it from scratch instead of assuming it holds what an earlier instance held."""
+        self.joined_k = tick.k
+        if tick.k > 0:
+            self.explorer.knowledge.start_epoch(tick.k)
+            print(f"agent {self.uav}: joined at tick {tick.k} (t = {tick.t:.1f} s) with an "
+                  f"empty map, epoch {tick.k}", file=sys.stderr, flush=True)
+
     def _step(self, tick: wire.Tick) -> None:
+        if self.joined_k is None:
+            self._join(tick)
         with self.cv:
             pose = self.poses.pop(tick.k)
             scan = self.scans.pop(tick.k, None)
@@ -312,6 +335,8 @@ class AgentNode:
                 "merged_batches": ex.merged_batches,
                 "drops": dict(self.drops + self.bus.drops),
                 "stop_reason": self.stop_reason,
+                "joined_k": self.joined_k,
+                "epoch": self.explorer.knowledge.epoch,
                 "wall_time": time.time(),
             },
         )

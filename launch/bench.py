@@ -71,7 +71,8 @@ class RunSpec:
         """The launch command; the interpreter running the grid, so no PATH is needed."""
         argv = [sys.executable, "-m", "launch.cli", "launch", "--world", self.world,
                 "--method", self.method, "--metric", self.metric, "--comm", self.comm,
-                "--ext", self.ext, "--seed", str(self.seed), "--out", str(out), "--quiet"]
+                "--ext", self.ext, "--seed", str(self.seed), "--out", str(out), "--quiet",
+                "--stop-on-loss"]  # a run that lost a UAV is not a data point of the grid
         for flag, value in (("--agents", self.agents), ("--max-time", self.max_time),
                             ("--wall-limit", self.wall_limit)):
             if value is not None:

@@ -72,8 +72,10 @@ def launch(
     realtime: float = typer.Option(None, "--realtime", help="Pace at RATE x wall clock."),
     max_time: float = typer.Option(None, "--max-time", help="Simulated seconds at most."),
     goal: float = typer.Option(None, "--goal", help="Coverage that ends the run (0.95)."),
-    keep_going: bool = typer.Option(False, "--keep-going",
-                                    help="Carry on when an agent dies (the world drops it)."),
+    keep_going: bool = typer.Option(
+        True, "--keep-going/--stop-on-loss",
+        help="Carry on when an agent or netem dies (the world drops the UAV, or waits for "
+             "netem up to run.netem_timeout), reporting it; or end the run at once."),
     wall_limit: float = typer.Option(None, "--wall-limit", help="Wall-clock seconds at most."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress display."),
 ) -> None:

@@ -33,6 +33,17 @@ def run_with_progress(scenario: Scenario, *, out: str | None, keep_going: bool,
     """Run, show progress, write metrics.json; exit code 0 only if the goal was reached."""
     launch = Launch(scenario, Path(out) if out else None, keep_going=keep_going,
                     wall_limit=wall_limit)
+    reported: list[str] = []
+
+    def report_lost() -> None:
+        """Say once, as it happens, that a process died and the run goes on without it."""
+        for name in launch.lost[len(reported):]:
+            reported.append(name)
+            child = next(c for c in launch.sup.children if c.name == name)
+            console.print(f"[yellow]{name} died[/yellow] (exit {child.proc.returncode}); the "
+                          f"run goes on without it. The end of {child.log}:", highlight=False)
+            console.print(child.tail(5), markup=False, highlight=False)
+
     interrupted = threading.Event()
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
     signal.signal(signal.SIGTERM, lambda *_: interrupted.set())
@@ -45,6 +56,7 @@ def run_with_progress(scenario: Scenario, *, out: str | None, keep_going: bool,
             last = [0.0]
 
             def show(p: Progress, wall: float) -> None:
+                report_lost()
                 if not quiet and wall - last[0] >= 5.0:
                     last[0] = wall
                     console.print(_line(p, wall, goal), highlight=False)
@@ -52,8 +64,11 @@ def run_with_progress(scenario: Scenario, *, out: str | None, keep_going: bool,
             reason, failed = launch.watch(show, interrupted)
         else:
             with Live(console=console, refresh_per_second=4, transient=True) as live:
-                reason, failed = launch.watch(
-                    lambda p, w: live.update(_line(p, w, goal)), interrupted)
+                def update(p: Progress, w: float) -> None:
+                    report_lost()
+                    live.update(_line(p, w, goal))
+
+                reason, failed = launch.watch(update, interrupted)
     finally:
         wall = time.monotonic() - launch.started if launch.started else 0.0
         launch.finish()
@@ -70,6 +85,8 @@ def run_with_progress(scenario: Scenario, *, out: str | None, keep_going: bool,
         console.print(f"[red]metrics could not be computed:[/red] {exc}")
         return 1
     _summary(metrics)
+    if launch.lost:
+        console.print(f"lost during the run: {', '.join(launch.lost)}", highlight=False)
     reached = metrics.get("T_tot") is not None and not failed
     return 0 if reached else 1
 

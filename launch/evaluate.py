@@ -77,7 +77,7 @@ def _report_run(run_dir: Path, json_out: bool, window: float) -> None:
         typer.echo(f"{key:15s} {v:.4g}" if isinstance(v, float) else f"{key:15s} {v}")
     typer.echo(f"{'distance':15s} " + " ".join(f"{u}:{d:.1f}m"
                                               for u, d in metrics["distance"].items()))
-    lost = ", ".join(f"UAV {e['uav']} at {e['t']:.1f} s ({e['detail']})"
+    lost = ", ".join(f"UAV {e['uav']} at {e['t']:.1f} s ({e['why']})"
                      for e in metrics["lost_uavs"]) or "none"
     typer.echo(f"{'lost UAVs':15s} {lost}")
     cut = ", ".join(f"{name} after t = {info['last_t']}"

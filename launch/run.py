@@ -4,7 +4,9 @@ The launcher starts a Zenoh router on a free loopback port, then netem, the agen
 world as clients of it, all reading one resolved ``config.toml`` written into the run
 directory (with the run id and endpoint used, so the run can be reproduced or joined). It
 watches coverage and poses over Zenoh for the progress bar, and ends the run when the world
-says so, on Ctrl-C, at a wall-clock limit, or when a process dies.
+says so, on Ctrl-C, at a wall-clock limit, or when a process dies: the world or the router
+always; an agent or netem only with ``keep_going=False`` (by default the world drops a dead
+agent's UAV and waits for a dead netem, and the launcher reports them as lost).
 """
 
 from __future__ import annotations
@@ -62,7 +64,7 @@ class Launch:
     """One run: processes, monitoring, and the run directory."""
 
     def __init__(self, scenario: Scenario, run_dir: Path | None = None, *,
-                 keep_going: bool = False, wall_limit: float | None = None) -> None:
+                 keep_going: bool = True, wall_limit: float | None = None) -> None:
         self.port = free_port()
         self.endpoint = loopback(self.port)
         self.scenario = resolve(scenario, self.endpoint)
@@ -76,6 +78,7 @@ class Launch:
         self.bus: Bus | None = None
         self.started = 0.0
         self.lost: list[str] = []
+        """Agents and netem that died while the run went on (keep_going), in order."""
 
     # ------------------------------------------------------------------ processes
     def start(self) -> None:
@@ -129,14 +132,15 @@ class Launch:
                 self._broadcast_stop("interrupted")
                 return "interrupted", []
             if world.proc.poll() is not None:
-                failed = [world] if world.proc.returncode != 0 else []
-                return self.snapshot().stop_reason or "world exited", failed
+                if world.proc.returncode != 0:
+                    return f"world died (exit {world.proc.returncode})", [world]
+                return self.snapshot().stop_reason or "world exited", []
             failed = [c for c in self.sup.failed() if c.name != "world"]
             if self.keep_going:
                 for c in failed:
-                    if c.name.startswith("agent-") and c.name not in self.lost:
+                    if _survivable(c.name) and c.name not in self.lost:
                         self.lost.append(c.name)
-                failed = [c for c in failed if not c.name.startswith("agent-")]
+                failed = [c for c in failed if not _survivable(c.name)]
             if failed:
                 self._broadcast_stop(f"{failed[0].name} died")
                 return f"{failed[0].name} died", failed
@@ -160,6 +164,11 @@ class Launch:
             self.bus.close()
             self.bus = None
         self.sup.stop_all(grace=3.0)
+
+
+def _survivable(name: str) -> bool:
+    """Processes the run survives: an agent (its UAV is lost) and netem (the world waits)."""
+    return name.startswith("agent-") or name == "netem"
 
 
 def write_metrics(run_dir: Path, wall_time: float, extra: dict) -> dict:

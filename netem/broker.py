@@ -314,13 +314,19 @@ class Relay:
 class Broker:
     """``swarm netem``: a Relay on a Zenoh Bus, logging to ``out/netem.mcap``."""
 
-    def __init__(self, scenario: Scenario, out: Path, los: lm.LineOfSight | None = None) -> None:
+    def __init__(self, scenario: Scenario, out: Path, los: lm.LineOfSight | None = None, *,
+                 rejoin: bool = False) -> None:
+        from swarm.logs import instance_path
+
         self.scenario = scenario
         self.keys = Keys(scenario.run.id)
-        self.path = Path(out) / "netem.mcap"
+        self.path = instance_path(out, "netem", rejoin)  # a restarted netem keeps the old log
         self.model = lm.LinkModel(scenario.netem, scenario.run.seed, scenario.world.dt, los)
         self._inbox: queue.Queue[tuple[str, Any, Any]] = queue.Queue()
         self.stopped_by = ""
+        self.world_seen = False
+        self.world_lost = False
+        """The world's liveliness token went before a Stop came: the run is over."""
 
     def run(self, stop: threading.Event) -> Relay:
         """Serve until ``stop`` is set or a Stop arrives; the log is finished either way."""
@@ -359,7 +365,7 @@ class Broker:
         bus.watch_alive(lambda role, inst, alive: put(("alive", (role, inst), alive)))
 
     def _serve(self, relay: Relay, stop: threading.Event) -> None:
-        while not stop.is_set():
+        while not stop.is_set() and not self.world_lost:
             try:
                 kind, key, msg = self._inbox.get(timeout=0.05)
             except queue.Empty:
@@ -381,5 +387,8 @@ class Broker:
                 relay.ignored["tx_bad_key"] += 1
         elif kind == "alive":
             role, inst = key
-            if role == "agent" and inst.isdigit():
+            if role == "world":
+                self.world_seen |= msg
+                self.world_lost = self.world_seen and not msg
+            elif role == "agent" and inst.isdigit():
                 relay.on_alive(int(inst), msg)

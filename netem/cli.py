@@ -31,6 +31,8 @@ def netem_command(
     mode: str | None = _MODE,
     comm: str | None = typer.Option(None, "--comm", help="loc (within r_c) or glob (always)."),
     seed: int | None = typer.Option(None, "--seed", help="Run seed (default: the scenario's)."),
+    rejoin: bool = typer.Option(False, "--rejoin", help="Restart netem in a running run: "
+                                "relay from the next tick on, log to netem.<n>.mcap."),
 ) -> None:
     """Relay agent traffic within r_c, with loss, rate and delay; log it to netem.mcap."""
     from netem.broker import Broker
@@ -43,7 +45,7 @@ def netem_command(
                        mode=mode, connect=connect, listen=listen)
     out_dir = out if out is not None else Path("runs") / sc.run.id
     try:
-        broker = Broker(sc, out_dir)
+        broker = Broker(sc, out_dir, rejoin=rejoin)
     except ConfigError as exc:
         fail(str(exc))
     stop = stop_on_signals()
@@ -52,6 +54,9 @@ def netem_command(
     except Exception as exc:  # noqa: BLE001 - zenoh raises its own error type for bad endpoints
         fail(f"netem: {exc} (check --connect/--listen/--mode)", code=1)
     c = relay.counts
+    if broker.world_lost:
+        fail(f"netem: the world process is gone (its liveliness token went) after tick "
+             f"{relay.done_k}; log {broker.path} finished", code=1)
     typer.echo(f"netem: stopped ({broker.stopped_by or 'signal'}) after tick {relay.done_k}; "
                f"{c['sent']} sent, {c['delivered']} delivered, drops {dict(relay.dropped)}; "
                f"log {broker.path}", err=True)

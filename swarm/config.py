@@ -71,6 +71,9 @@ class RunSettings:
     start_timeout: float = field(default=60.0, metadata=_range(0, lo_open=True))
     liveness_timeout: float = field(default=5.0, metadata=_range(0, lo_open=True))
     """Wall seconds of silence after which a process is declared lost (realtime mode)."""
+    netem_timeout: float = field(default=30.0, metadata=_range(0))
+    """Wall seconds a lockstep world waits for a lost netem to come back before it carries on
+    without deliveries (0: carry on at once)."""
     log_flush: float = field(default=2.0, metadata=_range(0, lo_open=True))
     """Simulated seconds between MCAP chunk flushes, so a killed process leaves readable logs."""
 

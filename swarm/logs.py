@@ -31,6 +31,30 @@ def foxglove_time(t: float) -> dict[str, int]:
     return {"sec": int(sec), "nsec": int(round((t - sec) * 1e9)) % 1_000_000_000}
 
 
+def instance_path(out_dir: str | Path, stem: str, restart: bool) -> Path:
+    """``stem.mcap`` for a first instance; for a restarted one the first free
+    ``stem.<n>.mcap`` (n = 1, 2, ...), so a restart never overwrites an earlier log."""
+    out_dir = Path(out_dir)
+    if not restart:
+        return out_dir / f"{stem}.mcap"
+    n = 1
+    while (out_dir / f"{stem}.{n}.mcap").exists():
+        n += 1
+    return out_dir / f"{stem}.{n}.mcap"
+
+
+def instance_paths(out_dir: str | Path, stem: str) -> list[Path]:
+    """Every instance's log of ``stem`` that exists, in start order (see instance_path)."""
+    out_dir = Path(out_dir)
+    later = []
+    for p in out_dir.glob(f"{stem}.*.mcap"):
+        n = p.name[len(stem) + 1:-len(".mcap")]
+        if n.isdigit():
+            later.append((int(n), p))
+    first = out_dir / f"{stem}.mcap"
+    return ([first] if first.exists() else []) + [p for _, p in sorted(later)]
+
+
 class McapLog:
     """An MCAP file of JSON messages; one channel per topic, registered on first use."""
 

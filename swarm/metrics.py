@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm.logs import LogReader, Record
+from swarm.logs import LogReader, Record, instance_paths
 
 DEFAULT_WINDOW = 10.0
 """Seconds of the sliding window of V_s and V_c (paper: tau; our choice: 10 s)."""
@@ -65,6 +65,13 @@ class LogSet:
                 "last_t": max((r.t for r in recs), default=None), "error": reader.error}
         return recs
 
+    def read_instances(self, run_dir: Path, stem: str, topics: list[str]) -> list[Record]:
+        """Records of every instance's log of ``stem`` (``stem.mcap``, then restarts'
+        ``stem.<n>.mcap``), in time order; ``stem.mcap`` is noted missing if none exists."""
+        paths = instance_paths(run_dir, stem) or [run_dir / f"{stem}.mcap"]
+        recs = [r for p in paths for r in self.read(p, topics)]
+        return sorted(recs, key=lambda r: r.t) if len(paths) > 1 else recs
+
 
 def compute(run_dir: str | Path, window: float = DEFAULT_WINDOW) -> dict[str, Any]:
     """All metrics of a run directory (config.toml and the MCAP logs), JSON-ready."""
@@ -83,10 +90,10 @@ def compute(run_dir: str | Path, window: float = DEFAULT_WINDOW) -> dict[str, An
     sim_time = max([r.t for r in coverage] + [r.t for r in poses], default=0.0)
     horizon = t_tot if t_tot is not None else sim_time
 
-    net = logs.read(run_dir / "netem.mcap", ["/netem/sent", "/netem/contacts"])
+    net = logs.read_instances(run_dir, "netem", ["/netem/sent", "/netem/contacts"])
     contacts = [r for r in net if r.topic == "/netem/contacts"]
     sent = [r for r in net if r.topic == "/netem/sent"]
-    status = {i: [r for r in logs.read(run_dir / f"agent-{i}.mcap", ["/agent/status"])
+    status = {i: [r for r in logs.read_instances(run_dir, f"agent-{i}", ["/agent/status"])
                   if r.data.get("allocated")] for i in range(n)}
 
     out: dict[str, Any] = {"T_tot": t_tot}
@@ -103,6 +110,8 @@ def compute(run_dir: str | Path, window: float = DEFAULT_WINDOW) -> dict[str, An
     out |= {
         "collisions": sum(out["collisions_uav"].values()),
         "lost_uavs": lost_uavs(events),
+        "rejoined_uavs": [{"uav": r.data["uav"], "t": r.t} for r in events
+                          if r.data.get("event") == "rejoined"],
         "sim_time": sim_time,
         "goal": goal,
         "agents": n,
@@ -137,7 +146,7 @@ def distance_metrics(poses: list[Record], n: int, horizon: float) -> dict[str, A
 
 def lost_uavs(events: list[Record]) -> list[dict[str, Any]]:
     """The world's ``lost`` events: which UAV, when, and why."""
-    return [{"uav": r.data["uav"], "t": r.t, "detail": r.data.get("detail", "")}
+    return [{"uav": r.data["uav"], "t": r.t, "why": r.data.get("detail", "")}
             for r in events if r.data.get("event") == "lost"]
 
 

@@ -249,7 +249,9 @@ class Batch:
     ``map_delta`` is compressed voxel updates (format owned by ``agent.mapping``);
     ``ges_index`` (g, 3) int16 with ``ges_stage`` (g,) uint8 the GES stages it changed;
     ``history`` (h, 3) float32 the History nodes it added. Batches of an origin are numbered
-    1, 2, ... so that a version vector says exactly which ones a peer holds.
+    1, 2, ... so that a version vector says exactly which ones a peer holds. ``origin`` is the
+    UAV for its first instance, and a fresh stream id for a restarted one
+    (``agent.knowledge.stream``), whose numbering starts again at 1.
     """
 
     origin: int
@@ -267,7 +269,9 @@ class Share:
 
     ``uavs``: the latest pose and goal it holds of every UAV; ``have``: its version vector
     (origin -> highest contiguous batch seq held), which tells peers what not to resend;
-    ``batches``: the observation batches the addressee lacks (empty in a beacon).
+    ``batches``: the observation batches the addressee lacks (empty in a beacon);
+    ``epoch``: the sender instance's epoch (0, or the tick a restarted agent rejoined at), so
+    peers forget what an older instance of the same UAV held.
     """
 
     src: int
@@ -276,6 +280,7 @@ class Share:
     uavs: list[UavRecord]
     have: dict[int, int]
     batches: list[Batch]
+    epoch: int = 0
 
 
 # Control.

@@ -91,7 +91,7 @@ def _pids_of(pattern: str) -> list[int]:
 def test_a_killed_agent_is_reported_and_the_run_ends_cleanly(tmp_path: Path) -> None:
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "launch.cli", "launch", "--world", "small", "--agents", "2",
-           "--out", str(out), "--quiet"]
+           "--out", str(out), "--quiet", "--stop-on-loss"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     marker = f"agent --id 1 --scenario {out}/config.toml"

@@ -206,7 +206,7 @@ def test_lost_uavs_come_from_world_events(tmp_path: Path) -> None:
     events = [{"t": 3.0, "k": 30, "event": "lost", "uav": 1, "detail": "silent"},
               {"t": 4.0, "k": 40, "event": "collision", "uav": 0, "detail": "collision 1"}]
     m = compute(simple_run(tmp_path, events=events))
-    assert m["lost_uavs"] == [{"uav": 1, "t": 3.0, "detail": "silent"}]
+    assert m["lost_uavs"] == [{"uav": 1, "t": 3.0, "why": "silent"}]
 
 
 def test_interrupted_and_missing_logs_are_reported_with_where(tmp_path: Path) -> None:

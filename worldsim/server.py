@@ -30,6 +30,8 @@ RESEND_AFTER = 2.0
 SCENE_EVERY = 1.0
 TRAJ_SAMPLE, TRAJ_EVERY = 2.0, 10.0
 STATUS_EVERY = 10.0
+WAIT_NOTICE_EVERY = 5.0
+"""Wall seconds between two "still waiting for netem" lines while the world is paused."""
 
 
 class StartTimeout(RuntimeError):
@@ -41,6 +43,9 @@ class TickWait:
     """What tick k still waits for."""
 
     pending: set[int]
+    need_done: bool = True
+    """Whether NetDone{k} is awaited: netem was live when the tick began, and has not been
+    lost or restarted since (a restarted netem never saw this tick's Tx)."""
     cmds: dict[int, np.ndarray] = field(default_factory=dict)
     done: wire.NetDone | None = None
 
@@ -63,7 +68,12 @@ class WorldServer:
                                           "agents": str(self.run.agents)})
         self.alive: set[tuple[str, str]] = set()
         self.agents: list[int] = []
-        self.netem_live = not no_netem
+        self.started = False
+        self.netem_state = "off" if no_netem else "live"
+        """live | waiting (lost; lockstep pauses until it is back or netem_timeout) | gone
+        (carrying on without deliveries until its token is back) | off (--no-netem)."""
+        self.netem_wait_until = 0.0
+        self._next_wait_notice = 0.0
         self.drops: Counter[str] = Counter()
         self.last_heard: dict[int, float] = {}
         self.outbox: list[tuple[str, Any]] = []
@@ -100,6 +110,7 @@ class WorldServer:
         self.agents = list(range(self.run.agents))
         now = time.monotonic()
         self.last_heard = {i: now for i in self.agents}
+        self.started = True
         return True
 
     # ------------------------------------------------------------------ main loop
@@ -157,9 +168,9 @@ class WorldServer:
 
     def _wait_tick(self, k: int, deadline: float | None) -> TickWait | None:
         """Until Cmd{k} from every live agent and NetDone{k}; None when told to stop."""
-        wait = TickWait(pending=set(self.agents))
+        wait = TickWait(pending=set(self.agents), need_done=self.netem_state == "live")
         quiet_since = time.monotonic()
-        while wait.pending or (self.netem_live and wait.done is None):
+        while wait.pending or (wait.need_done and wait.done is None) or self._netem_paused():
             if self.stop_event.is_set():
                 return None
             now = time.monotonic()
@@ -173,6 +184,22 @@ class WorldServer:
                 self._resend()
                 quiet_since = time.monotonic()
         return wait
+
+    def _netem_paused(self) -> bool:
+        """Lockstep with netem lost: wait for it (saying so now and then) until netem_timeout."""
+        if self.netem_state != "waiting":
+            return False
+        now = time.monotonic()
+        if now >= self.netem_wait_until:
+            self.netem_state = "gone"
+            self._event("netem_timeout", -1, f"netem not back within run.netem_timeout = "
+                        f"{self.run.netem_timeout:g} s: carrying on without deliveries")
+            return False
+        if now >= self._next_wait_notice:
+            self._next_wait_notice = now + WAIT_NOTICE_EVERY
+            self.echo(f"world t={self.sim.t:7.1f} s  waiting for netem "
+                      f"({self.netem_wait_until - now:.0f} s left)")
+        return True
 
     def _past_deadline(self, wait: TickWait, now: float) -> None:
         for uav in sorted(wait.pending):
@@ -202,15 +229,41 @@ class WorldServer:
 
     def _on_alive(self, role: str, inst: str, up: bool, wait: TickWait | None) -> None:
         (self.alive.add if up else self.alive.discard)((role, inst))
-        if up or not self.agents:
+        if not self.started:
             return
-        if role == "netem" and inst == "0" and self.netem_live:
-            self.netem_live = False
-            self._event("netem_lost", -1, "netem's liveliness token is gone")
-        elif role == "agent" and inst.isdigit() and int(inst) in self.agents:
-            self._lose(int(inst), "liveliness token gone")
-            if wait is not None:
-                wait.pending.discard(int(inst))
+        if role == "netem" and inst == "0":
+            self._on_netem(up, wait)
+        elif role == "agent" and inst.isdigit() and int(inst) < self.run.agents:
+            if up:
+                self._rejoin(int(inst))
+            else:
+                self._lose(int(inst), "liveliness token gone")
+                if wait is not None:
+                    wait.pending.discard(int(inst))
+
+    def _on_netem(self, up: bool, wait: TickWait | None) -> None:
+        """netem lost: lockstep pauses (up to run.netem_timeout), realtime carries on without
+        deliveries; netem back: it relays again from the next tick (it never saw this one's Tx).
+        """
+        if self.netem_state == "off":
+            return
+        if wait is not None:
+            wait.need_done = wait.need_done and up and self.netem_state == "live"
+        if not up and self.netem_state == "live":
+            timeout = self.run.netem_timeout
+            if self.run.realtime > 0 or timeout <= 0:
+                self.netem_state = "gone"
+                self._event("netem_lost", -1, "netem's liveliness token is gone: carrying on "
+                            "without deliveries")
+            else:
+                self.netem_state = "waiting"
+                self.netem_wait_until = time.monotonic() + timeout
+                self._next_wait_notice = time.monotonic() + WAIT_NOTICE_EVERY
+                self._event("netem_lost", -1, f"netem's liveliness token is gone: waiting up "
+                            f"to {timeout:g} s for it to come back")
+        elif up and self.netem_state in ("waiting", "gone"):
+            self.netem_state = "live"
+            self._event("netem_back", -1, "netem is back: relaying from the next tick")
 
     def _on_cmd(self, key: str, cmd: wire.Cmd, wait: TickWait | None) -> None:
         try:
@@ -226,6 +279,16 @@ class WorldServer:
         if wait is not None and cmd.k == self.sim.k and uav in wait.pending:
             wait.pending.discard(uav)
             wait.cmds[uav] = path.astype(float)
+
+    def _rejoin(self, uav: int) -> None:
+        """A lost UAV's agent is back (a new token): it takes part from the next tick on."""
+        m = self.sim.uavs[uav]
+        if uav in self.agents or not m.lost:
+            return
+        m.lost = False
+        self.agents = sorted([*self.agents, uav])
+        self.last_heard[uav] = time.monotonic()
+        self._event("rejoined", uav, "liveliness token back: takes part from the next tick")
 
     def _lose(self, uav: int, why: str) -> None:
         if uav not in self.agents:
