@@ -292,6 +292,24 @@ def test_lockstep_world_waits_for_a_killed_netem_and_resumes_when_it_is_back(
 
 
 @pytest.mark.e2e
+def test_lockstep_world_carries_on_without_deliveries_after_netem_timeout(
+        tmp_path: Path) -> None:
+    run = Run(tmp_path, **{"run.netem_timeout": 1.0, "run.max_time": 12.0})
+    try:
+        run.wait(lambda: run.sim_t() >= 3.0, "t = 3 s")
+        run.kill("netem")
+        waited = run.wait(lambda: "netem_timeout" in run.world_log(), "the netem timeout")
+        m = run.finish()
+    except BaseException:
+        run.launch.finish()
+        raise
+    assert 0.8 <= waited < 5.0
+    assert m["sim_time"] >= 11.9
+    assert not (run.dir / "netem.1.mcap").exists()
+    assert "carrying on without deliveries" in run.world_log()
+
+
+@pytest.mark.e2e
 def test_realtime_world_carries_on_without_netem_and_takes_it_back(tmp_path: Path) -> None:
     run = Run(tmp_path, **{"run.realtime": 4.0, "run.max_time": 16.0})
     try:
