@@ -311,7 +311,7 @@ def test_lockstep_world_carries_on_without_deliveries_after_netem_timeout(
 
 @pytest.mark.e2e
 def test_realtime_world_carries_on_without_netem_and_takes_it_back(tmp_path: Path) -> None:
-    run = Run(tmp_path, **{"run.realtime": 4.0, "run.max_time": 16.0})
+    run = Run(tmp_path, **{"run.realtime": 2.0, "run.max_time": 30.0})  # slack for a loaded CI
     try:
         run.wait(lambda: run.sim_t() >= 3.0, "t = 3 s")
         run.kill("netem")
@@ -325,7 +325,7 @@ def test_realtime_world_carries_on_without_netem_and_takes_it_back(tmp_path: Pat
     except BaseException:
         run.launch.finish()
         raise
-    assert m["sim_time"] >= 15.9
+    assert m["sim_time"] >= 29.9
     assert _bytes_sent(run.dir / "netem.1.mcap") > 0
 
 
