@@ -215,7 +215,7 @@ class AgentNode:
             frontiers=len(g.nodes_of_kind("F")),
             extended=0 if d.extended is None else len(d.extended) - len(g),
         )
-        drops = dict(self.drops + self.bus.drops)
+        drops = dict(self.drops + Counter(self.bus.drop_counts()))
         goal = None if d.goal is None else tuple(float(c) for c in d.goal)
         status = wire.Status(
             k=tick.k,
@@ -310,7 +310,7 @@ class AgentNode:
                 "tau_ms_mean": float(np.mean(ex.taus)) if ex.taus else None,
                 "bytes_sent": ex.knowledge.bytes_sent,
                 "merged_batches": ex.merged_batches,
-                "drops": dict(self.drops + self.bus.drops),
+                "drops": dict(self.drops + Counter(self.bus.drop_counts())),
                 "stop_reason": self.stop_reason,
                 "wall_time": time.time(),
             },

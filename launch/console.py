@@ -65,7 +65,7 @@ def run_with_progress(scenario: Scenario, *, out: str | None, keep_going: bool,
     extra = {"stop_reason": reason, "lost_processes": launch.lost,
              "failed_processes": [c.name for c in failed]}
     try:
-        metrics = write_metrics(launch.run_dir, wall, extra)
+        metrics = write_metrics(launch.run_dir, wall, extra, launch.drops)
     except Exception as exc:  # noqa: BLE001 - a broken run still reports why
         console.print(f"[red]metrics could not be computed:[/red] {exc}")
         return 1

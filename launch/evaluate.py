@@ -49,7 +49,7 @@ def report(
 
 def recompute(run_dir: Path, window: float = 10.0) -> dict[str, Any]:
     """compute() plus what the launcher had recorded, written back to metrics.json."""
-    from swarm.metrics import compute
+    from swarm.metrics import add_drops, compute
 
     old_path = run_dir / "metrics.json"
     old: dict[str, Any] = {}
@@ -60,6 +60,8 @@ def recompute(run_dir: Path, window: float = 10.0) -> dict[str, Any]:
             old = {}
     metrics = compute(run_dir, window=window)
     metrics |= {k: old[k] for k in LAUNCH_KEYS if k in old}
+    if isinstance(old.get("drops"), dict) and "launch" in old["drops"]:
+        add_drops(metrics, "launch", old["drops"]["launch"])  # only the launcher knew them
     old_path.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     return metrics
 
@@ -80,11 +82,28 @@ def _report_run(run_dir: Path, json_out: bool, window: float) -> None:
     lost = ", ".join(f"UAV {e['uav']} at {e['t']:.1f} s ({e['detail']})"
                      for e in metrics["lost_uavs"]) or "none"
     typer.echo(f"{'lost UAVs':15s} {lost}")
-    cut = ", ".join(f"{name} after t = {info['last_t']}"
-                    for name, info in metrics["interrupted_at"].items()) or "none"
-    typer.echo(f"{'interrupted':15s} {cut}")
+    typer.echo(f"{'interrupted':15s} {interruption_text(metrics)}")
     if metrics["missing_logs"]:
         typer.echo(f"{'missing logs':15s} {', '.join(metrics['missing_logs'])}")
+    per = "; ".join(f"{p}: " + ", ".join(f"{r} {n}" for r, n in sorted(c.items()))
+                    for p, c in sorted(metrics.get("drops", {}).items()) if c)
+    typer.echo(f"{'drops':15s} {metrics.get('drops_total', 0)}" + (f" ({per})" if per else ""))
+
+
+def interruption_text(m: dict[str, Any]) -> str:
+    """"none", or where the run was cut: "at t=12.3 (world.mcap ends at 12.3, ...)"."""
+    if not m.get("interrupted"):
+        return "none"
+    ends = []
+    for name, e in sorted(m.get("log_ends", {}).items()):
+        if e["footer"] and e["end_marker"]:
+            continue
+        when = "no message" if e["last_t"] is None else f"ends at {e['last_t']:.1f}"
+        why = "" if e["footer"] else ", killed (no footer)"
+        ends.append(f"{name} {when}{why if why else ', without its end marker'}")
+    ends += [f"{name} missing" for name in m.get("missing_logs", [])]
+    t = m.get("interrupted_t")
+    return (f"at t={t:.1f}" if t is not None else "yes") + f" ({'; '.join(ends)})"
 
 
 def _report_grid(grid_dir: Path, json_out: bool) -> None:

@@ -76,6 +76,8 @@ class Launch:
         self.bus: Bus | None = None
         self.started = 0.0
         self.lost: list[str] = []
+        self.drops: dict[str, int] = {}
+        """Frames the launcher's own session refused, by reason (set by ``finish``)."""
 
     # ------------------------------------------------------------------ processes
     def start(self) -> None:
@@ -157,17 +159,20 @@ class Launch:
             time.sleep(0.05)
         self.sup.stop_all(grace=3.0, names=others)
         if self.bus is not None:
+            self.drops = self.bus.drop_counts()
             self.bus.close()
             self.bus = None
         self.sup.stop_all(grace=3.0)
 
 
-def write_metrics(run_dir: Path, wall_time: float, extra: dict) -> dict:
-    from swarm.metrics import compute
+def write_metrics(run_dir: Path, wall_time: float, extra: dict,
+                  launch_drops: dict[str, int] | None = None) -> dict:
+    from swarm.metrics import add_drops, compute
 
     metrics = compute(run_dir)
     metrics["wall_time"] = wall_time
     metrics["speedup"] = metrics["sim_time"] / wall_time if wall_time > 0 else 0.0
     metrics.update(extra)
+    add_drops(metrics, "launch", launch_drops or {})
     (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     return metrics

@@ -19,6 +19,8 @@ netem.mcap (JSON + JSON-schema channels; log time = simulated time):
 - ``/netem/payloads``: each delivered payload once per (src, k, packet), base64, logged just
   before its first delivery, so ``swarm replay --publish`` can re-send the recorded traffic.
 - ``/netem/stats``: running totals every ``run.log_flush`` simulated seconds.
+- ``/netem/drops``: with each stats record, the frames refused on arrival by reason
+  ``{t, k, final, drops}``; the last one, ``final: true``, is written at a normal end.
 """
 
 from __future__ import annotations
@@ -75,6 +77,9 @@ SCHEMAS: dict[str, dict[str, Any]] = {
                           "dropped": {"type": "object", "additionalProperties": _INT},
                           "ignored": {"type": "object", "additionalProperties": _INT}},
                          "netem.Stats"),
+    "/netem/drops": _obj({"t": _NUM, "k": _INT, "final": _BOOL,
+                          "drops": {"type": "object", "additionalProperties": _INT}},
+                         "netem.Drops"),
 }
 
 
@@ -116,6 +121,8 @@ class Relay:
         self.dropped: Counter[str] = Counter()
         self.ignored: Counter[str] = Counter()
         self._next_stats = 0.0
+        self.frame_drops: Callable[[], dict[str, int]] = dict
+        """Frames refused before they reached the relay (the Bus's counts), for /netem/drops."""
 
     # ------------------------------------------------------------------ inputs
     def on_tick(self, tick: wire.Tick) -> None:
@@ -295,6 +302,9 @@ class Relay:
             "delivered_bytes": self.counts["delivered_bytes"],
             "dropped": dict(self.dropped), "ignored": dict(self.ignored)},
             "netem.Stats", SCHEMAS["/netem/stats"])
+        self._log.write("/netem/drops", t, {"t": t, "k": k, "final": force,
+                                            "drops": self.frame_drops()},
+                        "netem.Drops", SCHEMAS["/netem/drops"])
 
     def close(self) -> None:
         """Log copies still on their way as ``in_flight`` (one record per copy, always), and
@@ -338,6 +348,7 @@ class Broker:
             raise
         relay = Relay(s, self.model, lambda dst, rx: bus.publish(self.keys.rx(dst), rx),
                       lambda done: bus.publish(self.keys.net_done, done), log)
+        relay.frame_drops = bus.drop_counts
         try:
             self._subscribe(bus)
             bus.announce("netem", 0)

@@ -110,6 +110,8 @@ class LogReader:
         self.interrupted = False
         """True when the file ended without its footer (the writer did not finish)."""
         self.error: str | None = None
+        self.last_t: float | None = None
+        """Log time of the last message read, of any topic (after ``records`` has run)."""
 
     def records(self, topics: Iterable[str] | None = None) -> Iterator[Record]:
         wanted = set(topics) if topics is not None else None
@@ -122,9 +124,11 @@ class LogReader:
                     if isinstance(rec, Channel):
                         channels[rec.id] = rec.topic
                     elif isinstance(rec, Message):
+                        t = rec.log_time / 1e9
+                        self.last_t = t if self.last_t is None else max(self.last_t, t)
                         topic = channels.get(rec.channel_id, "")
                         if wanted is None or topic in wanted:
-                            yield Record(topic, rec.log_time / 1e9, json.loads(rec.data))
+                            yield Record(topic, t, json.loads(rec.data))
                     elif isinstance(rec, Schema):
                         continue
                     elif type(rec).__name__ == "Footer":

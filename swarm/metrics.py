@@ -21,6 +21,15 @@ the mean over the UAVs that had such ticks (None if none did).
 
 Overlap: share of the volume seen by the horizon that more than one UAV has seen
 (``multi_seen_m3 / seen_m3`` of ``/world/coverage``; None for logs without the field).
+
+Drops: frames each process refused, by reason, ``{process: {reason: count}}`` and their sum
+``drops_total``: the world's last ``/world/drops``, netem's last ``/netem/drops``, each agent's
+``/agent/summary`` (or its last ``/agent/status`` when it was killed); the launcher adds its own.
+
+Interruption: a log ends normally with its footer and its end marker (world: the ``stop``
+event; netem: the ``final`` ``/netem/drops``; agent: ``/agent/summary``). ``log_ends`` says
+per file the last simulated time it holds and whether it has both; ``interrupted`` is true when
+any log lacks them or is missing, and ``interrupted_t`` is the earliest end among those logs.
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ import bisect
 import math
 import tomllib
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -51,19 +61,55 @@ class LogSet:
     interrupted: list[str] = field(default_factory=list)
     interrupted_at: dict[str, dict[str, Any]] = field(default_factory=dict)
     missing: list[str] = field(default_factory=list)
+    ends: dict[str, dict[str, Any]] = field(default_factory=dict)
 
-    def read(self, path: Path, topics: list[str]) -> list[Record]:
-        """Every record of ``topics``; notes an interruption with its last readable time."""
+    def read(self, path: Path, topics: list[str],
+             ended: Callable[[list[Record]], bool] = lambda recs: True) -> list[Record]:
+        """Every record of ``topics``; notes how the file ends (``ended``: has its marker)."""
         if not path.exists():
             self.missing.append(path.name)
             return []
         reader = LogReader(path)
         recs = list(reader.records(topics))
+        self.ends[path.name] = {"last_t": reader.last_t, "footer": not reader.interrupted,
+                                "end_marker": ended(recs)}
         if reader.interrupted:
             self.interrupted.append(path.name)
-            self.interrupted_at[path.name] = {
-                "last_t": max((r.t for r in recs), default=None), "error": reader.error}
+            self.interrupted_at[path.name] = {"last_t": reader.last_t, "error": reader.error}
         return recs
+
+    def summary(self) -> dict[str, Any]:
+        cut = {name: e for name, e in self.ends.items() if not (e["footer"] and e["end_marker"])}
+        times = [e["last_t"] for e in cut.values() if e["last_t"] is not None]
+        return {"interrupted": bool(cut or self.missing),
+                "interrupted_t": min(times) if times else None,
+                "log_ends": self.ends, "interrupted_logs": self.interrupted,
+                "interrupted_at": self.interrupted_at, "missing_logs": self.missing}
+
+
+def _has_event(event: str) -> Callable[[list[Record]], bool]:
+    return lambda recs: any(r.topic == "/world/events" and r.data.get("event") == event
+                            for r in recs)
+
+
+def _has_final(topic: str) -> Callable[[list[Record]], bool]:
+    return lambda recs: any(r.topic == topic and r.data.get("final", True) for r in recs)
+
+
+def _last_drops(recs: list[Record], *topics: str) -> dict[str, int]:
+    """``drops`` of the last record of the first of ``topics`` that has one."""
+    for topic in topics:
+        found = [r for r in recs if r.topic == topic and "drops" in r.data]
+        if found:
+            return {str(k): int(v) for k, v in found[-1].data["drops"].items()}
+    return {}
+
+
+def add_drops(metrics: dict[str, Any], process: str, counts: dict[str, int]) -> None:
+    """Put one process's drop counts into ``metrics`` and update ``drops_total``."""
+    drops = metrics.setdefault("drops", {})
+    drops[process] = {str(k): int(v) for k, v in counts.items() if v}
+    metrics["drops_total"] = sum(sum(c.values()) for c in drops.values())
 
 
 def compute(run_dir: str | Path, window: float = DEFAULT_WINDOW) -> dict[str, Any]:
@@ -75,7 +121,9 @@ def compute(run_dir: str | Path, window: float = DEFAULT_WINDOW) -> dict[str, An
     method = cfg.get("agent", {}).get("method", "")
     logs = LogSet()
 
-    world = logs.read(run_dir / "world.mcap", ["/world/coverage", "/world/poses", "/world/events"])
+    world = logs.read(run_dir / "world.mcap", ["/world/coverage", "/world/poses",
+                                               "/world/events", "/world/drops"],
+                      _has_event("stop"))
     coverage = [r for r in world if r.topic == "/world/coverage"]
     poses = [r for r in world if r.topic == "/world/poses"]
     events = [r for r in world if r.topic == "/world/events"]
@@ -83,11 +131,14 @@ def compute(run_dir: str | Path, window: float = DEFAULT_WINDOW) -> dict[str, An
     sim_time = max([r.t for r in coverage] + [r.t for r in poses], default=0.0)
     horizon = t_tot if t_tot is not None else sim_time
 
-    net = logs.read(run_dir / "netem.mcap", ["/netem/sent", "/netem/contacts"])
+    net = logs.read(run_dir / "netem.mcap", ["/netem/sent", "/netem/contacts", "/netem/drops"],
+                    _has_final("/netem/drops"))
     contacts = [r for r in net if r.topic == "/netem/contacts"]
     sent = [r for r in net if r.topic == "/netem/sent"]
-    status = {i: [r for r in logs.read(run_dir / f"agent-{i}.mcap", ["/agent/status"])
-                  if r.data.get("allocated")] for i in range(n)}
+    agent_recs = {i: logs.read(run_dir / f"agent-{i}.mcap", ["/agent/status", "/agent/summary"],
+                               _has_final("/agent/summary")) for i in range(n)}
+    status = {i: [r for r in recs if r.topic == "/agent/status" and r.data.get("allocated")]
+              for i, recs in agent_recs.items()}
 
     out: dict[str, Any] = {"T_tot": t_tot}
     out |= distance_metrics(poses, n, horizon)
@@ -108,10 +159,12 @@ def compute(run_dir: str | Path, window: float = DEFAULT_WINDOW) -> dict[str, An
         "agents": n,
         "method": method,
         "window": window,
-        "interrupted_logs": logs.interrupted,
-        "interrupted_at": logs.interrupted_at,
-        "missing_logs": logs.missing,
     }
+    out |= logs.summary()
+    add_drops(out, "world", _last_drops(world, "/world/drops"))
+    add_drops(out, "netem", _last_drops(net, "/netem/drops"))
+    for i, recs in agent_recs.items():
+        add_drops(out, f"agent-{i}", _last_drops(recs, "/agent/summary", "/agent/status"))
     return out
 
 

@@ -53,6 +53,10 @@ def open_session(settings: ZenohSettings) -> zenoh.Session:
 class Bus:
     """A Zenoh session that speaks wire messages and counts every frame it drops.
 
+    ``drops`` counts by :attr:`wire.WireError.reason`: ``oversize``, ``malformed`` (not a frame,
+    unknown tag, bad array), ``bad_version``, ``wrong_type`` (another message than the key's),
+    ``bad_field``.
+
     Handlers run on Zenoh's threads: processes hand messages to their own queue there.
     """
 
@@ -64,6 +68,7 @@ class Bus:
         self._subscribers: list[Any] = []
         self._tokens: list[Any] = []
         self._lock = threading.Lock()
+        self._drops_lock = threading.Lock()
 
     # publishing
     def publish(self, key: str, msg: Any) -> int:
@@ -92,14 +97,22 @@ class Bus:
             data = sample.payload.to_bytes()
             try:
                 msg = wire.decode(data, expect)
-            except wire.WireError:
-                self.drops["oversize" if len(data) > wire.MAX_MESSAGE_BYTES else "malformed"] += 1
+            except wire.WireError as exc:
+                self.count_drop(exc.reason)
                 return
             handler(str(sample.key_expr), msg)
 
         self._subscribers.append(
             self.session.declare_subscriber(key, on_sample, allowed_origin=zenoh.Locality.REMOTE)
         )
+
+    def count_drop(self, reason: str) -> None:
+        with self._drops_lock:  # Zenoh runs callbacks on several threads
+            self.drops[reason] += 1
+
+    def drop_counts(self) -> dict[str, int]:
+        with self._drops_lock:
+            return dict(self.drops)
 
     def subscribe_raw(self, key: str, handler: Callable[[str, bytes], None]) -> None:
         self._subscribers.append(

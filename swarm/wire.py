@@ -33,7 +33,33 @@ Vec3 = tuple[float, float, float]
 
 
 class WireError(ValueError):
-    """Any reason a frame cannot be encoded or decoded."""
+    """Any reason a frame cannot be encoded or decoded; ``reason`` names the drop counter."""
+
+    reason = "malformed"
+
+
+class OversizeError(WireError):
+    """A frame over MAX_MESSAGE_BYTES (refused before parsing)."""
+
+    reason = "oversize"
+
+
+class VersionError(WireError):
+    """Valid msgpack, but another schema version."""
+
+    reason = "bad_version"
+
+
+class WrongTypeError(WireError):
+    """A well-formed message of another type than the key carries."""
+
+    reason = "wrong_type"
+
+
+class FieldError(WireError):
+    """The right message type with a missing, extra or mistyped field."""
+
+    reason = "bad_field"
 
 
 _REGISTRY: dict[str, type] = {}
@@ -305,14 +331,14 @@ def encode(msg: Any) -> bytes:
     except Exception as exc:  # noqa: BLE001 - anything msgpack raises becomes one error type
         raise WireError(f"cannot encode {tag}: {exc}") from exc
     if len(data) > MAX_MESSAGE_BYTES:
-        raise WireError(f"{tag} is {len(data)} bytes, over the {MAX_MESSAGE_BYTES} limit")
+        raise OversizeError(f"{tag} is {len(data)} bytes, over the {MAX_MESSAGE_BYTES} limit")
     return data
 
 
 def decode(data: bytes | bytearray | memoryview, expect: type[M] | None = None) -> M:
     """Decode one frame; with ``expect``, also require that message type."""
     if len(data) > MAX_MESSAGE_BYTES:
-        raise WireError(f"frame of {len(data)} bytes is over the {MAX_MESSAGE_BYTES} limit")
+        raise OversizeError(f"frame of {len(data)} bytes is over the {MAX_MESSAGE_BYTES} limit")
     try:
         body = msgpack.unpackb(
             bytes(data), ext_hook=_unpack_ext, raw=False, strict_map_key=False
@@ -325,13 +351,16 @@ def decode(data: bytes | bytearray | memoryview, expect: type[M] | None = None) 
         raise WireError("frame is not [version, tag, ...]")
     version, tag, *values = body
     if version != SCHEMA_VERSION:
-        raise WireError(f"schema version {version!r}, expected {SCHEMA_VERSION}")
+        raise VersionError(f"schema version {version!r}, expected {SCHEMA_VERSION}")
     cls = _REGISTRY.get(tag) if isinstance(tag, str) else None
     if cls is None:
         raise WireError(f"unknown message tag {tag!r}")
     if expect is not None and cls is not expect:
-        raise WireError(f"got {tag}, expected {expect.TAG}")  # type: ignore[attr-defined]
-    return _build(cls, values, tag)
+        raise WrongTypeError(f"got {tag}, expected {expect.TAG}")  # type: ignore[attr-defined]
+    try:
+        return _build(cls, values, tag)
+    except WireError as exc:
+        raise FieldError(str(exc)) from None
 
 
 def _fields_out(obj: Any) -> list[Any]:
@@ -447,7 +476,8 @@ def _check(tp: Any, v: Any, where: str) -> Any:
 
 
 __all__ = [
-    "ALL_MESSAGES", "BROADCAST", "Batch", "MAX_MESSAGE_BYTES", "SCHEMA_VERSION", "Cmd", "Coverage",
+    "ALL_MESSAGES", "BROADCAST", "Batch", "FieldError", "MAX_MESSAGE_BYTES", "OversizeError",
+    "VersionError", "WrongTypeError", "SCHEMA_VERSION", "Cmd", "Coverage",
     "GraphSummary", "NetDone", "Packet", "Poses", "Rx", "Scan", "Share", "Status", "Stop",
     "Tick", "Tx", "UavRecord", "UavState", "WireError", "decode", "empty", "encode",
 ]

@@ -222,6 +222,9 @@ def test_interrupted_and_missing_logs_are_reported_with_where(tmp_path: Path) ->
     assert m["interrupted_at"]["agent-1.mcap"]["last_t"] == pytest.approx(5.0)
     assert m["missing_logs"] == ["agent-0.mcap"]
     assert m["tau"] == pytest.approx(0.001)
+    assert m["interrupted"] is True and m["interrupted_t"] == pytest.approx(5.0)
+    assert m["log_ends"]["agent-1.mcap"] == {"last_t": 5.0, "footer": False,
+                                             "end_marker": False}
 
 
 def test_coverage_grid_counts_voxels_seen_by_two_uavs() -> None:

@@ -138,8 +138,13 @@ def synthetic_run(run: Path) -> None:
             log.write("/world/coverage", t, {"k": k, "t": t, "fraction": t / 20,
                                              "seen_m3": t, "free_m3": 20.0,
                                              "multi_seen_m3": t / 4})
+        log.write("/world/drops", 10.0, {"t": 10.0, "k": 100, "final": True,
+                                         "drops": {"malformed": 2}})
+        log.write("/world/events", 10.0, {"t": 10.0, "k": 100, "event": "stop", "uav": -1,
+                                          "detail": "goal"})
     with McapLog(run / "netem.mcap") as log:
         log.write("/netem/sent", 0.0, {"t": 0, "k": 0, "src": 0, "dst": -1, "bytes": 125000})
+        log.write("/netem/drops", 10.0, {"t": 10.0, "k": 100, "final": True, "drops": {}})
     blue, orange = (0.12, 0.47, 0.71), (1.0, 0.5, 0.05)
     spheres = [logs.sphere((2, 2, 1), 0.6, logs.color(*blue)),
                logs.sphere((3, 2, 1), 0.45, logs.color(*orange)),
@@ -154,6 +159,7 @@ def synthetic_run(run: Path) -> None:
                                              "medoids": {str(i): [2, 2, 1]}})
             log.write("/agent/graph", 5.0, logs.scene_update(
                 [logs.entity(f"uav{i}/graph", 5.0, spheres=spheres, lines=lines)]))
+            log.write("/agent/summary", 10.0, {"uav": i, "drops": {"wrong_type": i}})
     (run / "metrics.json").write_text(json.dumps({"wall_time": 3.5, "stop_reason": "goal",
                                                   "T_tot": 123.0}))
 
@@ -167,8 +173,12 @@ def test_report_run_dir_recomputes_and_keeps_the_launchers_keys(tmp_path: Path) 
     assert m["B_tot"] == pytest.approx(0.5) and m["tau"] == pytest.approx(0.002)
     assert m["wall_time"] == 3.5 and m["stop_reason"] == "goal"
     assert json.loads((tmp_path / "metrics.json").read_text()) == m
+    assert m["interrupted"] is False and m["interrupted_t"] is None
+    assert m["drops"] == {"world": {"malformed": 2}, "netem": {}, "agent-0": {},
+                          "agent-1": {"wrong_type": 1}} and m["drops_total"] == 3
     text = CliRunner().invoke(cli(), ["report", str(tmp_path)]).stdout
     assert re.search(r"D_avg\s+3\b", text) and "interrupted     none" in text
+    assert "drops           3 (agent-1: wrong_type 1; world: malformed 2)" in text
 
 
 def test_report_grid_dir_rebuilds_the_outputs(tmp_path: Path) -> None:

@@ -53,7 +53,7 @@ def test_messages_arrive_typed_and_bad_frames_are_counted(router: str) -> None:
     a.publish_raw(a.keys.scan(2), b"\0" * (wire.MAX_MESSAGE_BYTES + 10))
     assert wait_for(lambda: sum(b.drops.values()) == 3 and len(got) == 1)
     assert got[0] == (b.keys.scan(2), scan)
-    assert b.drops == {"malformed": 2, "oversize": 1}
+    assert b.drops == {"malformed": 1, "wrong_type": 1, "oversize": 1}
     a.close()
     b.close()
 

@@ -273,6 +273,8 @@ class WorldServer:
                                logs.POSES_IN_FRAME)
         if _every(sim.k, sim.s.dt, SCENE_EVERY):
             self._scene_uavs()
+        if _every(sim.k, sim.s.dt, self.run.log_flush):
+            self._log_drops(final=False)
         if _every(sim.k, sim.s.dt, STATUS_EVERY):
             lost = [m.uav for m in sim.uavs if m.lost]
             self.echo(f"world t={t:7.1f} s  coverage {100 * c.fraction:5.1f}%  "
@@ -313,6 +315,16 @@ class WorldServer:
             self.echo(f"world t={t:7.1f} s  {event}" + (f" uav {uav}" if uav >= 0 else "")
                       + f": {detail}")
 
+    def drop_counts(self) -> dict[str, int]:
+        """Frames refused, by reason: on arrival (the Bus) or as a bad command."""
+        bus = Counter(self.bus.drop_counts() if self.bus else {})
+        return dict(bus + self.drops)
+
+    def _log_drops(self, final: bool) -> None:
+        t = self.sim.t
+        self.log.write("/world/drops", t, {"t": t, "k": self.sim.k, "final": final,
+                                            "drops": self.drop_counts()})
+
     def _finish(self) -> None:
         reason = self.reason or "error"
         try:
@@ -321,6 +333,7 @@ class WorldServer:
                     self.bus.publish(self.keys.stop, wire.Stop(reason=reason))
                 except Exception as exc:  # noqa: BLE001 - a closed session must not hide the log
                     self.echo(f"world: could not publish Stop: {exc}")
+            self._log_drops(final=True)
             self._event("stop", -1, reason)
             self.log.close()
         finally:
@@ -340,7 +353,7 @@ class WorldServer:
         return {"reason": self.reason, "t": self.sim.t, "k": self.sim.k,
                 "coverage": c.fraction, "collisions": [m.collisions for m in self.sim.uavs],
                 "lost": [m.uav for m in self.sim.uavs if m.lost],
-                "drops": dict(self.drops) | dict(self.bus.drops if self.bus else {})}
+                "drops": self.drop_counts()}
 
 
 def _every(k: int, dt: float, period: float) -> bool:
