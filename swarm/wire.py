@@ -350,7 +350,7 @@ def decode(data: bytes | bytearray | memoryview, expect: type[M] | None = None) 
     if not isinstance(body, list) or len(body) < 2:
         raise WireError("frame is not [version, tag, ...]")
     version, tag, *values = body
-    if version != SCHEMA_VERSION:
+    if type(version) is not int or version != SCHEMA_VERSION:  # 1.0 and True equal 1
         raise VersionError(f"schema version {version!r}, expected {SCHEMA_VERSION}")
     cls = _REGISTRY.get(tag) if isinstance(tag, str) else None
     if cls is None:

@@ -115,9 +115,25 @@ def test_corrupted_frames_raise_only_wire_error(msg: Any, data: st.DataObject) -
 
 
 def test_wrong_schema_version_is_refused() -> None:
-    frame = msgpack.packb([wire.SCHEMA_VERSION + 1, "stop", "x"])
-    with pytest.raises(wire.WireError, match="schema version"):
-        wire.decode(frame)
+    for version in (wire.SCHEMA_VERSION + 1, float(wire.SCHEMA_VERSION), True, "1", None):
+        frame = msgpack.packb([version, "stop", "x"])
+        with pytest.raises(wire.VersionError, match="schema version"):
+            wire.decode(frame)
+
+
+def test_each_refusal_names_its_drop_reason() -> None:
+    stop = wire.encode(wire.Stop(reason="x"))
+    assert _reason(stop[:-1], wire.Stop) == "malformed"
+    assert _reason(stop, wire.Tick) == "wrong_type"
+    assert _reason(msgpack.packb([wire.SCHEMA_VERSION, "stop", 5]), wire.Stop) == "bad_field"
+    assert _reason(msgpack.packb([wire.SCHEMA_VERSION, "stop"]), None) == "bad_field"
+    assert _reason(bytes(wire.MAX_MESSAGE_BYTES + 1), None) == "oversize"
+
+
+def _reason(data: bytes, expect: type | None) -> str:
+    with pytest.raises(wire.WireError) as info:
+        wire.decode(data, expect)
+    return info.value.reason
 
 
 def test_wrong_field_types_are_refused() -> None:
