@@ -6,9 +6,17 @@ the JSON output of benchmarks stay clean and fast.
 
 from __future__ import annotations
 
+import sys
 import threading
+from pathlib import Path
+from typing import Any
 
 import typer
+
+try:  # typer 0.2x carries its own click
+    from typer._click.exceptions import ClickException, MissingParameter, NoArgsIsHelpError
+except ImportError:  # pragma: no cover - older typer on the public click
+    from click.exceptions import ClickException, MissingParameter, NoArgsIsHelpError
 
 import agent.cli
 import netem.cli
@@ -17,7 +25,39 @@ from launch import evaluate
 from swarm import config
 from swarm.cliutil import fail, load_scenario, shipped_names, shipped_scenario
 
-app = typer.Typer(
+
+class OneLineErrors(typer.Typer):
+    """The ``swarm`` app, with a bad flag or value reported as one line naming it (click's
+    own report is a usage line and a box), exit 2; help and everything else as usual."""
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        if "standalone_mode" in kwargs:
+            return super().__call__(*args, **kwargs)
+        try:
+            code = super().__call__(*args, standalone_mode=False, **kwargs)
+        except NoArgsIsHelpError as exc:
+            exc.show()
+            sys.exit(exc.exit_code)
+        except ClickException as exc:
+            typer.echo(f"error: {_one_line(exc)}", err=True)
+            sys.exit(exc.exit_code)
+        except typer.Abort:
+            typer.echo("aborted", err=True)
+            sys.exit(1)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+def _one_line(exc: ClickException) -> str:
+    param = getattr(exc, "param", None)
+    opts = "/".join(getattr(param, "opts", None) or ())
+    if getattr(param, "param_type_name", "") == "argument":
+        opts = opts.upper()
+    if isinstance(exc, MissingParameter) and opts:
+        return f"{opts}: missing (required)"
+    return " ".join(exc.format_message().split())
+
+
+app = OneLineErrors(
     name="swarm", no_args_is_help=True, add_completion=False,
     help="Decentralized multi-UAV exploration under intermittent communication, over Zenoh.",
 )
@@ -43,9 +83,9 @@ def router(
     from swarm.transport import run_router
 
     stop: threading.Event = stop_on_signals()
-    typer.echo(f"zenoh router listening on {', '.join(listen)}", err=True)
     try:
-        run_router(tuple(listen), stop)
+        run_router(tuple(listen), stop, on_ready=lambda: typer.echo(
+            f"zenoh router listening on {', '.join(listen)}", err=True))
     except Exception as exc:  # noqa: BLE001 - zenoh raises its own error type for bad endpoints
         fail(f"--listen: cannot start the router: {exc}")
 
@@ -84,9 +124,52 @@ def launch(
                  "agent.metric": metric, "netem.comm": comm, "agent.ext": ext, "run.seed": seed,
                  "run.realtime": realtime, "run.max_time": max_time, "run.goal": goal}
     base = scenario or _shipped_or_default(world)
-    code = run_with_progress(load_scenario(base, overrides), out=out, keep_going=keep_going,
-                             wall_limit=wall_limit, quiet=quiet)
+    sc = load_scenario(base, overrides)
+    check_startable(sc)
+    if out is not None:
+        _check_out(Path(out))
+    if wall_limit is not None and wall_limit <= 0:
+        fail(f"--wall-limit: must be > 0, got {wall_limit:g}")
+    code = run_with_progress(sc, out=out, keep_going=keep_going, wall_limit=wall_limit,
+                             quiet=quiet)
     raise typer.Exit(code)
+
+
+def _check_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        fail(f"--out: {out} exists and is not a directory")
+    above = next(p for p in out.absolute().parents if p.exists())
+    if not above.is_dir():
+        fail(f"--out: {above} is not a directory")
+
+
+def check_startable(sc: config.Scenario) -> None:
+    """What would only fail once the processes are up: the world file and its start places,
+    netem's link table, the Zenoh settings."""
+    from netem.link import LinkModel
+    from swarm.transport import zenoh_config
+    from worldsim.worlds import WorldError, load_world
+
+    try:
+        LinkModel(sc.netem, sc.run.seed, sc.world.dt)
+    except config.ConfigError as exc:
+        fail(str(exc))
+    try:
+        zenoh_config(sc.zenoh)
+    except Exception as exc:  # noqa: BLE001 - zenoh raises its own type for a bad key or value
+        fail(f"zenoh.extra: {exc}")
+
+    try:
+        w = load_world(sc.world.name, sc.world)
+    except WorldError as exc:
+        fail(f"world.name: {exc}")
+    if len(w.starts) < sc.run.agents:
+        fail(f"run.agents: {sc.run.agents} UAVs, but world {w.name} has "
+             f"{len(w.starts)} start positions")
+    try:
+        w.free_grid(sc.world.coverage_voxel)  # also checks the starts lie in free space
+    except WorldError as exc:
+        fail(f"world.name: {exc}")
 
 
 def _shipped_or_default(world: str | None) -> str:

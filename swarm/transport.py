@@ -157,9 +157,11 @@ class Bus:
 
 
 def run_router(listen: tuple[str, ...], stop: threading.Event,
-               extra: tuple[tuple[str, str], ...] = ()) -> None:
-    """Run a Zenoh router on ``listen`` until ``stop`` is set."""
+               extra: tuple[tuple[str, str], ...] = (),
+               on_ready: Callable[[], None] = lambda: None) -> None:
+    """Run a Zenoh router on ``listen`` until ``stop`` is set (``on_ready`` once it listens)."""
     session = open_session(ZenohSettings(mode="router", listen=listen, extra=extra))
+    on_ready()
     try:
         stop.wait()
     finally:

@@ -97,8 +97,6 @@ def world(
                                   "run.realtime": realtime, "run.max_time": max_time,
                                   "run.goal": goal, "run.seed": seed},
                        mode=mode, connect=connect, listen=listen)
-    from swarm.process import stop_on_signals
-    from worldsim.server import StartTimeout, WorldServer
     from worldsim.worlds import WorldError, load_world
 
     try:
@@ -106,6 +104,8 @@ def world(
         w.free_grid(sc.world.coverage_voxel)
     except WorldError as exc:
         fail(str(exc))
+    from swarm.process import stop_on_signals
+    from worldsim.server import StartTimeout, WorldServer  # pybullet: after the checks
     stop = stop_on_signals()
     out_dir = out if out is not None else Path("runs") / sc.run.id
     try:
