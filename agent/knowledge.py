@@ -34,7 +34,10 @@ class PeerState:
     heard_k: int = -(10**9)
     have: dict[int, int] = field(default_factory=dict)
     sent: dict[int, tuple[int, int]] = field(default_factory=dict)
-    """origin -> (highest seq sent to the peer, tick of that send)."""
+    """origin -> (highest seq sent to the peer, tick since which some of it is unacknowledged
+    and the peer's vector has not moved)."""
+    acked: dict[int, int] = field(default_factory=dict)
+    """origin -> the peer's seq when its progress was last seen (restarts the resend clock)."""
 
 
 @dataclass(frozen=True)
@@ -130,16 +133,26 @@ class Knowledge:
         return packets
 
     def _missing_for(self, peer: PeerState, k: int) -> list[Batch]:
+        """What the peer lacks. Batches in flight get ``resend_after`` ticks to be acknowledged;
+        the clock runs from the last time the peer's vector moved, not from the last send, so a
+        lost batch is resent even while newer ones keep flowing (the peer holds those back
+        until the gap is filled)."""
         out: list[Batch] = []
         for origin in sorted(self.batches):
             held = self.have.get(origin, 0)
-            floor = peer.have.get(origin, 0)
-            sent_seq, sent_k = peer.sent.get(origin, (0, -(10**9)))
-            if sent_seq > floor and k - sent_k < self.params.resend_after:
-                floor = sent_seq  # sent recently: give it time to be acknowledged
-            if held > floor:
-                out.extend(self.batches[origin][s] for s in range(floor + 1, held + 1))
-                peer.sent[origin] = (held, k)
+            acked = peer.have.get(origin, 0)
+            sent_seq, since = peer.sent.get(origin, (0, -(10**9)))
+            if acked > peer.acked.get(origin, 0):
+                peer.acked[origin], since = acked, k  # progress: the peer is getting them
+            if sent_seq > acked and k - since < self.params.resend_after:
+                first = sent_seq + 1  # in flight: only what is newer, on the same clock
+            else:
+                first, since = acked + 1, k  # nothing in flight, or stalled: from its vector
+            if held >= first:
+                out.extend(self.batches[origin][s] for s in range(first, held + 1))
+                sent_seq = max(held, sent_seq)
+            if origin in peer.sent or held >= first:
+                peer.sent[origin] = (sent_seq, since)
         return out
 
     def _share(self, k: int, t: float, batches: list[Batch]) -> Share:

@@ -100,6 +100,37 @@ def test_lost_batches_are_sent_again_after_the_resend_delay() -> None:
     assert nodes[1].have.get(0) == 1
 
 
+def test_a_lost_batch_is_resent_while_newer_ones_keep_flowing() -> None:
+    params = ShareParams(beacon_ticks=1, resend_after=5, contact_ticks=3)
+    nodes = {0: Knowledge(0, params), 1: Knowledge(1, params)}
+    for kb in nodes.values():
+        kb.update_self(0.0, (0, 0, 1), None)
+    step(nodes, 0, full_mesh([0, 1]))
+    observe(nodes[0], 0.1, b"first")
+    step(nodes, 1, full_mesh([0, 1]), drop={1})  # batch 1 is lost
+    for k in range(2, 12):
+        observe(nodes[0], k * 0.1, bytes([k]) * 20)  # a new batch every tick
+        step(nodes, k, full_mesh([0, 1]))
+    assert nodes[1].have.get(0) == nodes[0].have[0] == 11  # the gap was filled, all merged
+    assert nodes[1].batches[0][1].map_delta == b"first"
+
+
+def test_no_batch_is_resent_while_the_peer_keeps_acknowledging() -> None:
+    params = ShareParams(beacon_ticks=1, resend_after=3, contact_ticks=3)
+    nodes = {0: Knowledge(0, params), 1: Knowledge(1, params)}
+    for kb in nodes.values():
+        kb.update_self(0.0, (0, 0, 1), None)
+    step(nodes, 0, full_mesh([0, 1]))
+    sizes = []
+    for k in range(1, 30):
+        observe(nodes[0], k * 0.1, bytes([k]) * 100)
+        before = nodes[0].bytes_sent
+        step(nodes, k, full_mesh([0, 1]))
+        sizes.append(nodes[0].bytes_sent - before)
+    assert nodes[1].have[0] == 29
+    assert max(sizes[3:]) < 2 * min(sizes[3:])  # one new batch a tick, never a backlog again
+
+
 def test_out_of_order_batches_wait_for_the_gap() -> None:
     a = Knowledge(0)
     b1 = wire.Batch(origin=5, seq=1, t=0.0, map_delta=b"1", ges_index=NO_GES,
