@@ -19,7 +19,9 @@ from swarm.logs import LogReader
 
 pytestmark = pytest.mark.e2e
 ROOT = Path(__file__).resolve().parent.parent
-VOLATILE = {"tau", "wall_time", "speedup"}
+VOLATILE = {"tau", "wall_time", "speedup", "log_ends"}
+"""Wall-clock figures, and where each log ends: an agent may or may not answer the last tick
+before the Stop reaches it."""
 
 
 def launch(out: Path, *args: str, timeout: float = 240) -> subprocess.CompletedProcess:
