@@ -32,7 +32,7 @@ def speed_bench(world: str, json_out: bool, max_time: float | None) -> None:
             wall = time.monotonic() - run.started
             run.finish()
         metrics = write_metrics(run.run_dir, wall, {"stop_reason": reason})
-        cpu = {c.name: c.cpu for c in run.sup.children if c.name != "router"}
+        cpu = {c.name: c.cpu for c in run.sup.children}  # the router relays every frame
     sim = metrics["sim_time"]
     result = {
         "world": world, "speedup": sim / wall if wall else 0.0, "sim_time": sim,
