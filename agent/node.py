@@ -76,7 +76,7 @@ class AgentNode:
         self.stop_reason: str | None = None
         self.world_seen = False
         self._last_graph_log = -GRAPH_LOG_PERIOD
-        self.bus = Bus(scenario.zenoh, self.keys)
+        self.bus = Bus(scenario.zenoh, self.keys, f"agent-{uav}")
 
     # ------------------------------------------------------------------ callbacks
     def _on_tick(self, _key: str, msg: wire.Tick) -> None:

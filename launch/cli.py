@@ -35,19 +35,35 @@ evaluate.register(app, bench_app)  # report, plot, bench paper
 @app.command()
 def router(
     listen: list[str] = typer.Option(
-        ["tcp/127.0.0.1:7447"], "--listen", help="Endpoint(s) to listen on, e.g. tcp/0.0.0.0:7447."
+        None, "--listen", help="Endpoint(s) to listen on, e.g. tcp/0.0.0.0:7447 "
+        "(default: the --config file's, else tcp/127.0.0.1:7447)."
+    ),
+    config_file: str = typer.Option(
+        None, "--config", help="Router JSON5 config (access control, auth, TLS), e.g. the "
+        "router.json5 of `swarm secure init`."
     ),
 ) -> None:
     """Run the Zenoh router every other process of a swarm connects to."""
+    from pathlib import Path
+
     from swarm.process import stop_on_signals
     from swarm.transport import run_router
 
+    if config_file is not None and not Path(config_file).is_file():
+        fail(f"--config: no such file {config_file!r}")
+    if not listen and config_file is None:
+        listen = ["tcp/127.0.0.1:7447"]
+    import zenoh
+
+    zenoh.init_log_from_env_or("error")  # RUST_LOG=...access_control=debug shows denials
     stop: threading.Event = stop_on_signals()
-    typer.echo(f"zenoh router listening on {', '.join(listen)}", err=True)
+    where = ", ".join(listen or []) or f"the endpoints of {config_file}"
+    typer.echo(f"zenoh router listening on {where}", err=True)
     try:
-        run_router(tuple(listen), stop)
+        run_router(tuple(listen or ()), stop, config_file=config_file)
     except Exception as exc:  # noqa: BLE001 - zenoh raises its own error type for bad endpoints
-        fail(f"--listen: cannot start the router: {exc}")
+        flag = "--listen" if listen else "--config"
+        fail(f"{flag}: cannot start the router: {exc}")
 
 
 @scenario_app.command("show")

@@ -1,10 +1,12 @@
 """``swarm launch``: one whole run on this machine, each part its own OS process.
 
-The launcher starts a Zenoh router on a free loopback port, then netem, the agents and the
-world as clients of it, all reading one resolved ``config.toml`` written into the run
-directory (with the run id and endpoint used, so the run can be reproduced or joined). It
-watches coverage and poses over Zenoh for the progress bar, and ends the run when the world
-says so, on Ctrl-C, at a wall-clock limit, or when a process dies.
+The launcher starts a Zenoh router on a free loopback port (under the access control of
+swarm/security.py unless ``zenoh.access_control = false``), then netem, the agents and the
+world as clients of it, each authenticated as its own user, all reading one resolved
+``config.toml`` written into the run directory (with the run id and endpoint used, so the run
+can be reproduced or joined). It watches coverage and poses over Zenoh for the progress bar,
+and ends the run when the world says so, on Ctrl-C, at a wall-clock limit, or when a process
+dies.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from launch.supervise import Child, Supervisor, swarm_command
-from swarm import config, wire
+from swarm import config, security, wire
 from swarm.config import Scenario
 from swarm.keys import Keys
 from swarm.transport import Bus, free_port, loopback
@@ -67,6 +69,10 @@ class Launch:
         self.endpoint = loopback(self.port)
         self.scenario = resolve(scenario, self.endpoint)
         self.run_dir = run_dir or Path("runs") / self.scenario.run.id
+        self.secure_dir = self.run_dir / "zenoh"
+        if self.scenario.zenoh.access_control:  # each process authenticates as its own user
+            creds = (self.secure_dir / security.CREDENTIALS_DIR).resolve()
+            self.scenario = config.replace(self.scenario, {"zenoh.credentials": str(creds)})
         self.keep_going = keep_going
         self.wall_limit = wall_limit
         self.keys = Keys(self.scenario.run.id)
@@ -82,10 +88,15 @@ class Launch:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         cfg = self.run_dir / "config.toml"
         cfg.write_text(config.to_toml(self.scenario))
-        self.sup.start("router", swarm_command("router", "--listen", self.endpoint))
+        router = ["--listen", self.endpoint]
+        if self.scenario.zenoh.access_control:
+            sc = self.scenario
+            bundle = security.write_bundle(self.secure_dir, sc.run.id, sc.run.agents)
+            router += ["--config", str(bundle.router)]
+        self.sup.start("router", swarm_command("router", *router))
         if not wait_for_port(self.port):
             raise RuntimeError(f"the Zenoh router did not open {self.endpoint}")
-        self.bus = Bus(self.scenario.zenoh, self.keys)
+        self.bus = Bus(self.scenario.zenoh, self.keys, "launch")
         self.bus.subscribe(self.keys.coverage, self._on_coverage, expect=wire.Coverage)
         self.bus.subscribe(self.keys.poses, self._on_poses, expect=wire.Poses)
         self.bus.subscribe(self.keys.stop, self._on_stop, expect=wire.Stop)

@@ -328,7 +328,7 @@ class Broker:
         from swarm.transport import Bus
 
         s = self.scenario
-        bus = Bus(s.zenoh, self.keys)  # first: a bad endpoint leaves no empty log behind
+        bus = Bus(s.zenoh, self.keys, "netem")  # first: a bad endpoint leaves no empty log
         try:
             log = McapLog(self.path, flush_every=s.run.log_flush, metadata={
                 "role": "netem", "run": s.run.id, "seed": str(s.run.seed), "dt": str(s.world.dt),

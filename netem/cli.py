@@ -103,7 +103,7 @@ def _publish(rec: object, rate: float, run: str, connect: list[str], listen: lis
     sc = load_scenario(None, {"run.id": run}, mode=mode, connect=connect, listen=listen)
     stop = stop_on_signals()
     try:
-        bus = Bus(sc.zenoh, Keys(run))
+        bus = Bus(sc.zenoh, Keys(run), "replay")
     except Exception as exc:  # noqa: BLE001
         fail(f"--connect: cannot open a Zenoh session: {exc}", code=1)
     try:

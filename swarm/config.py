@@ -48,13 +48,32 @@ def extend_choices(field_path: str, name: str) -> None:
 
 
 @dataclass(frozen=True)
+class TlsSettings:
+    """A client's TLS files (``tls/HOST:PORT`` endpoints); empty means unused."""
+
+    root_ca: str = ""
+    """CA certificate (PEM) that signed the router's certificate."""
+    certificate: str = ""
+    """This client's certificate (PEM), for a router that requires mutual TLS."""
+    private_key: str = ""
+
+
+@dataclass(frozen=True)
 class ZenohSettings:
-    """Zenoh session settings. ``extra`` pairs are inserted verbatim as JSON5 (TLS, auth, ACL)."""
+    """Zenoh session settings. ``extra`` pairs are inserted verbatim as JSON5, last."""
 
     mode: str = field(default="client", metadata=_choices("client", "peer", "router"))
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     extra: tuple[tuple[str, str], ...] = ()
+    access_control: bool = True
+    """``swarm launch``: run the router under a generated access control (swarm/security.py),
+    each process authenticated as its own user. False: an open router, as before."""
+    credentials: str = ""
+    """A ``user:password`` file, or a directory of ``<user>.txt`` such files: each process
+    authenticates as ``user`` (default: its own name, world, netem, agent-<id>, launch)."""
+    user: str = ""
+    tls: TlsSettings = TlsSettings()
 
 
 @dataclass(frozen=True)

@@ -13,12 +13,13 @@ import socket
 import threading
 from collections import Counter
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import zenoh
 
-from swarm import wire
-from swarm.config import ZenohSettings
+from swarm import security, wire
+from swarm.config import ConfigError, ZenohSettings
 from swarm.keys import Keys
 
 Handler = Callable[[str, Any], None]
@@ -35,19 +36,51 @@ def loopback(port: int) -> str:
     return f"tcp/127.0.0.1:{port}"
 
 
-def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
-    cfg = zenoh.Config()
+def zenoh_config(settings: ZenohSettings, identity: str | None = None,
+                 base: zenoh.Config | None = None) -> zenoh.Config:
+    """The session's config; ``identity`` is the user it authenticates as by default."""
+    cfg = base if base is not None else zenoh.Config()
     cfg.insert_json5("mode", json.dumps(settings.mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
-    cfg.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
-    cfg.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
+    if settings.connect or base is None:
+        cfg.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
+    if settings.listen or base is None:
+        cfg.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
+    for key, value in auth_entries(settings, identity):
+        cfg.insert_json5(key, value)
     for key, value in settings.extra:
         cfg.insert_json5(key, value)
     return cfg
 
 
-def open_session(settings: ZenohSettings) -> zenoh.Session:
-    return zenoh.open(zenoh_config(settings))
+def auth_entries(settings: ZenohSettings, identity: str | None) -> list[tuple[str, str]]:
+    """usrpwd credentials and client TLS files as (config key, JSON5 value) pairs."""
+    out: list[tuple[str, str]] = []
+    if settings.credentials:
+        user = settings.user or identity
+        if not user:
+            raise ConfigError("zenoh.user", "needed with zenoh.credentials for this session")
+        try:
+            password = security.password_of(Path(settings.credentials), user)
+        except security.CredentialError as exc:
+            raise ConfigError("zenoh.credentials", str(exc)) from None
+        out += [("transport/auth/usrpwd/user", json.dumps(user)),
+                ("transport/auth/usrpwd/password", json.dumps(password))]
+    tls = settings.tls
+    for name, key, value in (("root_ca", "root_ca_certificate", tls.root_ca),
+                             ("certificate", "connect_certificate", tls.certificate),
+                             ("private_key", "connect_private_key", tls.private_key)):
+        if value:
+            if not Path(value).is_file():
+                raise ConfigError(f"zenoh.tls.{name}", f"no such file {value!r}")
+            out.append((f"transport/link/tls/{key}", json.dumps(str(Path(value).resolve()))))
+    if bool(tls.certificate) != bool(tls.private_key):
+        raise ConfigError("zenoh.tls.private_key", "certificate and private_key go together")
+    return out
+
+
+def open_session(settings: ZenohSettings, identity: str | None = None) -> zenoh.Session:
+    return zenoh.open(zenoh_config(settings, identity))
 
 
 class Bus:
@@ -56,9 +89,9 @@ class Bus:
     Handlers run on Zenoh's threads: processes hand messages to their own queue there.
     """
 
-    def __init__(self, settings: ZenohSettings, keys: Keys) -> None:
+    def __init__(self, settings: ZenohSettings, keys: Keys, identity: str | None = None) -> None:
         self.keys = keys
-        self.session = open_session(settings)
+        self.session = open_session(settings, identity)
         self.drops: Counter[str] = Counter()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._subscribers: list[Any] = []
@@ -144,9 +177,15 @@ class Bus:
 
 
 def run_router(listen: tuple[str, ...], stop: threading.Event,
-               extra: tuple[tuple[str, str], ...] = ()) -> None:
-    """Run a Zenoh router on ``listen`` until ``stop`` is set."""
-    session = open_session(ZenohSettings(mode="router", listen=listen, extra=extra))
+               extra: tuple[tuple[str, str], ...] = (), config_file: str | None = None) -> None:
+    """Run a Zenoh router on ``listen`` until ``stop`` is set.
+
+    ``config_file`` (JSON5, e.g. swarm/security.py's router.json5) is the base: access control,
+    auth and TLS come from it; ``listen``, when given, replaces its endpoints.
+    """
+    base = zenoh.Config.from_file(config_file) if config_file else None
+    settings = ZenohSettings(mode="router", listen=listen, extra=extra)
+    session = zenoh.open(zenoh_config(settings, base=base))
     try:
         stop.wait()
     finally:

@@ -73,7 +73,7 @@ class WorldServer:
 
     # ------------------------------------------------------------------ set-up
     def open(self) -> None:
-        bus = self.bus = Bus(self.sc.zenoh, self.keys)
+        bus = self.bus = Bus(self.sc.zenoh, self.keys, "world")
         bus.subscribe(self.keys.cmd("*"), lambda k, m: self.events.put(("cmd", k, m)),
                       expect=wire.Cmd)
         bus.subscribe(self.keys.net_done, lambda k, m: self.events.put(("done", m)),
