@@ -13,7 +13,7 @@ import typer
 import agent.cli
 import netem.cli
 import worldsim.cli
-from launch import evaluate
+from launch import evaluate, secure
 from swarm import config
 from swarm.cliutil import fail, load_scenario, shipped_names, shipped_scenario
 
@@ -30,6 +30,7 @@ agent.cli.register(app, bench_app)
 worldsim.cli.register(app, bench_app)
 netem.cli.register(app, bench_app)
 evaluate.register(app, bench_app)  # report, plot, bench paper
+secure.register(app)  # secure init
 
 
 @app.command()

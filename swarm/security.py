@@ -117,21 +117,14 @@ def _rules_of(user: str, g: Grant, subscriptions: set[str]) -> list[dict]:
     return rules
 
 
-def access_control(granted: dict[str, Grant], *, cert_common_names: bool = False) -> dict:
-    """The router's ``access_control`` section: default deny, one subject per user.
-
-    With ``cert_common_names`` a subject also matches a mutual-TLS client whose certificate's
-    CN is the user name (for deployments that authenticate by certificate, not password).
-    """
+def access_control(granted: dict[str, Grant]) -> dict:
+    """The router's ``access_control`` section: default deny, one subject per user name."""
     rules, subjects, policies = [], [], []
     subscriptions = {key for g in granted.values() for key in g.subscribe}
     for user, g in granted.items():
         mine = _rules_of(user, g, subscriptions)
         rules += mine
-        subject: dict = {"id": user, "usernames": [user]}
-        if cert_common_names:
-            subject["cert_common_names"] = [user]
-        subjects.append(subject)
+        subjects.append({"id": user, "usernames": [user]})
         if mine:
             policies.append({"id": user, "rules": [r["id"] for r in mine], "subjects": [user]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,
@@ -205,8 +198,7 @@ def _write_private(path: Path, text: str) -> None:
 
 
 def write_bundle(out: Path, run: str, agents: int, *, listen: tuple[str, ...] = (),
-                 tls: RouterTls | None = None, replay: bool = False,
-                 cert_common_names: bool = False) -> Bundle:
+                 tls: RouterTls | None = None, replay: bool = False) -> Bundle:
     """Write the router config, the password dictionary and per-process credential files."""
     out.mkdir(parents=True, exist_ok=True)
     creds = out / CREDENTIALS_DIR
@@ -219,8 +211,7 @@ def write_bundle(out: Path, run: str, agents: int, *, listen: tuple[str, ...] = 
     _write_private(dict_path, dictionary(passwords))
     for user, password in passwords.items():
         _write_private(creds / f"{user}.txt", f"{user}:{password}\n")
-    acl = access_control(grants(Keys(run), agents, replay=replay),
-                         cert_common_names=cert_common_names)
+    acl = access_control(grants(Keys(run), agents, replay=replay))
     router = out / ROUTER_FILE
     cfg = router_config(acl, listen, dictionary_file=str(dict_path.resolve()), tls=tls)
     router.write_text(json.dumps(cfg, indent=2) + "\n")

@@ -76,6 +76,8 @@ def auth_entries(settings: ZenohSettings, identity: str | None) -> list[tuple[st
             out.append((f"transport/link/tls/{key}", json.dumps(str(Path(value).resolve()))))
     if bool(tls.certificate) != bool(tls.private_key):
         raise ConfigError("zenoh.tls.private_key", "certificate and private_key go together")
+    if tls.certificate:  # zenoh sends the client certificate only with mTLS enabled
+        out.append(("transport/link/tls/enable_mtls", "true"))
     return out
 
 

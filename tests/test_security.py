@@ -1,0 +1,331 @@
+"""Access control, authentication and TLS over a real Zenoh router on loopback.
+
+The router runs under the configuration swarm/security.py generates; every session is a real
+Zenoh client. Rogue puts are checked against legitimate ones sent after them, so a test fails
+if the ACL lets a rogue frame through or blocks a legitimate one.
+"""
+
+from __future__ import annotations
+
+import datetime
+import ipaddress
+import json
+import stat
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from swarm import security
+from swarm.config import ConfigError, TlsSettings, ZenohSettings
+from swarm.keys import Keys
+from swarm.transport import Bus, free_port, loopback, run_router, zenoh_config
+
+ROOT = Path(__file__).resolve().parent.parent
+RUN = "sec"
+K = Keys(RUN)
+
+
+def wait_for(cond: Callable[[], bool], timeout: float = 5.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return cond()
+
+
+class Router:
+    def __init__(self, bundle: security.Bundle, endpoint: str) -> None:
+        self.bundle, self.endpoint = bundle, endpoint
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=run_router, args=((endpoint,), self._stop),
+                                        kwargs={"config_file": str(bundle.router)}, daemon=True)
+
+    def __enter__(self) -> Router:
+        self._thread.start()
+        time.sleep(0.4)
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self._stop.set()
+        self._thread.join(5)
+
+    def settings(self, **kw: object) -> ZenohSettings:
+        return ZenohSettings(connect=(self.endpoint,), credentials=str(self.bundle.credentials),
+                             **kw)  # type: ignore[arg-type]
+
+
+@pytest.fixture()
+def router(tmp_path: Path) -> Iterator[Router]:
+    bundle = security.write_bundle(tmp_path / "zenoh", RUN, 2)
+    with Router(bundle, loopback(free_port())) as r:
+        yield r
+
+
+class Inbox:
+    """Raw frames a Bus receives on some keys."""
+
+    def __init__(self, bus: Bus, *keys: str) -> None:
+        self.frames: list[tuple[str, bytes]] = []
+        for key in keys:
+            bus.subscribe_raw(key, lambda k, d: self.frames.append((k, d)))
+
+    def has(self, key: str, data: bytes) -> bool:
+        return (key, data) in self.frames
+
+
+# ------------------------------------------------------------------ the generated rules
+
+
+def _puts(acl: dict, user: str) -> list[zenoh.KeyExpr]:
+    policy = next(p for p in acl["policies"] if p["subjects"] == [user])
+    rules = [r for r in acl["rules"] if r["id"] in policy["rules"]]
+    return [zenoh.KeyExpr(k) for r in rules if r["flows"] == ["ingress"] and "put" in
+            r["messages"] for k in r["key_exprs"]]
+
+
+def _may_put(acl: dict, user: str, key: str) -> bool:
+    return any(ke.includes(zenoh.KeyExpr(key)) for ke in _puts(acl, user))
+
+
+def test_only_the_owner_may_publish_each_key() -> None:
+    n = 4
+    acl = security.access_control(security.grants(K, n, replay=True))
+    assert acl["enabled"] and acl["default_permission"] == "deny"
+    users = security.identities(n, replay=True)
+    assert {s["id"] for s in acl["subjects"]} == set(users)
+    for i in range(n):
+        me = security.agent_user(i)
+        for key in (K.cmd(i), K.status(i), K.tx(i)):
+            assert [u for u in users if _may_put(acl, u, key)] == [me], key
+        for key in (K.rx(i), K.scan(i)):
+            assert not _may_put(acl, me, key)
+        assert [u for u in users if _may_put(acl, u, K.rx(i))] == ["netem", "replay"]
+        assert [u for u in users if _may_put(acl, u, K.scan(i))] == ["world"]
+    for key in (K.poses, K.clock, K.coverage):
+        assert [u for u in users if _may_put(acl, u, key)] == ["world"]
+    assert [u for u in users if _may_put(acl, u, K.net_done)] == ["netem"]
+    assert [u for u in users if _may_put(acl, u, K.stop)] == ["world", "launch"]
+
+
+def test_bundle_files_are_private_and_consistent(tmp_path: Path) -> None:
+    b = security.write_bundle(tmp_path / "z", RUN, 3)
+    assert b.users == ["world", "netem", "agent-0", "agent-1", "agent-2", "launch"]
+    for path in [b.dictionary, *b.credentials.iterdir()]:
+        assert stat.S_IMODE(path.stat().st_mode) == 0o600, path
+    assert stat.S_IMODE(b.credentials.stat().st_mode) == 0o700
+    lines = b.dictionary.read_text().splitlines()
+    assert len({line.split(":")[1] for line in lines}) == 6  # one fresh password each
+    for user in b.users:  # the directory form and the dictionary agree
+        assert security.password_of(b.credentials, user) == security.password_of(b.dictionary,
+                                                                                 user)
+    cfg = json.loads(b.router.read_text())
+    assert cfg["transport"]["auth"]["usrpwd"]["dictionary_file"] == str(b.dictionary.resolve())
+    assert cfg["scouting"]["gossip"]["enabled"] is False
+    zenoh.Config.from_file(str(b.router))  # zenoh itself accepts every key
+
+
+def test_bad_credential_settings_name_the_field(tmp_path: Path) -> None:
+    b = security.write_bundle(tmp_path / "z", RUN, 1)
+    ok = ZenohSettings(credentials=str(b.credentials))
+    zenoh_config(ok, "agent-0")
+    cases = [
+        (ok, None, "zenoh.user"),
+        (ok, "agent-7", "zenoh.credentials"),
+        (ZenohSettings(credentials=str(tmp_path / "none.txt")), "world", "zenoh.credentials"),
+        (ZenohSettings(tls=TlsSettings(root_ca=str(tmp_path / "ca.pem"))), None,
+         "zenoh.tls.root_ca"),
+        (ZenohSettings(tls=TlsSettings(certificate=str(b.dictionary))), None,
+         "zenoh.tls.private_key"),
+    ]
+    for settings, identity, field in cases:
+        with pytest.raises(ConfigError) as err:
+            zenoh_config(settings, identity)
+        assert err.value.field == field
+
+
+# ------------------------------------------------------------------ a real router
+
+
+def test_rogue_puts_are_dropped_and_legitimate_ones_delivered(router: Router) -> None:
+    s = router.settings()
+    world, netem = Bus(s, K, "world"), Bus(s, K, "netem")
+    a0, a1 = Bus(s, K, "agent-0"), Bus(s, K, "agent-1")
+    buses = [world, netem, a0, a1]
+    try:
+        at_a1 = Inbox(a1, K.rx(1), K.scan(1))
+        at_world = Inbox(world, K.cmd("*"))
+        time.sleep(0.3)
+        # agent-0 (authenticated, but not the owner) forges agent-1's inputs and command
+        for key in (K.rx(1), K.scan(1), K.cmd(1)):
+            a0.publish_raw(key, b"rogue")
+        netem.publish_raw(K.rx(1), b"netem")
+        world.publish_raw(K.scan(1), b"world")
+        a1.publish_raw(K.cmd(1), b"agent-1")
+        assert wait_for(lambda: at_a1.has(K.rx(1), b"netem") and at_a1.has(K.scan(1), b"world")
+                        and at_world.has(K.cmd(1), b"agent-1"))
+        time.sleep(0.3)  # the rogue frames went first; give them every chance to arrive
+        assert not any(d == b"rogue" for _k, d in at_a1.frames + at_world.frames)
+        # and agent-0 may not even subscribe to another UAV's inputs
+        spy = Inbox(a0, K.rx(1), K.scan("*"))
+        time.sleep(0.3)
+        netem.publish_raw(K.rx(1), b"netem-2")
+        world.publish_raw(K.scan(1), b"world-2")
+        assert wait_for(lambda: at_a1.has(K.rx(1), b"netem-2")
+                        and at_a1.has(K.scan(1), b"world-2"))
+        time.sleep(0.2)
+        assert spy.frames == []
+    finally:
+        for b in buses:
+            b.close()
+
+
+def test_unknown_users_and_wrong_passwords_cannot_connect(router: Router, tmp_path: Path) -> None:
+    forged = tmp_path / "forged.txt"
+    forged.write_text("netem:not-the-password\nmallory:whatever\n")
+    for settings, identity in ((ZenohSettings(connect=(router.endpoint,)), None),
+                               (ZenohSettings(connect=(router.endpoint,),
+                                              credentials=str(forged)), "netem"),
+                               (ZenohSettings(connect=(router.endpoint,),
+                                              credentials=str(forged)), "mallory")):
+        with pytest.raises(zenoh.ZError):
+            Bus(settings, K, identity)
+    Bus(router.settings(), K, "netem").close()  # while the real password gets in
+
+
+def test_liveliness_flows_through_the_acl(router: Router) -> None:
+    s = router.settings()
+    world, a0 = Bus(s, K, "world"), Bus(s, K, "agent-0")
+    seen: list[tuple[str, str, bool]] = []
+    try:
+        a0.announce("agent", 0)
+        time.sleep(0.2)
+        world.watch_alive(lambda r, i, up: seen.append((r, i, up)))  # history: a0 is there
+        assert wait_for(lambda: ("agent", "0", True) in seen)
+        a0.close()
+        assert wait_for(lambda: ("agent", "0", False) in seen)
+    finally:
+        world.close()
+        a0.close()
+
+
+# ------------------------------------------------------------------ TLS
+
+
+def _certs(tmp: Path) -> dict[str, Path]:
+    """A self-signed CA, a router certificate for 127.0.0.1 and a client certificate."""
+    x509 = pytest.importorskip("cryptography.x509", reason="TLS tests need `cryptography` "
+                               "(pip install -e '.[test]')")
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+
+    now = datetime.datetime.now(datetime.UTC)
+    out: dict[str, Path] = {}
+
+    def write(name: str, key: ec.EllipticCurvePrivateKey, cert: x509.Certificate) -> None:
+        out[name] = tmp / f"{name}.pem"
+        out[name].write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+        out[f"{name}-key"] = tmp / f"{name}-key.pem"
+        out[f"{name}-key"].write_bytes(key.private_bytes(
+            serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+            serialization.NoEncryption()))
+
+    def cert(cn: str, key, issuer, issuer_key, *, ca: bool, san=None,
+             usage=None) -> x509.Certificate:
+        b = (x509.CertificateBuilder()
+             .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, cn)]))
+             .issuer_name(issuer).public_key(key.public_key())
+             .serial_number(x509.random_serial_number())
+             .not_valid_before(now - datetime.timedelta(minutes=5))
+             .not_valid_after(now + datetime.timedelta(days=1))
+             .add_extension(x509.BasicConstraints(ca=ca, path_length=None), critical=True))
+        if san:
+            b = b.add_extension(x509.SubjectAlternativeName(san), critical=False)
+        if usage:
+            b = b.add_extension(x509.ExtendedKeyUsage([usage]), critical=False)
+        return b.sign(issuer_key, hashes.SHA256())
+
+    for ca_name in ("ca", "other-ca"):
+        key = ec.generate_private_key(ec.SECP256R1())
+        name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, f"swarm test {ca_name}")])
+        write(ca_name, key, cert(f"swarm test {ca_name}", key, name, key, ca=True))
+    ca_key = serialization.load_pem_private_key(out["ca-key"].read_bytes(), None)
+    ca_name = x509.load_pem_x509_certificate(out["ca"].read_bytes()).subject
+    san = [x509.IPAddress(ipaddress.ip_address("127.0.0.1")), x509.DNSName("localhost")]
+    for leaf, usage in (("router", ExtendedKeyUsageOID.SERVER_AUTH),
+                        ("client", ExtendedKeyUsageOID.CLIENT_AUTH)):
+        key = ec.generate_private_key(ec.SECP256R1())
+        write(leaf, key, cert(leaf, key, ca_name, ca_key, ca=False, san=san, usage=usage))
+    return out
+
+
+def _tls_router(tmp: Path, certs: dict[str, Path], *, mtls: bool) -> Router:
+    tls = security.RouterTls(str(certs["router"]), str(certs["router-key"]),
+                             str(certs["ca"]) if mtls else "", mtls)
+    bundle = security.write_bundle(tmp / "zenoh", RUN, 1, tls=tls)
+    return Router(bundle, f"tls/127.0.0.1:{free_port()}")
+
+
+def _exchange(r: Router, tls: TlsSettings) -> None:
+    world, a0 = Bus(r.settings(tls=tls), K, "world"), Bus(r.settings(tls=tls), K, "agent-0")
+    try:
+        inbox = Inbox(a0, K.scan(0))
+        time.sleep(0.3)
+        world.publish_raw(K.scan(0), b"over tls")
+        assert wait_for(lambda: inbox.has(K.scan(0), b"over tls"))
+    finally:
+        world.close()
+        a0.close()
+
+
+def test_tls_with_a_self_signed_ca(tmp_path: Path) -> None:
+    certs = _certs(tmp_path)
+    with _tls_router(tmp_path, certs, mtls=False) as r:
+        _exchange(r, TlsSettings(root_ca=str(certs["ca"])))
+        for tls in (TlsSettings(), TlsSettings(root_ca=str(certs["other-ca"]))):
+            with pytest.raises(zenoh.ZError):  # the router's certificate is not trusted
+                Bus(r.settings(tls=tls), K, "world")
+
+
+def test_mutual_tls_requires_a_client_certificate(tmp_path: Path) -> None:
+    certs = _certs(tmp_path)
+    with _tls_router(tmp_path, certs, mtls=True) as r:
+        _exchange(r, TlsSettings(root_ca=str(certs["ca"]), certificate=str(certs["client"]),
+                                 private_key=str(certs["client-key"])))
+        with pytest.raises(zenoh.ZError):
+            Bus(r.settings(tls=TlsSettings(root_ca=str(certs["ca"]))), K, "world")
+
+
+# ------------------------------------------------------------------ the command
+
+
+def _swarm(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "launch.cli", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+
+
+def test_secure_init_writes_the_bundle_and_rejects_bad_flags(tmp_path: Path) -> None:
+    out = tmp_path / "secure"
+    proc = _swarm("secure", "init", "--agents", "3", "--run", "demo", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in (out / "credentials").iterdir()) == [
+        "agent-0.txt", "agent-1.txt", "agent-2.txt", "launch.txt", "netem.txt", "world.txt"]
+    cfg = json.loads((out / "router.json5").read_text())
+    assert cfg["listen"]["endpoints"] == ["tcp/0.0.0.0:7447"]
+    assert "swarm/demo/uav/2/cmd" in json.dumps(cfg["access_control"])
+    for args, field in ((["--run", "bad id"], "--run"),
+                        (["--listen", "tls/0.0.0.0:7447"], "--listen"),
+                        (["--tls-cert", str(out / "router.json5")], "--tls-key"),
+                        (["--mtls"], "--mtls"),
+                        (["--tls-ca", str(tmp_path / "missing.pem")], "--tls-ca")):
+        base = {"--agents": "2", "--run": "demo", "--out": str(tmp_path / "x")}
+        flags = [a for kv in base.items() for a in kv if kv[0] not in args] + args
+        bad = _swarm("secure", "init", *flags)
+        assert bad.returncode != 0 and f"error: {field}:" in bad.stderr, bad.stderr
