@@ -1,7 +1,8 @@
 """One swarm across two 'hosts': network namespaces joined by a veth pair.
 
 Host A runs the router, the world and netem; host B runs the agents, which reach the router
-only through the link-local veth link. Skipped, with the reason, where namespaces cannot be
+only through the link-local veth link: once open, once as the README's secure recipe (access
+control, a password per process, TLS). Skipped, with the reason, where namespaces cannot be
 made (not root, no iproute2, or a sandbox that forbids them).
 """
 
@@ -17,6 +18,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from tlscerts import make_certs
 
 from swarm import config
 from swarm.logs import LogReader
@@ -60,19 +62,36 @@ def _start(ns: str, log: Path, *args: str) -> subprocess.Popen:
     return subprocess.Popen(cmd, cwd=ROOT, stdout=open(log, "wb"), stderr=subprocess.STDOUT)  # noqa: SIM115
 
 
+def _secure(tmp: Path, run: str, endpoint: str) -> tuple[list[str], dict[str, object]]:
+    """The README's secure recipe: `swarm secure init` with TLS (a CA made here); the router's
+    arguments and the scenario settings that make every process authenticate over TLS."""
+    certs = make_certs(tmp, HOST_A)
+    out = tmp / "secure"
+    subprocess.run([sys.executable, "-m", "launch.cli", "secure", "init", "--agents", "2",
+                    "--run", run, "--out", str(out), "--listen", endpoint,
+                    "--tls-cert", str(certs["router"]), "--tls-key", str(certs["router-key"])],
+                   cwd=ROOT, check=True, capture_output=True, timeout=60)
+    return (["--config", str(out / "router.json5")],
+            {"zenoh.credentials": str(out / "credentials"), "zenoh.tls.root_ca": str(certs["ca"])})
+
+
+@pytest.mark.parametrize("secure", [False, True], ids=["open", "acl-tls"])
 def test_agents_on_another_host_explore_through_the_router(hosts: tuple[str, str],
-                                                           tmp_path: Path) -> None:
+                                                           tmp_path: Path, secure: bool) -> None:
     ns_a, ns_b = hosts
-    endpoint = f"tcp/{HOST_A}:7447"
+    run = f"hosts-{secrets.token_hex(3)}"
+    endpoint = f"{'tls' if secure else 'tcp'}/{HOST_A}:7447"
+    router_args, overrides = (_secure(tmp_path, run, endpoint) if secure
+                              else (["--listen", endpoint], {}))
     scenario = config.load(ROOT / "launch/scenarios/small.toml",
-                           {"run.id": f"hosts-{secrets.token_hex(3)}", "run.agents": 2})
+                           {"run.id": run, "run.agents": 2, **overrides})
     cfg = tmp_path / "config.toml"
     cfg.write_text(config.to_toml(scenario))
     out_a, out_b = tmp_path / "host-a", tmp_path / "host-b"
     out_a.mkdir()
     out_b.mkdir()
     common = ["--scenario", str(cfg), "--connect", endpoint]
-    procs = [_start(ns_a, tmp_path / "router.log", "router", "--listen", endpoint)]
+    procs = [_start(ns_a, tmp_path / "router.log", "router", *router_args)]
     try:
         time.sleep(1.0)
         procs.append(_start(ns_a, tmp_path / "netem.log", "netem", *common, "--out", str(out_a)))

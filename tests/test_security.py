@@ -7,8 +7,6 @@ if the ACL lets a rogue frame through or blocks a legitimate one.
 
 from __future__ import annotations
 
-import datetime
-import ipaddress
 import json
 import stat
 import subprocess
@@ -20,6 +18,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from tlscerts import make_certs
 
 from swarm import security
 from swarm.config import ConfigError, TlsSettings, ZenohSettings
@@ -218,54 +217,6 @@ def test_liveliness_flows_through_the_acl(router: Router) -> None:
 # ------------------------------------------------------------------ TLS
 
 
-def _certs(tmp: Path) -> dict[str, Path]:
-    """A self-signed CA, a router certificate for 127.0.0.1 and a client certificate."""
-    x509 = pytest.importorskip("cryptography.x509", reason="TLS tests need `cryptography` "
-                               "(pip install -e '.[test]')")
-    from cryptography.hazmat.primitives import hashes, serialization
-    from cryptography.hazmat.primitives.asymmetric import ec
-    from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
-
-    now = datetime.datetime.now(datetime.UTC)
-    out: dict[str, Path] = {}
-
-    def write(name: str, key: ec.EllipticCurvePrivateKey, cert: x509.Certificate) -> None:
-        out[name] = tmp / f"{name}.pem"
-        out[name].write_bytes(cert.public_bytes(serialization.Encoding.PEM))
-        out[f"{name}-key"] = tmp / f"{name}-key.pem"
-        out[f"{name}-key"].write_bytes(key.private_bytes(
-            serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
-            serialization.NoEncryption()))
-
-    def cert(cn: str, key, issuer, issuer_key, *, ca: bool, san=None,
-             usage=None) -> x509.Certificate:
-        b = (x509.CertificateBuilder()
-             .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, cn)]))
-             .issuer_name(issuer).public_key(key.public_key())
-             .serial_number(x509.random_serial_number())
-             .not_valid_before(now - datetime.timedelta(minutes=5))
-             .not_valid_after(now + datetime.timedelta(days=1))
-             .add_extension(x509.BasicConstraints(ca=ca, path_length=None), critical=True))
-        if san:
-            b = b.add_extension(x509.SubjectAlternativeName(san), critical=False)
-        if usage:
-            b = b.add_extension(x509.ExtendedKeyUsage([usage]), critical=False)
-        return b.sign(issuer_key, hashes.SHA256())
-
-    for ca_name in ("ca", "other-ca"):
-        key = ec.generate_private_key(ec.SECP256R1())
-        name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, f"swarm test {ca_name}")])
-        write(ca_name, key, cert(f"swarm test {ca_name}", key, name, key, ca=True))
-    ca_key = serialization.load_pem_private_key(out["ca-key"].read_bytes(), None)
-    ca_name = x509.load_pem_x509_certificate(out["ca"].read_bytes()).subject
-    san = [x509.IPAddress(ipaddress.ip_address("127.0.0.1")), x509.DNSName("localhost")]
-    for leaf, usage in (("router", ExtendedKeyUsageOID.SERVER_AUTH),
-                        ("client", ExtendedKeyUsageOID.CLIENT_AUTH)):
-        key = ec.generate_private_key(ec.SECP256R1())
-        write(leaf, key, cert(leaf, key, ca_name, ca_key, ca=False, san=san, usage=usage))
-    return out
-
-
 def _tls_router(tmp: Path, certs: dict[str, Path], *, mtls: bool) -> Router:
     tls = security.RouterTls(str(certs["router"]), str(certs["router-key"]),
                              str(certs["ca"]) if mtls else "", mtls)
@@ -286,7 +237,7 @@ def _exchange(r: Router, tls: TlsSettings) -> None:
 
 
 def test_tls_with_a_self_signed_ca(tmp_path: Path) -> None:
-    certs = _certs(tmp_path)
+    certs = make_certs(tmp_path, "127.0.0.1")
     with _tls_router(tmp_path, certs, mtls=False) as r:
         _exchange(r, TlsSettings(root_ca=str(certs["ca"])))
         for tls in (TlsSettings(), TlsSettings(root_ca=str(certs["other-ca"]))):
@@ -295,7 +246,7 @@ def test_tls_with_a_self_signed_ca(tmp_path: Path) -> None:
 
 
 def test_mutual_tls_requires_a_client_certificate(tmp_path: Path) -> None:
-    certs = _certs(tmp_path)
+    certs = make_certs(tmp_path, "127.0.0.1")
     with _tls_router(tmp_path, certs, mtls=True) as r:
         _exchange(r, TlsSettings(root_ca=str(certs["ca"]), certificate=str(certs["client"]),
                                  private_key=str(certs["client-key"])))
