@@ -19,6 +19,8 @@ netem.mcap (JSON + JSON-schema channels; log time = simulated time):
 - ``/netem/payloads``: each delivered payload once per (src, k, packet), base64, logged just
   before its first delivery, so ``swarm replay --publish`` can re-send the recorded traffic.
 - ``/netem/stats``: running totals every ``run.log_flush`` simulated seconds.
+- ``/netem/drops``: with each stats record, the frames refused on arrival by reason
+  ``{t, k, final, drops}``; the last one, ``final: true``, is written at a normal end.
 """
 
 from __future__ import annotations
@@ -75,6 +77,9 @@ SCHEMAS: dict[str, dict[str, Any]] = {
                           "dropped": {"type": "object", "additionalProperties": _INT},
                           "ignored": {"type": "object", "additionalProperties": _INT}},
                          "netem.Stats"),
+    "/netem/drops": _obj({"t": _NUM, "k": _INT, "final": _BOOL,
+                          "drops": {"type": "object", "additionalProperties": _INT}},
+                         "netem.Drops"),
 }
 
 
@@ -116,6 +121,8 @@ class Relay:
         self.dropped: Counter[str] = Counter()
         self.ignored: Counter[str] = Counter()
         self._next_stats = 0.0
+        self.frame_drops: Callable[[], dict[str, int]] = dict
+        """Frames refused before they reached the relay (the Bus's counts), for /netem/drops."""
 
     # ------------------------------------------------------------------ inputs
     def on_tick(self, tick: wire.Tick) -> None:
@@ -295,6 +302,9 @@ class Relay:
             "delivered_bytes": self.counts["delivered_bytes"],
             "dropped": dict(self.dropped), "ignored": dict(self.ignored)},
             "netem.Stats", SCHEMAS["/netem/stats"])
+        self._log.write("/netem/drops", t, {"t": t, "k": k, "final": force,
+                                            "drops": self.frame_drops()},
+                        "netem.Drops", SCHEMAS["/netem/drops"])
 
     def close(self) -> None:
         """Log copies still on their way as ``in_flight`` (one record per copy, always), and
@@ -314,13 +324,19 @@ class Relay:
 class Broker:
     """``swarm netem``: a Relay on a Zenoh Bus, logging to ``out/netem.mcap``."""
 
-    def __init__(self, scenario: Scenario, out: Path, los: lm.LineOfSight | None = None) -> None:
+    def __init__(self, scenario: Scenario, out: Path, los: lm.LineOfSight | None = None, *,
+                 rejoin: bool = False) -> None:
+        from swarm.logs import instance_path
+
         self.scenario = scenario
         self.keys = Keys(scenario.run.id)
-        self.path = Path(out) / "netem.mcap"
+        self.path = instance_path(out, "netem", rejoin)  # a restarted netem keeps the old log
         self.model = lm.LinkModel(scenario.netem, scenario.run.seed, scenario.world.dt, los)
         self._inbox: queue.Queue[tuple[str, Any, Any]] = queue.Queue()
         self.stopped_by = ""
+        self.world_seen = False
+        self.world_lost = False
+        """The world's liveliness token went before a Stop came: the run is over."""
 
     def run(self, stop: threading.Event) -> Relay:
         """Serve until ``stop`` is set or a Stop arrives; the log is finished either way."""
@@ -338,6 +354,7 @@ class Broker:
             raise
         relay = Relay(s, self.model, lambda dst, rx: bus.publish(self.keys.rx(dst), rx),
                       lambda done: bus.publish(self.keys.net_done, done), log)
+        relay.frame_drops = bus.drop_counts
         try:
             self._subscribe(bus)
             bus.announce("netem", 0)
@@ -359,7 +376,7 @@ class Broker:
         bus.watch_alive(lambda role, inst, alive: put(("alive", (role, inst), alive)))
 
     def _serve(self, relay: Relay, stop: threading.Event) -> None:
-        while not stop.is_set():
+        while not stop.is_set() and not self.world_lost:
             try:
                 kind, key, msg = self._inbox.get(timeout=0.05)
             except queue.Empty:
@@ -381,5 +398,8 @@ class Broker:
                 relay.ignored["tx_bad_key"] += 1
         elif kind == "alive":
             role, inst = key
-            if role == "agent" and inst.isdigit():
+            if role == "world":
+                self.world_seen |= msg
+                self.world_lost = self.world_seen and not msg
+            elif role == "agent" and inst.isdigit():
                 relay.on_alive(int(inst), msg)

@@ -90,6 +90,9 @@ class RunSettings:
     start_timeout: float = field(default=60.0, metadata=_range(0, lo_open=True))
     liveness_timeout: float = field(default=5.0, metadata=_range(0, lo_open=True))
     """Wall seconds of silence after which a process is declared lost (realtime mode)."""
+    netem_timeout: float = field(default=30.0, metadata=_range(0))
+    """Wall seconds a lockstep world waits for a lost netem to come back before it carries on
+    without deliveries (0: carry on at once)."""
     log_flush: float = field(default=2.0, metadata=_range(0, lo_open=True))
     """Simulated seconds between MCAP chunk flushes, so a killed process leaves readable logs."""
 
@@ -122,6 +125,10 @@ class WorldSettings:
     within a quadrotor's means and keeps path tracking tight: with 2.0, UAVs turning at speed
     grazed walls."""
     uav_radius: float = field(default=0.25, metadata=_range(0, lo_open=True))
+    start_jitter: float = field(default=0.3, metadata=_range(0))
+    """Metres: each UAV starts at a seeded random point within this distance (in x, y) of its
+    world start, with a seeded random heading, so runs with different run.seed differ the way
+    the paper's repeated Gazebo runs did. 0 with the same seed gives the world's exact starts."""
     coverage_voxel: float = field(default=0.1, metadata=_range(0, lo_open=True))
     image_resolution: float = field(default=0.1, metadata=_range(0, lo_open=True))
     """Metres per pixel of an occupancy-image world."""

@@ -31,6 +31,30 @@ def foxglove_time(t: float) -> dict[str, int]:
     return {"sec": int(sec), "nsec": int(round((t - sec) * 1e9)) % 1_000_000_000}
 
 
+def instance_path(out_dir: str | Path, stem: str, restart: bool) -> Path:
+    """``stem.mcap`` for a first instance; for a restarted one the first free
+    ``stem.<n>.mcap`` (n = 1, 2, ...), so a restart never overwrites an earlier log."""
+    out_dir = Path(out_dir)
+    if not restart:
+        return out_dir / f"{stem}.mcap"
+    n = 1
+    while (out_dir / f"{stem}.{n}.mcap").exists():
+        n += 1
+    return out_dir / f"{stem}.{n}.mcap"
+
+
+def instance_paths(out_dir: str | Path, stem: str) -> list[Path]:
+    """Every instance's log of ``stem`` that exists, in start order (see instance_path)."""
+    out_dir = Path(out_dir)
+    later = []
+    for p in out_dir.glob(f"{stem}.*.mcap"):
+        n = p.name[len(stem) + 1:-len(".mcap")]
+        if n.isdigit():
+            later.append((int(n), p))
+    first = out_dir / f"{stem}.mcap"
+    return ([first] if first.exists() else []) + [p for _, p in sorted(later)]
+
+
 class McapLog:
     """An MCAP file of JSON messages; one channel per topic, registered on first use."""
 
@@ -110,6 +134,8 @@ class LogReader:
         self.interrupted = False
         """True when the file ended without its footer (the writer did not finish)."""
         self.error: str | None = None
+        self.last_t: float | None = None
+        """Log time of the last message read, of any topic (after ``records`` has run)."""
 
     def records(self, topics: Iterable[str] | None = None) -> Iterator[Record]:
         wanted = set(topics) if topics is not None else None
@@ -122,9 +148,11 @@ class LogReader:
                     if isinstance(rec, Channel):
                         channels[rec.id] = rec.topic
                     elif isinstance(rec, Message):
+                        t = rec.log_time / 1e9
+                        self.last_t = t if self.last_t is None else max(self.last_t, t)
                         topic = channels.get(rec.channel_id, "")
                         if wanted is None or topic in wanted:
-                            yield Record(topic, rec.log_time / 1e9, json.loads(rec.data))
+                            yield Record(topic, t, json.loads(rec.data))
                     elif isinstance(rec, Schema):
                         continue
                     elif type(rec).__name__ == "Footer":

@@ -33,7 +33,33 @@ Vec3 = tuple[float, float, float]
 
 
 class WireError(ValueError):
-    """Any reason a frame cannot be encoded or decoded."""
+    """Any reason a frame cannot be encoded or decoded; ``reason`` names the drop counter."""
+
+    reason = "malformed"
+
+
+class OversizeError(WireError):
+    """A frame over MAX_MESSAGE_BYTES (refused before parsing)."""
+
+    reason = "oversize"
+
+
+class VersionError(WireError):
+    """Valid msgpack, but another schema version."""
+
+    reason = "bad_version"
+
+
+class WrongTypeError(WireError):
+    """A well-formed message of another type than the key carries."""
+
+    reason = "wrong_type"
+
+
+class FieldError(WireError):
+    """The right message type with a missing, extra or mistyped field."""
+
+    reason = "bad_field"
 
 
 _REGISTRY: dict[str, type] = {}
@@ -249,7 +275,9 @@ class Batch:
     ``map_delta`` is compressed voxel updates (format owned by ``agent.mapping``);
     ``ges_index`` (g, 3) int16 with ``ges_stage`` (g,) uint8 the GES stages it changed;
     ``history`` (h, 3) float32 the History nodes it added. Batches of an origin are numbered
-    1, 2, ... so that a version vector says exactly which ones a peer holds.
+    1, 2, ... so that a version vector says exactly which ones a peer holds. ``origin`` is the
+    UAV for its first instance, and a fresh stream id for a restarted one
+    (``agent.knowledge.stream``), whose numbering starts again at 1.
     """
 
     origin: int
@@ -267,7 +295,9 @@ class Share:
 
     ``uavs``: the latest pose and goal it holds of every UAV; ``have``: its version vector
     (origin -> highest contiguous batch seq held), which tells peers what not to resend;
-    ``batches``: the observation batches the addressee lacks (empty in a beacon).
+    ``batches``: the observation batches the addressee lacks (empty in a beacon);
+    ``epoch``: the sender instance's epoch (0, or the tick a restarted agent rejoined at), so
+    peers forget what an older instance of the same UAV held.
     """
 
     src: int
@@ -276,6 +306,7 @@ class Share:
     uavs: list[UavRecord]
     have: dict[int, int]
     batches: list[Batch]
+    epoch: int = 0
 
 
 # Control.
@@ -305,14 +336,14 @@ def encode(msg: Any) -> bytes:
     except Exception as exc:  # noqa: BLE001 - anything msgpack raises becomes one error type
         raise WireError(f"cannot encode {tag}: {exc}") from exc
     if len(data) > MAX_MESSAGE_BYTES:
-        raise WireError(f"{tag} is {len(data)} bytes, over the {MAX_MESSAGE_BYTES} limit")
+        raise OversizeError(f"{tag} is {len(data)} bytes, over the {MAX_MESSAGE_BYTES} limit")
     return data
 
 
 def decode(data: bytes | bytearray | memoryview, expect: type[M] | None = None) -> M:
     """Decode one frame; with ``expect``, also require that message type."""
     if len(data) > MAX_MESSAGE_BYTES:
-        raise WireError(f"frame of {len(data)} bytes is over the {MAX_MESSAGE_BYTES} limit")
+        raise OversizeError(f"frame of {len(data)} bytes is over the {MAX_MESSAGE_BYTES} limit")
     try:
         body = msgpack.unpackb(
             bytes(data), ext_hook=_unpack_ext, raw=False, strict_map_key=False
@@ -324,14 +355,17 @@ def decode(data: bytes | bytearray | memoryview, expect: type[M] | None = None) 
     if not isinstance(body, list) or len(body) < 2:
         raise WireError("frame is not [version, tag, ...]")
     version, tag, *values = body
-    if version != SCHEMA_VERSION:
-        raise WireError(f"schema version {version!r}, expected {SCHEMA_VERSION}")
+    if type(version) is not int or version != SCHEMA_VERSION:  # 1.0 and True equal 1
+        raise VersionError(f"schema version {version!r}, expected {SCHEMA_VERSION}")
     cls = _REGISTRY.get(tag) if isinstance(tag, str) else None
     if cls is None:
         raise WireError(f"unknown message tag {tag!r}")
     if expect is not None and cls is not expect:
-        raise WireError(f"got {tag}, expected {expect.TAG}")  # type: ignore[attr-defined]
-    return _build(cls, values, tag)
+        raise WrongTypeError(f"got {tag}, expected {expect.TAG}")  # type: ignore[attr-defined]
+    try:
+        return _build(cls, values, tag)
+    except WireError as exc:
+        raise FieldError(str(exc)) from None
 
 
 def _fields_out(obj: Any) -> list[Any]:
@@ -447,7 +481,8 @@ def _check(tp: Any, v: Any, where: str) -> Any:
 
 
 __all__ = [
-    "ALL_MESSAGES", "BROADCAST", "Batch", "MAX_MESSAGE_BYTES", "SCHEMA_VERSION", "Cmd", "Coverage",
+    "ALL_MESSAGES", "BROADCAST", "Batch", "FieldError", "MAX_MESSAGE_BYTES", "OversizeError",
+    "VersionError", "WrongTypeError", "SCHEMA_VERSION", "Cmd", "Coverage",
     "GraphSummary", "NetDone", "Packet", "Poses", "Rx", "Scan", "Share", "Status", "Stop",
     "Tick", "Tx", "UavRecord", "UavState", "WireError", "decode", "empty", "encode",
 ]
