@@ -39,13 +39,13 @@ BIG = 10 * 1024 * 1024
 
 
 def fuzz_scenario(path: Path) -> Path:
-    """The scenario of the fuzzed run: the shipped small world as it is.
+    """The scenario of the fuzzed run: the shipped small world, with an open router.
 
-    The rogue session must be let in: once ``swarm launch`` has Zenoh access control
-    (``zenoh.access_control``, on by default), this is the one place to turn it off, e.g.
-    ``text += "\\n[zenoh]\\naccess_control = false\\n"``.
+    The rogue session must be let in, so ``swarm launch``'s Zenoh access control (on by
+    default, tests/test_security.py shows it drops these frames) is off here.
     """
     text = (ROOT / "launch/scenarios/small.toml").read_text()
+    text += "\n[zenoh]\naccess_control = false\n"
     path.write_text(text)
     return path
 

@@ -30,9 +30,10 @@ period, and the tick or two in flight."""
 
 
 def scenario(path: Path) -> Path:
-    """The shipped small world. The test listens to the clock with a session of its own: once
-    ``swarm launch`` has Zenoh access control (``zenoh.access_control``), turn it off here."""
-    path.write_text((ROOT / "launch/scenarios/small.toml").read_text())
+    """The shipped small world. The test listens to the clock with a session of its own, so
+    ``swarm launch``'s Zenoh access control is off here."""
+    text = (ROOT / "launch/scenarios/small.toml").read_text()
+    path.write_text(text + "\n[zenoh]\naccess_control = false\n")
     return path
 
 
