@@ -143,9 +143,10 @@ class AgentSettings:
     alloc_period: float = field(default=1.0, metadata=_range(0, lo_open=True))
     voxel: float = field(default=0.1, metadata=_range(0, lo_open=True))
     ges_size: float = field(default=2.0, metadata=_range(0, lo_open=True))
-    explored_fraction: float = field(default=0.95, metadata=_range(0, 1, lo_open=True))
+    explored_fraction: float = field(default=0.97, metadata=_range(0, 1, lo_open=True))
     """Known share of its voxels that makes a GES explored. Choice: Dong et al. use 0.85;
-    with a 95% coverage goal that ended runs at 89-92%. Unseeable remainders are handled by
+    with a 95% coverage goal that ended runs at 89-92%, and 0.95 left SubT Loc runs with every
+    GES finished at 94.5% coverage (0.98 was slower still). Unseeable remainders are handled by
     the explorer (scanned from inside for 2 s: deemed infeasible)."""
     history_spacing: float = field(default=2.0, metadata=_range(0, lo_open=True))
     """X of Algorithm 1: a History node is added when the UAV is this far from all others."""
