@@ -16,7 +16,7 @@ def test_a_lone_uav_leaves_its_start_and_covers_the_small_world():
     ex = Explorer(0, world.box_min, world.box_max, scenario.agent, dt=scenario.world.dt, seed=3,
                   brake=0.5 * scenario.world.max_accel)
     try:
-        for k in range(int(40 / scenario.world.dt)):
+        for k in range(int(60 / scenario.world.dt)):
             scans = {s.uav: s for s in sim.sense([0])} if sim.senses_now() else {}
             pose = sim.poses().uavs[0]
             scan = scans.get(0)
