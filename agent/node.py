@@ -134,7 +134,7 @@ class AgentNode:
         k = self.keys
         self.bus.subscribe(k.clock, self._on_tick, expect=wire.Tick)
         self.bus.subscribe(k.scan(self.uav), self._on_scan, expect=wire.Scan)
-        self.bus.subscribe(k.poses, self._on_poses, expect=wire.Poses)
+        self.bus.subscribe(k.pose(self.uav), self._on_poses, expect=wire.Poses)
         self.bus.subscribe(k.rx(self.uav), self._on_rx, expect=wire.Rx)
         self.bus.subscribe(k.stop, self._on_stop, expect=wire.Stop)
         self.bus.watch_alive(self._on_alive)

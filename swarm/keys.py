@@ -46,6 +46,10 @@ class Keys:
     def scan(self, uav: int | str) -> str:
         return f"{self.root}/uav/{uav}/scan"
 
+    def pose(self, uav: int | str) -> str:
+        """UAV i's own entry of the poses, so an agent needs no read access to the others'."""
+        return f"{self.root}/uav/{uav}/pose"
+
     def cmd(self, uav: int | str) -> str:
         return f"{self.root}/uav/{uav}/cmd"
 

@@ -56,8 +56,8 @@ def key_types(keys: Keys) -> dict[str, type]:
                             keys.coverage: wire.Coverage, keys.net_done: wire.NetDone,
                             keys.stop: wire.Stop}
     for i in range(AGENTS):
-        out |= {keys.scan(i): wire.Scan, keys.cmd(i): wire.Cmd, keys.status(i): wire.Status,
-                keys.tx(i): wire.Tx, keys.rx(i): wire.Rx}
+        out |= {keys.scan(i): wire.Scan, keys.pose(i): wire.Poses, keys.cmd(i): wire.Cmd,
+                keys.status(i): wire.Status, keys.tx(i): wire.Tx, keys.rx(i): wire.Rx}
     return out
 
 
@@ -65,11 +65,12 @@ def subscribers(keys: Keys) -> dict[str, list[str]]:
     """Who subscribes to each key (from worldsim/server.py, netem/broker.py, agent/node.py
     and launch/run.py); the status keys have no subscriber in a run."""
     agents = [f"agent-{i}" for i in range(AGENTS)]
-    out = {keys.clock: ["netem", *agents], keys.poses: ["netem", *agents, "launch"],
+    out = {keys.clock: ["netem", *agents], keys.poses: ["netem", "launch"],
            keys.coverage: ["launch"], keys.net_done: ["world"],
            keys.stop: ["world", "netem", *agents, "launch"]}
     for i in range(AGENTS):
-        out |= {keys.scan(i): [f"agent-{i}"], keys.cmd(i): ["world"], keys.status(i): [],
+        out |= {keys.scan(i): [f"agent-{i}"], keys.pose(i): [f"agent-{i}"],
+                keys.cmd(i): ["world"], keys.status(i): [],
                 keys.tx(i): ["netem"], keys.rx(i): [f"agent-{i}"]}
     return out
 

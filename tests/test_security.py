@@ -107,6 +107,7 @@ def test_only_the_owner_may_publish_each_key() -> None:
             assert not _may_put(acl, me, key)
         assert [u for u in users if _may_put(acl, u, K.rx(i))] == ["netem", "replay"]
         assert [u for u in users if _may_put(acl, u, K.scan(i))] == ["world"]
+        assert [u for u in users if _may_put(acl, u, K.pose(i))] == ["world"]
     for key in (K.poses, K.clock, K.coverage):
         assert [u for u in users if _may_put(acl, u, key)] == ["world"]
     assert [u for u in users if _may_put(acl, u, K.net_done)] == ["netem"]

@@ -304,7 +304,10 @@ class WorldServer:
         sim = self.sim
         tick = wire.Tick(run=self.run.id, k=sim.k, t=sim.t, agents=list(self.agents),
                          sensed=[s.uav for s in scans], expect=dict(expect), stop=stop)
-        out: list[tuple[str, Any]] = [(self.keys.poses, sim.poses())]
+        poses = sim.poses()
+        out: list[tuple[str, Any]] = [(self.keys.poses, poses)]
+        out += [(self.keys.pose(u.uav), wire.Poses(k=poses.k, t=poses.t, uavs=[u]))
+                for u in poses.uavs if u.uav in self.agents]
         out += [(self.keys.scan(s.uav), s) for s in scans]
         out += [(self.keys.coverage, sim.coverage_msg()), (self.keys.clock, tick)]
         self.outbox = out
