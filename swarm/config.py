@@ -90,6 +90,10 @@ class RunSettings:
     start_timeout: float = field(default=60.0, metadata=_range(0, lo_open=True))
     liveness_timeout: float = field(default=5.0, metadata=_range(0, lo_open=True))
     """Wall seconds of silence after which a process is declared lost (realtime mode)."""
+    hung_timeout: float = field(default=120.0, metadata=_range(0, lo_open=True))
+    """Lockstep: wall seconds an agent whose liveliness token is still there may leave a tick
+    unanswered before its UAV is declared lost (a hung process; generous, because one
+    allocation on a loaded machine can take seconds)."""
     netem_timeout: float = field(default=30.0, metadata=_range(0))
     """Wall seconds a lockstep world waits for a lost netem to come back before it carries on
     without deliveries (0: carry on at once)."""

@@ -374,3 +374,27 @@ def _pids_of(pattern: str) -> list[int]:
             if pattern in cmdline:
                 pids.append(int(entry.name))
     return pids
+
+
+@pytest.mark.e2e
+def test_a_hung_agent_is_lost_after_hung_timeout_and_the_run_goes_on(tmp_path: Path) -> None:
+    # SIGSTOP keeps the process (and its Zenoh token) alive but silent: the lockstep world
+    # must not wait for it for ever
+    run = Run(tmp_path, **{"run.hung_timeout": 3.0})
+    stopped = None
+    try:
+        run.wait(lambda: run.sim_t() >= 3.0, "t = 3 s")
+        stopped = run.child("agent-1").proc.pid
+        os.kill(stopped, signal.SIGSTOP)
+        took = run.wait(lambda: "hung" in run.world_log(), "the hung agent lost")
+        os.kill(stopped, signal.SIGCONT)  # back, but its UAV stays lost (no new token)
+        stopped = None
+        m = run.finish()
+    finally:
+        if stopped is not None:
+            os.kill(stopped, signal.SIGCONT)
+        run.launch.finish()
+    assert 3.0 <= took < 15.0
+    lost = {e["uav"]: e for e in m["lost_uavs"]}
+    assert set(lost) == {1} and "hung" in lost[1]["why"]
+    assert m["T_tot"] is not None and m["coverage_final"] >= 0.95  # UAV 0 finishes alone

@@ -183,7 +183,18 @@ class WorldServer:
             elif time.monotonic() - quiet_since > RESEND_AFTER:
                 self._resend()
                 quiet_since = time.monotonic()
+            if deadline is None:
+                self._lose_hung(wait)
         return wait
+
+    def _lose_hung(self, wait: TickWait) -> None:
+        """Lockstep: an agent alive on Zenoh but silent for run.hung_timeout is lost."""
+        now = time.monotonic()
+        for uav in sorted(wait.pending):
+            if now - self.last_heard.get(uav, now) > self.run.hung_timeout:
+                self._lose(uav, f"no command for more than run.hung_timeout = "
+                                f"{self.run.hung_timeout:g} s (hung)")
+                wait.pending.discard(uav)
 
     def _netem_paused(self) -> bool:
         """Lockstep with netem lost: wait for it (saying so now and then) until netem_timeout."""
