@@ -259,6 +259,8 @@ class Explorer:
         ext, alloc = self.extended, self.allocation
         assert ext is not None and alloc is not None
         self._unreachable = {g: until for g, until in self._unreachable.items() if until > k}
+        if self._finishing(position):
+            return
         excluded = {n for n in ext.nodes_of_kind("F") if ext.ges_of(n) in self._unreachable}
         for _ in range(MAX_TARGET_TRIES):
             target = choose_target(ext, alloc, self.uav, w_uav=self.s.w_uav,
@@ -279,6 +281,13 @@ class Explorer:
             excluded.add(target)
         self.target_ges = None
         self.path = np.zeros((0, 3), np.float32)
+
+    def _finishing(self, position: np.ndarray) -> bool:
+        """On the final leg to a target that is still a frontier: keep it whatever the new
+        partition says. Parts swing as UAVs move (K-medoids' assignment flips between near-equal
+        matchings), and UAVs that turn away from a target a few metres off never finish it."""
+        return self._final_leg and self._target_valid() and bool(len(self.path)) \
+            and self._path_clear(position)
 
     def _at_path_end(self, position: np.ndarray) -> bool:
         return bool(len(self.path)) and float(np.linalg.norm(self.path[-1] - position)) < 0.4
