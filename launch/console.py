@@ -41,7 +41,8 @@ def run_with_progress(scenario: Scenario, *, out: str | None, keep_going: bool,
             reported.append(name)
             child = next(c for c in launch.sup.children if c.name == name)
             console.print(f"[yellow]{name} died[/yellow] (exit {child.proc.returncode}); the "
-                          f"run goes on without it. The end of {child.log}:", highlight=False)
+                          f"run goes on without it. The end of {child.log}:", highlight=False,
+                          soft_wrap=True)
             console.print(child.tail(5), markup=False, highlight=False)
 
     interrupted = threading.Event()
@@ -75,7 +76,7 @@ def run_with_progress(scenario: Scenario, *, out: str | None, keep_going: bool,
         signal.signal(signal.SIGINT, previous)
     for child in failed:
         console.print(f"[red]{child.name} died[/red] (exit {child.proc.returncode}); "
-                      f"the end of {child.log}:", highlight=False)
+                      f"the end of {child.log}:", highlight=False, soft_wrap=True)  # whole path
         console.print(child.tail(), markup=False, highlight=False)
     extra = {"stop_reason": reason, "lost_processes": launch.lost,
              "failed_processes": [c.name for c in failed]}

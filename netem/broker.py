@@ -28,6 +28,7 @@ from __future__ import annotations
 import base64
 import queue
 import threading
+import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -335,8 +336,9 @@ class Broker:
         self._inbox: queue.Queue[tuple[str, Any, Any]] = queue.Queue()
         self.stopped_by = ""
         self.world_seen = False
+        self.world_gone_at: float | None = None
         self.world_lost = False
-        """The world's liveliness token went before a Stop came: the run is over."""
+        """The world's liveliness token went and no Stop came within WORLD_GONE_GRACE."""
 
     def run(self, stop: threading.Event) -> Relay:
         """Serve until ``stop`` is set or a Stop arrives; the log is finished either way."""
@@ -376,10 +378,14 @@ class Broker:
         bus.watch_alive(lambda role, inst, alive: put(("alive", (role, inst), alive)))
 
     def _serve(self, relay: Relay, stop: threading.Event) -> None:
+        from swarm.transport import WORLD_GONE_GRACE
+
         while not stop.is_set() and not self.world_lost:
             try:
                 kind, key, msg = self._inbox.get(timeout=0.05)
             except queue.Empty:
+                gone = self.world_gone_at
+                self.world_lost = gone is not None and time.monotonic() - gone > WORLD_GONE_GRACE
                 continue
             if kind == "stop":
                 self.stopped_by = msg.reason
@@ -400,6 +406,6 @@ class Broker:
             role, inst = key
             if role == "world":
                 self.world_seen |= msg
-                self.world_lost = self.world_seen and not msg
+                self.world_gone_at = time.monotonic() if self.world_seen and not msg else None
             elif role == "agent" and inst.isdigit():
                 relay.on_alive(int(inst), msg)

@@ -23,6 +23,10 @@ from swarm.config import ConfigError, ZenohSettings
 from swarm.keys import Keys
 
 Handler = Callable[[str, Any], None]
+WORLD_GONE_GRACE = 2.0
+"""Wall seconds a process waits for the world's Stop after the world's liveliness token went
+before it calls the world lost: Stop and token travel apart, so a world that ended normally
+may vanish first."""
 
 
 def free_port(host: str = "127.0.0.1") -> int:

@@ -276,3 +276,28 @@ def test_bench_prints_the_documented_json() -> None:
     assert {(r["agents"], r["msg_bytes"]) for r in results} == {(3, 200), (10, 200),
                                                                 (3, 10_000), (10, 10_000)}
     assert all(r["msgs_per_s"] > 0 and r["mb_per_s"] > 0 for r in results)
+
+
+def test_a_world_that_ends_normally_is_not_taken_for_lost(tmp_path: Path) -> None:
+    # the world's Stop and the withdrawal of its token travel apart: a token gone just before
+    # the Stop is a normal end; a token gone with no Stop within the grace is a lost world
+    import threading
+    import time
+
+    from netem.broker import Broker
+    from swarm.transport import WORLD_GONE_GRACE
+
+    scenario = config.load(Path(__file__).parents[1] / "launch/scenarios/small.toml")
+    for stop_follows in (True, False):
+        broker = Broker(scenario, tmp_path)
+        for alive in (True, False):
+            broker._inbox.put(("alive", ("world", "0"), alive))
+        if stop_follows:
+            broker._inbox.put(("stop", None, wire.Stop(reason="goal")))
+        start = time.monotonic()
+        broker._serve(relay=None, stop=threading.Event())  # type: ignore[arg-type]
+        took = time.monotonic() - start
+        if stop_follows:
+            assert broker.stopped_by == "goal" and not broker.world_lost and took < 1.0
+        else:
+            assert broker.world_lost and took >= WORLD_GONE_GRACE
