@@ -259,7 +259,7 @@ class Explorer:
         ext, alloc = self.extended, self.allocation
         assert ext is not None and alloc is not None
         self._unreachable = {g: until for g, until in self._unreachable.items() if until > k}
-        if self._finishing(position):
+        if self._finishing(position, k * self.dt):
             return
         excluded = {n for n in ext.nodes_of_kind("F") if ext.ges_of(n) in self._unreachable}
         for _ in range(MAX_TARGET_TRIES):
@@ -282,12 +282,21 @@ class Explorer:
         self.target_ges = None
         self.path = np.zeros((0, 3), np.float32)
 
-    def _finishing(self, position: np.ndarray) -> bool:
+    def _finishing(self, position: np.ndarray, t: float) -> bool:
         """On the final leg to a target that is still a frontier: keep it whatever the new
-        partition says. Parts swing as UAVs move (K-medoids' assignment flips between near-equal
-        matchings), and UAVs that turn away from a target a few metres off never finish it."""
-        return self._final_leg and self._target_valid() and bool(len(self.path)) \
-            and self._path_clear(position)
+        partition says, unless a peer known to be closer flies to the same one. Parts swing as
+        UAVs move (K-medoids' assignment flips between near-equal matchings), and UAVs that turn
+        away from a target a few metres off never finish it."""
+        if not (self._final_leg and self._target_valid() and len(self.path)
+                and self._path_clear(position)):
+            return False
+        goal = self.map.ges_center(self.target_ges)
+        mine = (float(np.linalg.norm(position - goal)), self.uav)
+        for uav, rec in self.knowledge.known_uavs(t, self.s.knowledge_timeout).items():
+            if uav != self.uav and rec.goal is not None and np.allclose(rec.goal, goal, atol=1e-3) \
+                    and (float(np.linalg.norm(np.asarray(rec.position) - goal)), uav) < mine:
+                return False
+        return True
 
     def _at_path_end(self, position: np.ndarray) -> bool:
         return bool(len(self.path)) and float(np.linalg.norm(self.path[-1] - position)) < 0.4
