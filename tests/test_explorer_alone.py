@@ -7,6 +7,7 @@ import numpy as np
 from agent.explorer import Explorer
 from swarm import config
 from swarm.cliutil import shipped_scenario
+from swarm.wire import UavRecord
 from worldsim.sim import Simulation
 from worldsim.worlds import load_world
 
@@ -64,6 +65,13 @@ def test_a_uav_on_its_final_leg_keeps_its_target_when_the_partition_gives_it_awa
             n: 1 if n == mine else 0 for n in ex.allocation.owner})
         ex._choose(k, position)
         assert ex.target_ges == target and np.array_equal(ex.path, path)
+        # ... but not when a peer known to be closer flies to the same target
+        goal = tuple(float(c) for c in ex.map.ges_center(target))
+        ex.knowledge.uavs[1] = UavRecord(uav=1, t=k * ex.dt, position=goal, goal=goal)
+        ex._choose(k, position)
+        assert ex.target_ges != target
+        del ex.knowledge.uavs[1]
+        ex.target_ges, ex.path = target, path
         ex._final_leg = False  # were it far from it, it would take one of its own
         ex._choose(k, position)
         assert ex.target_ges != target
