@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from procs import pids_of
 
 from swarm.logs import LogReader
 
@@ -77,19 +78,6 @@ def test_glob_and_loc_give_different_traffic(tmp_path: Path) -> None:
     assert ml["bytes_sent"] != mg["bytes_sent"]
 
 
-def _pids_of(pattern: str) -> list[int]:
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-            except OSError:
-                continue
-            if pattern in cmdline:
-                pids.append(int(entry.name))
-    return pids
-
-
 def test_a_killed_agent_is_reported_and_the_run_ends_cleanly(tmp_path: Path) -> None:
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "launch.cli", "launch", "--world", "small", "--agents", "2",
@@ -101,7 +89,7 @@ def test_a_killed_agent_is_reported_and_the_run_ends_cleanly(tmp_path: Path) -> 
     victim: list[int] = []
     while time.monotonic() < deadline and not victim:
         if (out / "world.mcap").exists():
-            victim = _pids_of(marker)
+            victim = pids_of(marker)
         time.sleep(0.2)
     assert victim, "agent 1 never started"
     time.sleep(2.0)
@@ -109,7 +97,7 @@ def test_a_killed_agent_is_reported_and_the_run_ends_cleanly(tmp_path: Path) -> 
     _, err = proc.communicate(timeout=120)
     assert proc.returncode != 0
     assert "agent-1 died" in err
-    assert not _pids_of(str(out)), "a process of the run was left behind"
+    assert not pids_of(str(out)), "a process of the run was left behind"
     for name in ("world.mcap", "netem.mcap", "agent-0.mcap"):
         reader = LogReader(out / name)
         assert sum(1 for _ in reader.records()) > 0

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from procs import pids_of
 
 from agent.explorer import Explorer
 from agent.knowledge import Knowledge, ShareParams, stream
@@ -342,7 +343,7 @@ def test_a_killed_world_stops_agents_and_netem_and_launch_names_it(tmp_path: Pat
                 world_log.exists() and "coverage" in world_log.read_text()):
             time.sleep(0.1)
         time.sleep(1.0)
-        pids = _pids_of(f"launch.cli world --scenario {out}/config.toml")
+        pids = pids_of(f"launch.cli world --scenario {out}/config.toml")
         assert pids, "no world process"
         os.kill(pids[0], signal.SIGKILL)
         killed = time.monotonic()
@@ -361,19 +362,6 @@ def test_a_killed_world_stops_agents_and_netem_and_launch_names_it(tmp_path: Pat
         reader = LogReader(out / name)
         assert sum(1 for _ in reader.records()) > 0
         assert not reader.interrupted, name
-
-
-def _pids_of(pattern: str) -> list[int]:
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-            except OSError:
-                continue
-            if pattern in cmdline:
-                pids.append(int(entry.name))
-    return pids
 
 
 @pytest.mark.e2e

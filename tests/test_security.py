@@ -13,11 +13,12 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 import zenoh
+from procs import wait_for
 from tlscerts import make_certs
 
 from swarm import security
@@ -28,15 +29,6 @@ from swarm.transport import Bus, free_port, loopback, run_router, zenoh_config
 ROOT = Path(__file__).resolve().parent.parent
 RUN = "sec"
 K = Keys(RUN)
-
-
-def wait_for(cond: Callable[[], bool], timeout: float = 5.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return cond()
 
 
 class Router:

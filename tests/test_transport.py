@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from procs import wait_for
 
 from swarm import wire
 from swarm.config import ZenohSettings
@@ -25,15 +26,6 @@ def router() -> Iterator[str]:
     yield endpoint
     stop.set()
     thread.join(5)
-
-
-def wait_for(cond: Callable[[], bool], timeout: float = 5.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return cond()
 
 
 def client(endpoint: str, run: str = "t") -> Bus:
