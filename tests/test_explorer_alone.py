@@ -1,5 +1,6 @@
 """A UAV alone (the last one left of a swarm) explores by itself: Algorithm 1 in-process."""
 
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -12,22 +13,40 @@ from worldsim.sim import Simulation
 from worldsim.worlds import load_world
 
 
-def test_a_lone_uav_leaves_its_start_and_covers_the_small_world():
-    scenario = config.replace(config.load(shipped_scenario("small")), {"run.agents": 1})
+def _lone_uav(seed: int) -> tuple[Simulation, Explorer]:
+    """The small world with one UAV, and its explorer."""
+    scenario = config.load(shipped_scenario("small"))
     world = load_world("small", scenario.world)
-    sim = Simulation(world, scenario.world, 1, seed=3)
-    ex = Explorer(0, world.box_min, world.box_max, scenario.agent, dt=scenario.world.dt, seed=3,
-                  brake=0.5 * scenario.world.max_accel)
+    sim = Simulation(world, scenario.world, 1, seed=seed)
+    ex = Explorer(0, world.box_min, world.box_max, scenario.agent, dt=scenario.world.dt,
+                  seed=seed, brake=0.5 * scenario.world.max_accel)
+    return sim, ex
+
+
+def _fly(sim: Simulation, ex: Explorer, seconds: float,
+         until: Callable[[Explorer, np.ndarray], bool] | None = None,
+         ) -> tuple[int, np.ndarray] | None:
+    """Tick and fly for ``seconds``; stop before flying the tick at which ``until`` holds and
+    return (tick, position) then."""
+    for k in range(int(seconds / ex.dt)):
+        scans = {s.uav: s for s in sim.sense([0])} if sim.senses_now() else {}
+        pose = sim.poses().uavs[0]
+        scan = scans.get(0)
+        ex.tick(k, sim.t, np.array(pose.position),
+                None if scan is None else (np.array(scan.origin), scan.ends, scan.hits),
+                [], velocity=np.array(pose.velocity))
+        position = np.array(pose.position)
+        if until is not None and until(ex, position):
+            return k, position
+        sim.command(0, ex.path)
+        sim.step()
+    return None
+
+
+def test_a_lone_uav_leaves_its_start_and_covers_the_small_world():
+    sim, ex = _lone_uav(seed=3)
     try:
-        for k in range(int(60 / scenario.world.dt)):
-            scans = {s.uav: s for s in sim.sense([0])} if sim.senses_now() else {}
-            pose = sim.poses().uavs[0]
-            scan = scans.get(0)
-            d = ex.tick(k, sim.t, np.array(pose.position),
-                        None if scan is None else (np.array(scan.origin), scan.ends, scan.hits),
-                        [], velocity=np.array(pose.velocity))
-            sim.command(0, d.path)
-            sim.step()
+        _fly(sim, ex, 60.0)
         assert sim.states()[0].distance > 5.0
         assert sim.coverage.fraction > 0.6  # one room is ~45%: it went through the door
         assert sim.states()[0].collisions == 0
@@ -35,29 +54,18 @@ def test_a_lone_uav_leaves_its_start_and_covers_the_small_world():
         sim.close()
 
 
+def _on_final_leg_with_other_frontiers(ex: Explorer, position: np.ndarray) -> bool:
+    others = [f for f in ex.graph.nodes_of_kind("F") if ex.graph.ges_of(f) != ex.target_ges]
+    return bool(ex._final_leg and ex._target_valid() and len(ex.path) and others
+                and ex._path_clear(position))
+
+
 def test_a_uav_on_its_final_leg_keeps_its_target_when_the_partition_gives_it_away():
-    scenario = config.load(shipped_scenario("small"))
-    world = load_world("small", scenario.world)
-    sim = Simulation(world, scenario.world, 1, seed=1)
-    ex = Explorer(0, world.box_min, world.box_max, scenario.agent, dt=scenario.world.dt, seed=1,
-                  brake=0.5 * scenario.world.max_accel)
+    sim, ex = _lone_uav(seed=1)
     try:
-        for k in range(int(60 / scenario.world.dt)):
-            scans = {s.uav: s for s in sim.sense([0])} if sim.senses_now() else {}
-            pose = sim.poses().uavs[0]
-            scan = scans.get(0)
-            ex.tick(k, sim.t, np.array(pose.position),
-                    None if scan is None else (np.array(scan.origin), scan.ends, scan.hits),
-                    [], velocity=np.array(pose.velocity))
-            position = np.array(pose.position)
-            others = [f for f in ex.graph.nodes_of_kind("F") if ex.graph.ges_of(f) != ex.target_ges]
-            if ex._final_leg and ex._target_valid() and len(ex.path) and others \
-                    and ex._path_clear(position):
-                break
-            sim.command(0, ex.path)
-            sim.step()
-        else:
-            raise AssertionError("no final leg within 60 s")
+        found = _fly(sim, ex, 60.0, until=_on_final_leg_with_other_frontiers)
+        assert found is not None, "no final leg within 60 s"
+        k, position = found
         target, path = ex.target_ges, ex.path.copy()
         # the new partition gives the target to UAV 1 and every other frontier to UAV 0
         mine = ex.graph.frontier_of(target)
