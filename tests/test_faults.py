@@ -118,6 +118,13 @@ class Run:
         self.launch.start()
         self.t0 = time.monotonic()
 
+    def __enter__(self) -> Run:
+        return self
+
+    def __exit__(self, exc_type: object, *_: object) -> None:
+        if exc_type is not None:  # a failed test must not leave the run's processes behind
+            self.launch.finish()
+
     def child(self, name: str):  # noqa: ANN201 - launch.supervise.Child
         return next(c for c in self.launch.sup.children if c.name == name)
 
@@ -186,10 +193,9 @@ def statuses(path: Path) -> list[dict]:
 @pytest.fixture(scope="module")
 def agent_faults(tmp_path_factory: pytest.TempPathFactory) -> dict:
     """3 UAVs; agent 2 killed for good, agent 1 killed and restarted with --rejoin."""
-    run = Run(tmp_path_factory.mktemp("agents"), **{"run.agents": 3,
-                                                      "agent.knowledge_timeout": 5.0})
     timings: dict[str, float] = {}
-    try:
+    overrides = {"run.agents": 3, "agent.knowledge_timeout": 5.0}
+    with Run(tmp_path_factory.mktemp("agents"), **overrides) as run:
         run.wait(lambda: run.sim_t() >= 4.0, "t = 4 s")
         run.kill("agent-2")
         timings["lost2_wall"] = run.wait(lambda: "lost uav 2" in run.world_log(), "UAV 2 lost")
@@ -201,9 +207,6 @@ def agent_faults(tmp_path_factory: pytest.TempPathFactory) -> dict:
         run.wait(lambda: "rejoined uav 1" in run.world_log(), "UAV 1 rejoined")
         timings["rejoin_wall"] = time.monotonic() - start
         metrics = run.finish()
-    except BaseException:
-        run.launch.finish()
-        raise
     return {"dir": run.dir, "metrics": metrics, "timings": timings,
             "logs": {p.name: p.read_text() for p in (run.dir / "logs").glob("*.log")}}
 
@@ -267,8 +270,7 @@ def _bytes_sent(path: Path) -> int:
 @pytest.mark.e2e
 def test_lockstep_world_waits_for_a_killed_netem_and_resumes_when_it_is_back(
         tmp_path: Path) -> None:
-    run = Run(tmp_path)
-    try:
+    with Run(tmp_path) as run:
         run.wait(lambda: run.sim_t() >= 4.0, "t = 4 s")
         run.kill("netem")
         run.wait(lambda: "waiting up to 30 s" in run.world_log(), "the world to wait for netem")
@@ -278,9 +280,6 @@ def test_lockstep_world_waits_for_a_killed_netem_and_resumes_when_it_is_back(
         run.start("netem.rejoin", "netem", "--rejoin")
         run.wait(lambda: "netem_back" in run.world_log(), "netem back")
         m = run.finish()
-    except BaseException:
-        run.launch.finish()
-        raise
     assert m["T_tot"] is not None and m["coverage_final"] >= 0.95
     first, second = _bytes_sent(run.dir / "netem.mcap"), _bytes_sent(run.dir / "netem.1.mcap")
     assert first > 0 and second > 0
@@ -295,15 +294,11 @@ def test_lockstep_world_waits_for_a_killed_netem_and_resumes_when_it_is_back(
 @pytest.mark.e2e
 def test_lockstep_world_carries_on_without_deliveries_after_netem_timeout(
         tmp_path: Path) -> None:
-    run = Run(tmp_path, **{"run.netem_timeout": 1.0, "run.max_time": 12.0})
-    try:
+    with Run(tmp_path, **{"run.netem_timeout": 1.0, "run.max_time": 12.0}) as run:
         run.wait(lambda: run.sim_t() >= 3.0, "t = 3 s")
         run.kill("netem")
         waited = run.wait(lambda: "netem_timeout" in run.world_log(), "the netem timeout")
         m = run.finish()
-    except BaseException:
-        run.launch.finish()
-        raise
     assert 0.8 <= waited < 5.0
     assert m["sim_time"] >= 11.9
     assert not (run.dir / "netem.1.mcap").exists()
@@ -312,8 +307,8 @@ def test_lockstep_world_carries_on_without_deliveries_after_netem_timeout(
 
 @pytest.mark.e2e
 def test_realtime_world_carries_on_without_netem_and_takes_it_back(tmp_path: Path) -> None:
-    run = Run(tmp_path, **{"run.realtime": 2.0, "run.max_time": 30.0})  # slack for a loaded CI
-    try:
+    # 2x for 30 s: slack for a loaded CI to restart netem before max_time
+    with Run(tmp_path, **{"run.realtime": 2.0, "run.max_time": 30.0}) as run:
         run.wait(lambda: run.sim_t() >= 3.0, "t = 3 s")
         run.kill("netem")
         run.wait(lambda: "without deliveries" in run.world_log(), "netem lost")
@@ -323,9 +318,6 @@ def test_realtime_world_carries_on_without_netem_and_takes_it_back(tmp_path: Pat
         run.start("netem.rejoin", "netem", "--rejoin")
         run.wait(lambda: "netem_back" in run.world_log(), "netem back")
         m = run.finish()
-    except BaseException:
-        run.launch.finish()
-        raise
     assert m["sim_time"] >= 29.9
     assert _bytes_sent(run.dir / "netem.1.mcap") > 0
 
@@ -368,20 +360,15 @@ def test_a_killed_world_stops_agents_and_netem_and_launch_names_it(tmp_path: Pat
 def test_a_hung_agent_is_lost_after_hung_timeout_and_the_run_goes_on(tmp_path: Path) -> None:
     # SIGSTOP keeps the process (and its Zenoh token) alive but silent: the lockstep world
     # must not wait for it for ever
-    run = Run(tmp_path, **{"run.hung_timeout": 3.0})
-    stopped = None
-    try:
+    with Run(tmp_path, **{"run.hung_timeout": 3.0}) as run:
         run.wait(lambda: run.sim_t() >= 3.0, "t = 3 s")
         stopped = run.child("agent-1").proc.pid
         os.kill(stopped, signal.SIGSTOP)
-        took = run.wait(lambda: "hung" in run.world_log(), "the hung agent lost")
-        os.kill(stopped, signal.SIGCONT)  # back, but its UAV stays lost (no new token)
-        stopped = None
+        try:
+            took = run.wait(lambda: "hung" in run.world_log(), "the hung agent lost")
+        finally:
+            os.kill(stopped, signal.SIGCONT)  # back, but its UAV stays lost (no new token)
         m = run.finish()
-    finally:
-        if stopped is not None:
-            os.kill(stopped, signal.SIGCONT)
-        run.launch.finish()
     assert 2.0 <= took < 15.0  # its last command came a little before the SIGSTOP
     lost = {e["uav"]: e for e in m["lost_uavs"]}
     assert set(lost) == {1} and "hung" in lost[1]["why"]
