@@ -83,11 +83,17 @@ def test_newest_record_wins_and_own_record_is_never_overwritten() -> None:
     assert a.uavs[0].position == (1.0, 1.0, 1.0)  # a UAV knows its own pose best
 
 
-def test_lost_batches_are_sent_again_after_the_resend_delay() -> None:
-    params = ShareParams(beacon_ticks=1, resend_after=5, contact_ticks=3)
+def two_peers(params: ShareParams) -> dict[int, Knowledge]:
+    """UAVs 0 and 1, each knowing only its own pose."""
     nodes = {0: Knowledge(0, params), 1: Knowledge(1, params)}
     for kb in nodes.values():
         kb.update_self(0.0, (0, 0, 1), None)
+    return nodes
+
+
+def test_lost_batches_are_sent_again_after_the_resend_delay() -> None:
+    params = ShareParams(beacon_ticks=1, resend_after=5, contact_ticks=3)
+    nodes = two_peers(params)
     observe(nodes[0], 0.0, b"x" * 50)
     step(nodes, 0, full_mesh([0, 1]))          # beacons: they hear each other
     step(nodes, 1, full_mesh([0, 1]), drop={1})  # node 0's unicast to 1 is lost
@@ -102,9 +108,7 @@ def test_lost_batches_are_sent_again_after_the_resend_delay() -> None:
 
 def test_a_lost_batch_is_resent_while_newer_ones_keep_flowing() -> None:
     params = ShareParams(beacon_ticks=1, resend_after=5, contact_ticks=3)
-    nodes = {0: Knowledge(0, params), 1: Knowledge(1, params)}
-    for kb in nodes.values():
-        kb.update_self(0.0, (0, 0, 1), None)
+    nodes = two_peers(params)
     step(nodes, 0, full_mesh([0, 1]))
     observe(nodes[0], 0.1, b"first")
     step(nodes, 1, full_mesh([0, 1]), drop={1})  # batch 1 is lost
@@ -117,9 +121,7 @@ def test_a_lost_batch_is_resent_while_newer_ones_keep_flowing() -> None:
 
 def test_no_batch_is_resent_while_the_peer_keeps_acknowledging() -> None:
     params = ShareParams(beacon_ticks=1, resend_after=3, contact_ticks=3)
-    nodes = {0: Knowledge(0, params), 1: Knowledge(1, params)}
-    for kb in nodes.values():
-        kb.update_self(0.0, (0, 0, 1), None)
+    nodes = two_peers(params)
     step(nodes, 0, full_mesh([0, 1]))
     sizes = []
     for k in range(1, 30):
