@@ -19,7 +19,7 @@ from agent.explorer import Decision, Explorer
 from swarm import logs, wire
 from swarm.config import Scenario
 from swarm.keys import Keys
-from swarm.transport import WORLD_GONE_GRACE, Bus
+from swarm.transport import Bus, WorldWatch
 
 WORLD_GONE = "the world process is gone"
 """Stop reason when the world's liveliness token goes before a Stop arrived."""
@@ -82,9 +82,7 @@ class AgentNode:
         self.done = -1
         self.drops: Counter[str] = Counter()
         self.stop_reason: str | None = None
-        self.world_seen = False
-        self.world_gone_at: float | None = None
-        """When the world's token went (wall clock); lost if no Stop follows within the grace."""
+        self.world = WorldWatch()
         self._last_graph_log = -GRAPH_LOG_PERIOD
         self.bus = Bus(scenario.zenoh, self.keys, f"agent-{uav}")
 
@@ -119,10 +117,7 @@ class AgentNode:
         if role != "world":
             return
         with self.cv:
-            if alive:
-                self.world_seen, self.world_gone_at = True, None
-            elif self.world_seen:
-                self.world_gone_at = time.monotonic()  # lost unless its Stop follows soon
+            self.world.on_token(alive)
             self.cv.notify_all()
 
     def _file(self, store, k: int) -> None:
@@ -154,9 +149,7 @@ class AgentNode:
     def _next_ready(self) -> wire.Tick | None:
         with self.cv:
             while True:
-                gone = self.world_gone_at
-                if self.stop_reason is None and gone is not None \
-                        and time.monotonic() - gone > WORLD_GONE_GRACE:
+                if self.stop_reason is None and self.world.lost:
                     self.stop_reason = WORLD_GONE
                 if self.stop_reason is not None or self.stop.is_set():
                     self.stop_reason = self.stop_reason or "signal"

@@ -28,7 +28,6 @@ from __future__ import annotations
 import base64
 import queue
 import threading
-import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -335,10 +334,11 @@ class Broker:
         self.model = lm.LinkModel(scenario.netem, scenario.run.seed, scenario.world.dt, los)
         self._inbox: queue.Queue[tuple[str, Any, Any]] = queue.Queue()
         self.stopped_by = ""
-        self.world_seen = False
-        self.world_gone_at: float | None = None
+        from swarm.transport import WorldWatch
+
+        self.world = WorldWatch()
         self.world_lost = False
-        """The world's liveliness token went and no Stop came within WORLD_GONE_GRACE."""
+        """Latched once the world is lost (its token went and no Stop came within the grace)."""
 
     def run(self, stop: threading.Event) -> Relay:
         """Serve until ``stop`` is set or a Stop arrives; the log is finished either way."""
@@ -378,14 +378,11 @@ class Broker:
         bus.watch_alive(lambda role, inst, alive: put(("alive", (role, inst), alive)))
 
     def _serve(self, relay: Relay, stop: threading.Event) -> None:
-        from swarm.transport import WORLD_GONE_GRACE
-
         while not stop.is_set() and not self.world_lost:
             try:
                 kind, key, msg = self._inbox.get(timeout=0.05)
             except queue.Empty:
-                gone = self.world_gone_at
-                self.world_lost = gone is not None and time.monotonic() - gone > WORLD_GONE_GRACE
+                self.world_lost = self.world.lost
                 continue
             if kind == "stop":
                 self.stopped_by = msg.reason
@@ -405,7 +402,6 @@ class Broker:
         elif kind == "alive":
             role, inst = key
             if role == "world":
-                self.world_seen |= msg
-                self.world_gone_at = time.monotonic() if self.world_seen and not msg else None
+                self.world.on_token(msg)
             elif role == "agent" and inst.isdigit():
                 relay.on_alive(int(inst), msg)
