@@ -10,14 +10,13 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy import ndimage
 
 from swarm import wire
 from swarm.config import WorldSettings
 from worldsim.coverage import CoverageGrid
 from worldsim.physics import BulletWorld, Motion, UavMotion
 from worldsim.sensing import RayPattern, cast
-from worldsim.worlds import START_CLEARANCE, World, WorldError, occupancy_2d
+from worldsim.worlds import START_CLEARANCE, World, WorldError, clearance_2d
 
 
 class Simulation:
@@ -122,10 +121,7 @@ def jittered_starts(world: World, n: int, jitter: float,
 
 def _clearance(world: World, z: float, cell: float = 0.05):
     """Distance (m) from a point at height ``z`` to the nearest wall or box side."""
-    occ = occupancy_2d(world, z, cell)
-    occ[[0, -1], :] = True
-    occ[:, [0, -1]] = True
-    dist = ndimage.distance_transform_edt(~occ) * cell
+    dist = clearance_2d(world, z, cell)
 
     def at(p: np.ndarray) -> float:
         ij = np.floor((p[:2] - world.box_min[:2]) / cell).astype(int)

@@ -310,6 +310,14 @@ def boxes_from_mask(occ: np.ndarray, cell: float, height: float,
 # --------------------------------------------------------------------------- starts
 
 
+def clearance_2d(world: World, z: float, cell: float) -> np.ndarray:
+    """(nx, ny) top view at height ``z``: distance (m) from each cell to a wall or the box side."""
+    occ = occupancy_2d(world, z, cell)
+    occ[[0, -1], :] = True
+    occ[:, [0, -1]] = True
+    return ndimage.distance_transform_edt(~occ) * cell
+
+
 def auto_starts(world: World, count: int = 16, z: float = 1.25, spacing: float = 1.0,
                 ) -> np.ndarray:
     """Starts for a world that gives none: the roomiest spot, then its nearest free cells.
@@ -318,10 +326,7 @@ def auto_starts(world: World, count: int = 16, z: float = 1.25, spacing: float =
     """
     cell = 0.1
     z = min(z, float(world.box_min[2] + world.box_max[2]) / 2)
-    occ = occupancy_2d(world, z, cell)
-    occ[[0, -1], :] = True
-    occ[:, [0, -1]] = True
-    clearance = ndimage.distance_transform_edt(~occ) * cell
+    clearance = clearance_2d(world, z, cell)
     ok = clearance >= START_CLEARANCE
     if not ok.any():
         raise WorldError(f"world {world.name}: no free spot with {START_CLEARANCE} m clearance "
