@@ -526,9 +526,7 @@ class GraphUpdater:
         if ids.size == 0:
             return m
         d = np.linalg.norm(pts - pos, axis=1)
-        k = min(2 * self.params.m_links, d.size)
-        near = np.argpartition(d, k - 1)[:k] if d.size > k else np.arange(d.size)
-        order = near[np.argsort(d[near], kind="stable")]
+        order = np.argsort(d, kind="stable")[: 2 * self.params.m_links]
         seen = self.free.lines_of_sight(pos, pts[order])  # one batch: this runs every tick
         chosen = [int(i) for i in order[seen][: self.params.m_links]]
         if d[order[0]] <= self.params.m_near and int(order[0]) not in chosen:
