@@ -119,6 +119,8 @@ class Explorer:
         self._unreachable: dict[tuple[int, int, int], int] = {}
         self._retry_k = 0
         self._dwell_since: int | None = None
+        self._dwell_known = 0.0  # known share of the target GES when the dwell (re)started
+        self._dwell_strikes: dict[tuple[int, int, int], int] = {}
         self._final_leg = False
         self._reach = np.inf  # graph distance to the target when the current path was planned
         self._stalled_legs = 0
@@ -322,10 +324,11 @@ class Explorer:
         return bool(self.free.is_traversable(samples).all())
 
     def _next_leg(self, k: int, position: np.ndarray) -> None:
-        """At the end of the path: plan the next leg; if there is none to fly (the UAV is in
-        its target GES) and the GES stays unfinished for DWELL_TICKS of scanning, what is left
-        of it cannot be seen from its free space: deem it infeasible (paper stage 3), and tell
-        the peers through the next batch."""
+        """At the end of the path: plan the next leg; if there is none to fly (the UAV is at
+        its target GES) and scanning stops adding to what is known of it, what is left may not
+        be observable from where the UAV stands. The first DWELL_STRIKES - 1 times the GES is
+        only set aside (another approach, or a peer, may still see the rest); then it is deemed
+        infeasible (paper stage 3) and the peers are told through the next batch."""
         if self.target_ges is None:
             return
         if not self._final_leg:
@@ -342,12 +345,24 @@ class Explorer:
             if self.target_ges is None or not self._at_path_end(position):
                 self._dwell_since = None
                 return
-        if self._dwell_since is None:
-            self._dwell_since = k
+        known = self.map.known_fraction(self.target_ges)
+        if self._dwell_since is None or known >= self._dwell_known + DWELL_MIN_GAIN:
+            self._dwell_since, self._dwell_known = k, known  # still learning: keep scanning
         elif k - self._dwell_since >= DWELL_TICKS:
-            self.map.set_stage(self.target_ges, INFEASIBLE)
-            self._pending.ges.add(self.target_ges)
-            self.target_ges, self._dwell_since = None, None
+            self._give_up_dwell(k)
+
+    def _give_up_dwell(self, k: int) -> None:
+        ges = self.target_ges
+        assert ges is not None
+        strikes = self._dwell_strikes.get(ges, 0) + 1
+        self._dwell_strikes[ges] = strikes
+        if strikes >= DWELL_STRIKES:
+            self.map.set_stage(ges, INFEASIBLE)
+            self._pending.ges.add(ges)
+        else:
+            self._unreachable[ges] = k + UNREACHABLE_TICKS
+        self.target_ges, self._dwell_since = None, None
+        self.path = np.zeros((0, 3), np.float32)
 
     def _plan(self, position: np.ndarray) -> bool:
         """Path toward the target GES; False when there is none.
@@ -398,7 +413,12 @@ class Explorer:
 
 
 DWELL_TICKS = 20
-"""Ticks a UAV scans from inside its target GES before it deems the rest unobservable."""
+"""Ticks a UAV scans at its target GES without learning DWELL_MIN_GAIN more of it before it
+gives up on the rest from there."""
+DWELL_MIN_GAIN = 0.02
+"""Growth of the known share of the target GES that counts as still learning."""
+DWELL_STRIKES = 2
+"""Dwells given up on a GES before it is deemed infeasible; earlier ones only set it aside."""
 LOCAL_PLAN = 6.0
 """Graph distance (m) within which a target gets a direct free-space path."""
 MAX_TARGET_TRIES = 4
