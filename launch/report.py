@@ -5,6 +5,7 @@ configuration is read from the config, never parsed from a directory name), so a
 be remade at any time, and resampling is seeded so it is the same every time.
 
 - results.csv: one tidy row per run.
+- findings.md: the paper's claims checked against the runs (launch/findings.py).
 - table.md: the layout of the paper's Table III, one table per world and distance metric:
   means over runs with bootstrap 95% CIs, best bold and second underlined where lower is
   better (T_tot, D_avg, D_std, B_tot, V_c,disc; rho_conn, V_s,disc and tau are not ranked,
@@ -29,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from launch.bench import COMMS, EXTS, METHODS
+from launch.findings import findings_markdown
 
 BOOTSTRAP = 2000
 SEED = 0
@@ -281,6 +283,7 @@ def build(grid_dir: Path) -> dict[str, Any]:
     rows = collect(grid_dir)
     write_csv(rows, grid_dir / "results.csv")
     (grid_dir / "table.md").write_text(table_markdown(rows))
+    (grid_dir / "findings.md").write_text(findings_markdown(rows))
     figures: list[str] = []
     metrics = sorted({r["metric"] for r in rows})
     for metric in metrics:
@@ -293,4 +296,5 @@ def build(grid_dir: Path) -> dict[str, Any]:
         name = f"fig_coverage{suffix}.png"
         coverage_figure(sub, grid_dir / name)
         figures.append(name)
-    return {"runs": len(rows), "csv": "results.csv", "table": "table.md", "figures": figures}
+    return {"runs": len(rows), "csv": "results.csv", "table": "table.md",
+            "findings": "findings.md", "figures": figures}

@@ -1,0 +1,185 @@
+"""findings.md: the paper's claims checked against a grid's runs, with numbers.
+
+Each claim is a comparison of two groups of runs (say Loc-Ext against Loc-Std D_std, per
+method). A claim *holds* when the means point the paper's way; the two-sided Mann-Whitney U
+test says whether the difference is more than seed noise (p < 0.05). "The comm scope matters
+little" holds when the means differ by at most LITTLE and the test finds no difference.
+For T_tot, a run that missed the goal counts with its stop time, a lower bound of its T_tot,
+so that failures weigh against a configuration instead of vanishing from it.
+
+Beside them, our SubT means next to the paper's Table III (means of its 20 runs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.stats import mannwhitneyu
+
+from launch.bench import EXTS, METHODS
+
+ALPHA = 0.05
+LITTLE = 0.10
+"""Relative difference of mean T_tot up to which a factor "matters little"."""
+
+PAPER_TABLE_III: dict[tuple[str, str], dict[str, float]] = {
+    ("std", "voronoi"): {"glob T_tot": 267.8, "glob D_avg": 291.1, "loc T_tot": 319.4,
+                         "loc D_avg": 352.7, "loc D_std": 9.8, "loc rho_conn": 0.14,
+                         "loc B_tot": 252.3},
+    ("std", "kmedoids"): {"glob T_tot": 351.4, "glob D_avg": 360.7, "loc T_tot": 316.6,
+                          "loc D_avg": 355.5, "loc D_std": 9.8, "loc rho_conn": 0.18,
+                          "loc B_tot": 221.8},
+    ("ext", "voronoi"): {"glob T_tot": 265.0, "glob D_avg": 295.0, "loc T_tot": 300.8,
+                         "loc D_avg": 335.9, "loc D_std": 4.9, "loc rho_conn": 0.17,
+                         "loc B_tot": 215.3},
+    ("ext", "kmedoids"): {"glob T_tot": 299.5, "glob D_avg": 316.0, "loc T_tot": 314.5,
+                          "loc D_avg": 364.3, "loc D_std": 5.5, "loc rho_conn": 0.18,
+                          "loc B_tot": 252.8},
+    ("samp", "voronoi"): {"glob T_tot": 307.1, "glob D_avg": 316.3, "loc T_tot": 298.6,
+                          "loc D_avg": 334.7, "loc D_std": 6.6, "loc rho_conn": 0.21,
+                          "loc B_tot": 225.3},
+    ("samp", "kmedoids"): {"glob T_tot": 273.6, "glob D_avg": 305.2, "loc T_tot": 319.7,
+                           "loc D_avg": 357.0, "loc D_std": 18.5, "loc rho_conn": 0.17,
+                           "loc B_tot": 229.0},
+}
+"""The paper's Table III (SubT, means over 20 runs); its V_s, V_c and tau are left out."""
+
+PAPER_COLUMNS = ("glob T_tot", "glob D_avg", "loc T_tot", "loc D_avg", "loc D_std",
+                 "loc rho_conn", "loc B_tot")
+METHOD_LABEL = {"voronoi": "Voronoi", "kmedoids": "K-medoid"}
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Group a against group b on one metric."""
+
+    mean_a: float
+    mean_b: float
+    n_a: int
+    n_b: int
+    p: float | None
+    """Two-sided Mann-Whitney U p-value; None with fewer than two runs a side."""
+
+    @property
+    def significant(self) -> bool:
+        return self.p is not None and self.p < ALPHA
+
+
+@dataclass(frozen=True)
+class Finding:
+    claim: str
+    world: str
+    subject: str
+    """What was compared, e.g. "K-medoid: Ext vs Std"."""
+    key: str
+    comparison: Comparison | None
+    verdict: str
+
+
+def compare(a: list[float], b: list[float]) -> Comparison | None:
+    if not a or not b:
+        return None
+    p = None
+    if len(a) >= 2 and len(b) >= 2:
+        p = 1.0 if len(set(a) | set(b)) == 1 else float(
+            mannwhitneyu(a, b, alternative="two-sided").pvalue)
+    return Comparison(float(np.mean(a)), float(np.mean(b)), len(a), len(b), p)
+
+
+def value(row: dict[str, Any], key: str) -> float | None:
+    """A run's metric; T_tot of a run that missed the goal is its stop time (a lower bound)."""
+    v = row.get(key)
+    if v is None and key == "T_tot":
+        v = row.get("sim_time")
+    return None if v is None else float(v)
+
+
+def values(rows: list[dict[str, Any]], key: str, **where: str) -> list[float]:
+    picked = (value(r, key) for r in rows if all(r.get(k) == v for k, v in where.items()))
+    return [v for v in picked if v is not None]
+
+
+def lower_wins(c: Comparison | None) -> str:
+    """Verdict of a claim that group a is lower than group b."""
+    if c is None:
+        return "no data"
+    if c.mean_a < c.mean_b:
+        return "holds" if c.significant else "holds, within noise"
+    return "does not hold" + ("" if c.significant else ", within noise")
+
+
+def matters_little(c: Comparison | None) -> str:
+    if c is None:
+        return "no data"
+    rel = abs(c.mean_a - c.mean_b) / max(c.mean_b, 1e-9)
+    if rel <= LITTLE and not c.significant:
+        return "holds"
+    return "does not hold" + ("" if c.significant else ", within noise")
+
+
+def findings(rows: list[dict[str, Any]]) -> list[Finding]:
+    """The paper's four claims, per world present in the rows (and per method)."""
+    out: list[Finding] = []
+    for world in sorted({r["world"] for r in rows}):
+        w = [r for r in rows if r["world"] == world]
+        for m in METHODS:
+            c = compare(values(w, "D_std", comm="loc", ext="ext", method=m),
+                        values(w, "D_std", comm="loc", ext="std", method=m))
+            out.append(Finding("Ext lowers D_std under Loc", world,
+                               f"{METHOD_LABEL[m]}-Loc: Ext vs Std", "D_std", c, lower_wins(c)))
+        for comm in ("glob", "loc"):
+            c = compare(values(w, "T_tot", comm=comm, method="voronoi"),
+                        values(w, "T_tot", comm=comm, method="kmedoids"))
+            out.append(Finding("Voronoi beats K-medoid on T_tot", world,
+                               f"{comm.capitalize()}, all extensions: Voronoi vs K-medoid",
+                               "T_tot", c, lower_wins(c)))
+        for m in METHODS:
+            c = compare(values(w, "T_tot", comm="glob", method=m),
+                        values(w, "T_tot", comm="loc", method=m))
+            claim, verdict = (("Glob beats Loc in SubT", lower_wins(c)) if world == "subt"
+                              else ("In Maze the comm scope matters little", matters_little(c)))
+            if world in ("subt", "maze"):
+                out.append(Finding(claim, world, f"{METHOD_LABEL[m]}, all extensions: "
+                                   "Glob vs Loc", "T_tot", c, verdict))
+    return out
+
+
+def _num(v: float) -> str:
+    return f"{v:.3g}" if abs(v) < 10 else f"{v:.1f}"
+
+
+def findings_markdown(rows: list[dict[str, Any]]) -> str:
+    lines = ["# The paper's findings in these runs\n",
+             f"Means of group a vs group b; p: two-sided Mann-Whitney U (significant below "
+             f"{ALPHA}). T_tot of a run that missed the goal counts as its stop time. \"Matters "
+             f"little\": means within {LITTLE:.0%} and no significant difference.\n",
+             "| claim | world | a vs b | metric | mean a | mean b | runs | p | verdict |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for f in findings(rows):
+        c = f.comparison
+        nums = ("--", "--", "--", "--") if c is None else (
+            _num(c.mean_a), _num(c.mean_b), f"{c.n_a}/{c.n_b}",
+            "--" if c.p is None else f"{c.p:.3f}")
+        lines.append(f"| {f.claim} | {f.world} | {f.subject} | {f.key} | " + " | ".join(nums)
+                     + f" | {f.verdict} |")
+    subt = [r for r in rows if r["world"] == "subt"]
+    if subt:
+        lines += ["", "## SubT beside the paper's Table III", "",
+                  "Ours (mean over our runs; T_tot over the runs that reached the goal) / the "
+                  "paper's (mean of 20 runs). B_tot in Mbit per UAV.", "",
+                  "| Scope | Method | " + " | ".join(PAPER_COLUMNS) + " |",
+                  "|---|---|" + "---|" * len(PAPER_COLUMNS)]
+        for e in EXTS:
+            for m in METHODS:
+                cells = []
+                for col in PAPER_COLUMNS:
+                    comm, key = col.split()
+                    ours = [float(r[key]) for r in subt if r["comm"] == comm and r["ext"] == e
+                            and r["method"] == m and r.get(key) is not None]
+                    mine = _num(float(np.mean(ours))) if ours else "--"
+                    cells.append(f"{mine} / {_num(PAPER_TABLE_III[(e, m)][col])}")
+                lines.append(f"| {e.capitalize()} | {METHOD_LABEL[m]} | " + " | ".join(cells)
+                             + " |")
+    return "\n".join(lines) + "\n"

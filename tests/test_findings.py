@@ -1,0 +1,88 @@
+"""The paper's claims checked on hand-made grid rows whose answers are known."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from launch.bench import COMMS, EXTS, METHODS
+from launch.findings import compare, findings, findings_markdown
+
+
+def grid_rows(world: str, t_tot: Any, d_std: Any, seeds: int = 5) -> list[dict[str, Any]]:
+    """One row per configuration and seed; t_tot(comm, ext, method, seed) and d_std(...)."""
+    rows = []
+    for comm in COMMS:
+        for ext in EXTS:
+            for method in METHODS:
+                for seed in range(seeds):
+                    t = t_tot(comm, ext, method, seed)
+                    rows.append({"world": world, "method": method, "comm": comm, "ext": ext,
+                                 "seed": seed, "T_tot": t, "sim_time": 1500.0 if t is None else t,
+                                 "D_avg": 300.0, "D_std": d_std(comm, ext, method, seed),
+                                 "rho_conn": 0.2, "B_tot": 20.0})
+    return rows
+
+
+def verdicts(rows: list[dict[str, Any]]) -> dict[tuple[str, str, str], str]:
+    return {(f.claim, f.world, f.subject): f.verdict for f in findings(rows)}
+
+
+def test_clear_differences_hold_and_reversed_ones_do_not() -> None:
+    # SubT: Ext halves D_std for both methods; Voronoi 100 s faster; Glob 50 s faster.
+    rows = grid_rows(
+        "subt",
+        t_tot=lambda c, e, m, s: 300.0 + (100 if m == "kmedoids" else 0)
+        + (50 if c == "loc" else 0) + s,
+        d_std=lambda c, e, m, s: (5.0 if e == "ext" else 10.0) + 0.1 * s)
+    v = verdicts(rows)
+    assert v[("Ext lowers D_std under Loc", "subt", "Voronoi-Loc: Ext vs Std")] == "holds"
+    assert v[("Ext lowers D_std under Loc", "subt", "K-medoid-Loc: Ext vs Std")] == "holds"
+    assert v[("Voronoi beats K-medoid on T_tot", "subt",
+              "Loc, all extensions: Voronoi vs K-medoid")] == "holds"
+    assert v[("Glob beats Loc in SubT", "subt", "Voronoi, all extensions: Glob vs Loc")] \
+        == "holds"
+    # The same grid with Loc faster: the SubT claim is reversed.
+    rows = grid_rows("subt", t_tot=lambda c, e, m, s: 300.0 + (50 if c == "glob" else 0) + s,
+                     d_std=lambda c, e, m, s: 10.0 + s)
+    v = verdicts(rows)
+    assert v[("Glob beats Loc in SubT", "subt", "K-medoid, all extensions: Glob vs Loc")] \
+        == "does not hold"
+    assert v[("Ext lowers D_std under Loc", "subt", "K-medoid-Loc: Ext vs Std")] \
+        == "does not hold, within noise"
+
+
+def test_maze_scope_matters_little_only_when_close_and_not_significant() -> None:
+    close = grid_rows("maze", t_tot=lambda c, e, m, s: 250.0 + (3 if c == "loc" else 0)
+                      + 20 * ((s * 7 + len(e)) % 5), d_std=lambda *a: 5.0)
+    assert verdicts(close)[("In Maze the comm scope matters little", "maze",
+                            "Voronoi, all extensions: Glob vs Loc")] == "holds"
+    far = grid_rows("maze", t_tot=lambda c, e, m, s: 250.0 + (100 if c == "loc" else 0) + s,
+                    d_std=lambda *a: 5.0)
+    assert verdicts(far)[("In Maze the comm scope matters little", "maze",
+                          "Voronoi, all extensions: Glob vs Loc")] == "does not hold"
+
+
+def test_a_missed_goal_counts_as_its_stop_time() -> None:
+    # K-medoid never reaches the goal (stopped at 1500 s): Voronoi at 400 s beats it.
+    rows = grid_rows("subt", t_tot=lambda c, e, m, s: None if m == "kmedoids" else 400.0 + s,
+                     d_std=lambda *a: 5.0)
+    f = next(f for f in findings(rows) if f.claim == "Voronoi beats K-medoid on T_tot")
+    assert f.comparison is not None and f.comparison.mean_b == 1500.0
+    assert f.verdict == "holds"
+
+
+def test_compare_needs_two_runs_a_side_for_a_p_value() -> None:
+    assert compare([], [1.0]) is None
+    one = compare([1.0], [2.0, 3.0])
+    assert one is not None and one.p is None and not one.significant
+    same = compare([2.0, 2.0], [2.0, 2.0])
+    assert same is not None and same.p == 1.0
+
+
+def test_markdown_puts_subt_beside_the_papers_table() -> None:
+    rows = grid_rows("subt", t_tot=lambda c, e, m, s: 400.0, d_std=lambda *a: 5.0)
+    text = findings_markdown(rows)
+    # Ext Voronoi: our Loc T_tot 400 beside the paper's 300.8, D_std 5 beside 4.9.
+    line = next(x for x in text.splitlines() if x.startswith("| Ext | Voronoi |"))
+    assert "400.0 / 300.8" in line and "5 / 4.9" in line
+    assert text.count("| Ext lowers D_std under Loc | subt |") == 2
