@@ -325,10 +325,11 @@ class Explorer:
 
     def _next_leg(self, k: int, position: np.ndarray) -> None:
         """At the end of the path: plan the next leg; if there is none to fly (the UAV is at
-        its target GES) and scanning stops adding to what is known of it, what is left may not
-        be observable from where the UAV stands. The first DWELL_STRIKES - 1 times the GES is
-        only set aside (another approach, or a peer, may still see the rest); then it is deemed
-        infeasible (paper stage 3) and the peers are told through the next batch."""
+        its target GES) and scanning stops adding to what is known of it, what is left cannot
+        be seen from there. From inside the GES that means from its free space: it is deemed
+        infeasible (paper stage 3) and the peers are told through the next batch. A UAV that
+        could only reach the GES's edge sets it aside instead (another approach, or a peer, may
+        see the rest), and deems it infeasible the DWELL_STRIKES-th time."""
         if self.target_ges is None:
             return
         if not self._final_leg:
@@ -349,14 +350,16 @@ class Explorer:
         if self._dwell_since is None or known >= self._dwell_known + DWELL_MIN_GAIN:
             self._dwell_since, self._dwell_known = k, known  # still learning: keep scanning
         elif k - self._dwell_since >= DWELL_TICKS:
-            self._give_up_dwell(k)
+            self._give_up_dwell(k, position)
 
-    def _give_up_dwell(self, k: int) -> None:
+    def _give_up_dwell(self, k: int, position: np.ndarray) -> None:
         ges = self.target_ges
         assert ges is not None
+        lo, hi = self.map.ges_bounds(ges)
+        inside = bool(np.all((position >= lo) & (position <= hi)))
         strikes = self._dwell_strikes.get(ges, 0) + 1
         self._dwell_strikes[ges] = strikes
-        if strikes >= DWELL_STRIKES:
+        if inside or strikes >= DWELL_STRIKES:
             self.map.set_stage(ges, INFEASIBLE)
             self._pending.ges.add(ges)
         else:
@@ -418,7 +421,8 @@ gives up on the rest from there."""
 DWELL_MIN_GAIN = 0.02
 """Growth of the known share of the target GES that counts as still learning."""
 DWELL_STRIKES = 2
-"""Dwells given up on a GES before it is deemed infeasible; earlier ones only set it aside."""
+"""Dwells given up at the edge of a GES before it is deemed infeasible; earlier ones only set
+it aside."""
 LOCAL_PLAN = 6.0
 """Graph distance (m) within which a target gets a direct free-space path."""
 MAX_TARGET_TRIES = 4

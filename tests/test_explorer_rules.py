@@ -1,7 +1,8 @@
 """The explorer's give-up rules, on a hand-set target in an empty map (no world, no sim).
 
-- Dwell: a UAV at its target GES gives up on it only when scanning stops adding to it; the
-  first give-up sets it aside, the second deems it infeasible and tells the peers.
+- Dwell: a UAV at its target GES gives up on it only when scanning stops adding to it. From
+  inside, it deems the GES infeasible and tells the peers; from its edge, it first sets it
+  aside and deems it infeasible the second time.
 - Stall guard: legs toward a far target that bring it no closer set it aside.
 """
 
@@ -43,17 +44,26 @@ def dwell(ex: Explorer, position: np.ndarray, ticks: int, start: int = 0) -> int
     return None
 
 
-def test_a_dwell_that_learns_nothing_first_sets_the_target_aside_then_deems_it_infeasible():
+def test_a_dwell_inside_the_target_that_learns_nothing_deems_it_infeasible():
     ex, position = at_target()
     assert ex.map.stage(TARGET) == FRONTIER
     assert dwell(ex, position, 3 * DWELL_TICKS) == DWELL_TICKS
+    assert ex.map.stage(TARGET) == INFEASIBLE
+    assert TARGET in ex._pending.ges and len(ex.path) == 0  # the peers hear of it next batch
+
+
+def test_a_dwell_at_the_targets_edge_first_sets_it_aside_then_deems_it_infeasible():
+    ex, centre = at_target()
+    edge = centre - np.array([1.1, 0.0, 0.0])  # just outside the 2 m GES
+    ex.path = np.array([edge], np.float32)
+    assert dwell(ex, edge, 3 * DWELL_TICKS) == DWELL_TICKS
     assert ex.map.stage(TARGET) == FRONTIER and TARGET in ex._unreachable
     assert TARGET not in ex._pending.ges and len(ex.path) == 0
     for strike in range(2, DWELL_STRIKES + 1):
-        ex.target_ges, ex.path = TARGET, np.array([position], np.float32)
-        assert dwell(ex, position, 3 * DWELL_TICKS, start=100 * strike) is not None
+        ex.target_ges, ex.path = TARGET, np.array([edge], np.float32)
+        assert dwell(ex, edge, 3 * DWELL_TICKS, start=100 * strike) is not None
     assert ex.map.stage(TARGET) == INFEASIBLE
-    assert TARGET in ex._pending.ges  # the peers hear of it in the next batch
+    assert TARGET in ex._pending.ges
 
 
 def test_a_dwell_goes_on_while_scanning_still_adds_to_the_target():
