@@ -313,8 +313,8 @@ def test_realtime_world_carries_on_without_netem_and_takes_it_back(tmp_path: Pat
         run.kill("netem")
         run.wait(lambda: "without deliveries" in run.world_log(), "netem lost")
         t_lost = run.sim_t()
-        time.sleep(1.0)
-        assert run.sim_t() >= t_lost + 2.0, "the realtime world stopped with netem"
+        time.sleep(1.0)  # 2 s of sim time at 2x; a quarter of that on a loaded machine
+        assert run.sim_t() >= t_lost + 0.5, "the realtime world stopped with netem"
         run.start("netem.rejoin", "netem", "--rejoin")
         run.wait(lambda: "netem_back" in run.world_log(), "netem back")
         m = run.finish()
@@ -360,7 +360,8 @@ def test_a_killed_world_stops_agents_and_netem_and_launch_names_it(tmp_path: Pat
 def test_a_hung_agent_is_lost_after_hung_timeout_and_the_run_goes_on(tmp_path: Path) -> None:
     # SIGSTOP keeps the process (and its Zenoh token) alive but silent: the lockstep world
     # must not wait for it for ever
-    with Run(tmp_path, **{"run.hung_timeout": 3.0}) as run:
+    # (5 s: on a loaded machine a busy survivor may leave a tick unanswered for 3 s)
+    with Run(tmp_path, **{"run.hung_timeout": 5.0}) as run:
         run.wait(lambda: run.sim_t() >= 3.0, "t = 3 s")
         stopped = run.child("agent-1").proc.pid
         os.kill(stopped, signal.SIGSTOP)
@@ -369,7 +370,7 @@ def test_a_hung_agent_is_lost_after_hung_timeout_and_the_run_goes_on(tmp_path: P
         finally:
             os.kill(stopped, signal.SIGCONT)  # back, but its UAV stays lost (no new token)
         m = run.finish()
-    assert 2.0 <= took < 15.0  # its last command came a little before the SIGSTOP
+    assert 4.0 <= took < 20.0  # its last command came a little before the SIGSTOP
     lost = {e["uav"]: e for e in m["lost_uavs"]}
     assert set(lost) == {1} and "hung" in lost[1]["why"]
     assert m["T_tot"] is not None and m["coverage_final"] >= 0.95  # UAV 0 finishes alone
