@@ -405,14 +405,16 @@ class Explorer:
 
     def _stopping_point(self, position: np.ndarray) -> np.ndarray:
         """Where a new path should start so that momentum is planned for: where the UAV would
-        stop braking now if that drift stays in traversable cells, else the UAV itself."""
+        stop braking now if that drift is in line of sight (every sample amid traversable
+        cells, as the smoothed path itself), else the UAV itself. A sample merely inside a
+        traversable cell may lie a half cell nearer the wall than the cell's centre: a UAV
+        sinking toward the floor planned from ever lower stopping points until it touched."""
         v = self.velocity
         speed = float(np.linalg.norm(v))
         if speed < 0.3:
             return position
         stop = position + v * (speed / (2.0 * self.brake))
-        probe = np.linspace(position, stop, max(2, int(np.ceil(speed**2 / self.brake / 0.1))))
-        return stop if bool(self.free.is_traversable(probe[1:]).all()) else position
+        return stop if self.free.line_of_sight(position, stop) else position
 
 
 DWELL_TICKS = 20

@@ -106,3 +106,20 @@ def test_far_legs_that_bring_the_target_no_closer_set_it_aside(monkeypatch):
     ex._next_leg(20, position)
     assert ex.target_ges is None
 
+
+
+def test_a_new_path_starts_at_the_stopping_point_only_if_the_drift_keeps_clear():
+    ex = Explorer(0, np.zeros(3), np.array([8.0, 8.0, 4.0]), AgentSettings(), dt=0.1, seed=0)
+    every = np.arange(ex.map.size)
+    ex.map.apply(every, np.full(every.size, FREE, np.uint8))  # all free: only the box bounds
+    ex.free.rebuild()
+    low = ex.free.cell * 2.5  # the lowest traversable cell centres (the box floor is a wall)
+    position = np.array([4.0, 4.0, low])
+    ex.velocity = np.array([1.1, 0.0, 0.0])
+    stop = ex._stopping_point(position)
+    assert stop[0] > position[0] + 0.2 and stop[2] == low  # level drift: momentum planned for
+    ex.velocity = np.array([1.1, 0.0, -0.15])  # sinking: the stop is below the lowest centres
+    speed = float(np.linalg.norm(ex.velocity))
+    drift = position + ex.velocity * speed / (2 * ex.brake)
+    assert drift[2] < low and ex.free.is_traversable(drift[None])[0]  # inside a cell...
+    assert np.array_equal(ex._stopping_point(position), position)  # ...but not clear of it
