@@ -135,14 +135,15 @@ def findings(rows: list[dict[str, Any]]) -> list[Finding]:
             out.append(Finding("Voronoi beats K-medoid on T_tot", world,
                                f"{comm.capitalize()}, all extensions: Voronoi vs K-medoid",
                                "T_tot", c, lower_wins(c)))
+        if world not in ("subt", "maze"):
+            continue
         for m in METHODS:
             c = compare(values(w, "T_tot", comm="glob", method=m),
                         values(w, "T_tot", comm="loc", method=m))
             claim, verdict = (("Glob beats Loc in SubT", lower_wins(c)) if world == "subt"
                               else ("In Maze the comm scope matters little", matters_little(c)))
-            if world in ("subt", "maze"):
-                out.append(Finding(claim, world, f"{METHOD_LABEL[m]}, all extensions: "
-                                   "Glob vs Loc", "T_tot", c, verdict))
+            out.append(Finding(claim, world, f"{METHOD_LABEL[m]}, all extensions: Glob vs Loc",
+                               "T_tot", c, verdict))
     return out
 
 
