@@ -51,11 +51,17 @@ def test_clear_differences_hold_and_reversed_ones_do_not() -> None:
         == "does not hold, within noise"
 
 
-def test_maze_scope_matters_little_only_when_close_and_not_significant() -> None:
+def test_maze_scope_matters_little_only_when_the_means_are_close() -> None:
     close = grid_rows("maze", t_tot=lambda c, e, m, s: 250.0 + (3 if c == "loc" else 0)
                       + 20 * ((s * 7 + len(e)) % 5), d_std=lambda *a: 5.0)
     assert verdicts(close)[("In Maze the comm scope matters little", "maze",
                             "Voronoi, all extensions: Glob vs Loc")] == "holds"
+    # a consistent 3% (p < 0.05) is still little
+    consistent = grid_rows("maze", t_tot=lambda c, e, m, s: 250.0 + (8 if c == "loc" else 0) + s,
+                           d_std=lambda *a: 5.0)
+    f = next(f for f in findings(consistent) if f.claim.startswith("In Maze")
+             and f.subject.startswith("Voronoi"))
+    assert f.comparison is not None and f.comparison.significant and f.verdict == "holds"
     far = grid_rows("maze", t_tot=lambda c, e, m, s: 250.0 + (100 if c == "loc" else 0) + s,
                     d_std=lambda *a: 5.0)
     assert verdicts(far)[("In Maze the comm scope matters little", "maze",
