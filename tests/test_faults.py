@@ -372,5 +372,5 @@ def test_a_hung_agent_is_lost_after_hung_timeout_and_the_run_goes_on(tmp_path: P
         m = run.finish()
     assert 3.0 <= took < 20.0  # its last command came a little before the SIGSTOP
     lost = {e["uav"]: e for e in m["lost_uavs"]}
-    assert set(lost) == {1} and "hung" in lost[1]["why"]
+    assert set(lost) == {1} and "hung" in lost[1]["why"], (lost, run.world_log()[-3000:])
     assert m["T_tot"] is not None and m["coverage_final"] >= 0.95  # UAV 0 finishes alone
