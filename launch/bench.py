@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 METHODS = ("voronoi", "kmedoids")
+METHOD_LABEL = {"voronoi": "Voronoi", "kmedoids": "K-medoid"}
 COMMS = ("glob", "loc")
 EXTS = ("std", "ext", "samp")
 METRICS = ("geodesic", "euclidean")

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import mannwhitneyu
 
-from launch.bench import EXTS, METHODS
+from launch.bench import EXTS, METHOD_LABEL, METHODS
 
 ALPHA = 0.05
 LITTLE = 0.10
@@ -48,7 +48,6 @@ PAPER_TABLE_III: dict[tuple[str, str], dict[str, float]] = {
 
 PAPER_COLUMNS = ("glob T_tot", "glob D_avg", "loc T_tot", "loc D_avg", "loc D_std",
                  "loc rho_conn", "loc B_tot")
-METHOD_LABEL = {"voronoi": "Voronoi", "kmedoids": "K-medoid"}
 
 
 @dataclass(frozen=True)

@@ -29,12 +29,11 @@ from typing import Any
 
 import numpy as np
 
-from launch.bench import COMMS, EXTS, METHODS
+from launch.bench import COMMS, EXTS, METHOD_LABEL, METHODS
 from launch.findings import findings_markdown
 
 BOOTSTRAP = 2000
 SEED = 0
-METHOD_LABEL = {"voronoi": "Voronoi", "kmedoids": "K-medoid"}
 EXT_LABEL = {"std": "Std", "ext": "Ext (ours)", "samp": "Samp"}
 COMM_LABEL = {"glob": "Glob", "loc": "Loc"}
 METRIC_COLUMNS = ("T_tot", "D_avg", "D_std", "tau", "rho_conn", "B_tot", "V_s_disc",
