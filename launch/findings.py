@@ -167,20 +167,24 @@ def findings_markdown(rows: list[dict[str, Any]]) -> str:
                      + f" | {f.verdict} |")
     subt = [r for r in rows if r["world"] == "subt"]
     if subt:
-        lines += ["", "## SubT beside the paper's Table III", "",
-                  "Ours (mean over our runs; T_tot over the runs that reached the goal) / the "
-                  "paper's (mean of 20 runs). B_tot in Mbit per UAV.", "",
-                  "| Scope | Method | " + " | ".join(PAPER_COLUMNS) + " |",
-                  "|---|---|" + "---|" * len(PAPER_COLUMNS)]
-        for e in EXTS:
-            for m in METHODS:
-                cells = []
-                for col in PAPER_COLUMNS:
-                    comm, key = col.split()
-                    ours = [float(r[key]) for r in subt if r["comm"] == comm and r["ext"] == e
-                            and r["method"] == m and r.get(key) is not None]
-                    mine = _num(float(np.mean(ours))) if ours else "--"
-                    cells.append(f"{mine} / {_num(PAPER_TABLE_III[(e, m)][col])}")
-                lines.append(f"| {e.capitalize()} | {METHOD_LABEL[m]} | " + " | ".join(cells)
-                             + " |")
+        lines += ["", *_beside_paper(subt)]
     return "\n".join(lines) + "\n"
+
+
+def _beside_paper(subt: list[dict[str, Any]]) -> list[str]:
+    lines = ["## SubT beside the paper's Table III", "",
+             "Ours (mean over our runs; T_tot over the runs that reached the goal) / the "
+             "paper's (mean of 20 runs). B_tot in Mbit per UAV.", "",
+             "| Scope | Method | " + " | ".join(PAPER_COLUMNS) + " |",
+             "|---|---|" + "---|" * len(PAPER_COLUMNS)]
+    for e in EXTS:
+        for m in METHODS:
+            cells = []
+            for col in PAPER_COLUMNS:
+                comm, key = col.split()
+                ours = [float(r[key]) for r in subt if r["comm"] == comm and r["ext"] == e
+                        and r["method"] == m and r.get(key) is not None]
+                mine = _num(float(np.mean(ours))) if ours else "--"
+                cells.append(f"{mine} / {_num(PAPER_TABLE_III[(e, m)][col])}")
+            lines.append(f"| {e.capitalize()} | {METHOD_LABEL[m]} | " + " | ".join(cells) + " |")
+    return lines
