@@ -24,30 +24,20 @@ ALPHA = 0.05
 LITTLE = 0.10
 """Relative difference of mean T_tot up to which a factor "matters little"."""
 
-PAPER_TABLE_III: dict[tuple[str, str], dict[str, float]] = {
-    ("std", "voronoi"): {"glob T_tot": 267.8, "glob D_avg": 291.1, "loc T_tot": 319.4,
-                         "loc D_avg": 352.7, "loc D_std": 9.8, "loc rho_conn": 0.14,
-                         "loc B_tot": 252.3},
-    ("std", "kmedoids"): {"glob T_tot": 351.4, "glob D_avg": 360.7, "loc T_tot": 316.6,
-                          "loc D_avg": 355.5, "loc D_std": 9.8, "loc rho_conn": 0.18,
-                          "loc B_tot": 221.8},
-    ("ext", "voronoi"): {"glob T_tot": 265.0, "glob D_avg": 295.0, "loc T_tot": 300.8,
-                         "loc D_avg": 335.9, "loc D_std": 4.9, "loc rho_conn": 0.17,
-                         "loc B_tot": 215.3},
-    ("ext", "kmedoids"): {"glob T_tot": 299.5, "glob D_avg": 316.0, "loc T_tot": 314.5,
-                          "loc D_avg": 364.3, "loc D_std": 5.5, "loc rho_conn": 0.18,
-                          "loc B_tot": 252.8},
-    ("samp", "voronoi"): {"glob T_tot": 307.1, "glob D_avg": 316.3, "loc T_tot": 298.6,
-                          "loc D_avg": 334.7, "loc D_std": 6.6, "loc rho_conn": 0.21,
-                          "loc B_tot": 225.3},
-    ("samp", "kmedoids"): {"glob T_tot": 273.6, "glob D_avg": 305.2, "loc T_tot": 319.7,
-                           "loc D_avg": 357.0, "loc D_std": 18.5, "loc rho_conn": 0.17,
-                           "loc B_tot": 229.0},
-}
-"""The paper's Table III (SubT, means over 20 runs); its V_s, V_c and tau are left out."""
-
 PAPER_COLUMNS = ("glob T_tot", "glob D_avg", "loc T_tot", "loc D_avg", "loc D_std",
                  "loc rho_conn", "loc B_tot")
+PAPER_TABLE_III: dict[tuple[str, str], dict[str, float]] = {
+    key: dict(zip(PAPER_COLUMNS, row, strict=True)) for key, row in {
+        ("std", "voronoi"): (267.8, 291.1, 319.4, 352.7, 9.8, 0.14, 252.3),
+        ("std", "kmedoids"): (351.4, 360.7, 316.6, 355.5, 9.8, 0.18, 221.8),
+        ("ext", "voronoi"): (265.0, 295.0, 300.8, 335.9, 4.9, 0.17, 215.3),
+        ("ext", "kmedoids"): (299.5, 316.0, 314.5, 364.3, 5.5, 0.18, 252.8),
+        ("samp", "voronoi"): (307.1, 316.3, 298.6, 334.7, 6.6, 0.21, 225.3),
+        ("samp", "kmedoids"): (273.6, 305.2, 319.7, 357.0, 18.5, 0.17, 229.0),
+    }.items()
+}
+"""The paper's Table III (SubT, means over 20 runs), one row per (extension, method) in the
+order of PAPER_COLUMNS; its V_s, V_c and tau are left out."""
 
 
 @dataclass(frozen=True)
