@@ -355,8 +355,7 @@ class Explorer:
     def _give_up_dwell(self, k: int, position: np.ndarray) -> None:
         ges = self.target_ges
         assert ges is not None
-        lo, hi = self.map.ges_bounds(ges)
-        inside = bool(np.all((position >= lo) & (position <= hi)))
+        inside = self.map.ges_of_point(position) == ges
         strikes = self._dwell_strikes.get(ges, 0) + 1
         self._dwell_strikes[ges] = strikes
         if inside or strikes >= DWELL_STRIKES:
