@@ -7,6 +7,8 @@ import random
 import signal
 import subprocess
 import sys
+import threading
+import time
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -16,9 +18,10 @@ from mcap.reader import make_reader
 
 from netem import link as lm
 from netem.bench import Harness
-from netem.broker import Relay
+from netem.broker import Broker, Relay
 from swarm import config, wire
 from swarm.logs import LogReader
+from swarm.transport import WORLD_GONE_GRACE
 
 # ---------------------------------------------------------------------- Relay without Zenoh
 
@@ -281,12 +284,6 @@ def test_bench_prints_the_documented_json() -> None:
 def test_a_world_that_ends_normally_is_not_taken_for_lost(tmp_path: Path) -> None:
     # the world's Stop and the withdrawal of its token travel apart: a token gone just before
     # the Stop is a normal end; a token gone with no Stop within the grace is a lost world
-    import threading
-    import time
-
-    from netem.broker import Broker
-    from swarm.transport import WORLD_GONE_GRACE
-
     scenario = config.load(Path(__file__).parents[1] / "launch/scenarios/small.toml")
     for stop_follows in (True, False):
         broker = Broker(scenario, tmp_path)
