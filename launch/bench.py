@@ -273,12 +273,15 @@ def record_failure(out_dir: Path, out: Outcome) -> None:
         f.write(json.dumps(entry) + "\n")
 
 
-def write_grid_file(out_dir: Path, specs: list[RunSpec], cluster: str | None) -> None:
-    """What was asked for (for the record; the report reads the run directories only)."""
+def write_grid_file(out_dir: Path, specs: list[RunSpec], jobs: int, cluster: str | None,
+                    ) -> None:
+    """What was asked for (for the record; the report reads only ``jobs`` from it, to turn the
+    runs' wall times into the grid's)."""
     worlds = sorted({s.world for s in specs})
     configs = sorted({s.config for s in specs})
     info = {"worlds": worlds, "configs": configs, "runs": max(s.seed for s in specs) + 1,
-            "agents": specs[0].agents, "max_time": specs[0].max_time, "cluster": cluster}
+            "agents": specs[0].agents, "max_time": specs[0].max_time, "jobs": jobs,
+            "cluster": cluster}
     (out_dir / "grid.json").write_text(json.dumps(info, indent=2) + "\n")
 
 
@@ -287,7 +290,7 @@ def run_grid(specs: list[RunSpec], out_dir: Path, *, jobs: int, cluster: str | N
     """Every run not done yet, ``jobs`` at once; returns this session's outcomes."""
     echo = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_grid_file(out_dir, specs, cluster)
+    write_grid_file(out_dir, specs, jobs, cluster)
     todo = [s for s in specs if not is_done(out_dir, s)]
     echo(f"grid: {len(specs)} runs, {len(specs) - len(todo)} already done, {len(todo)} to run"
          f" ({jobs} at once{' on ' + cluster if cluster else ''})")

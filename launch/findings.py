@@ -7,7 +7,8 @@ little" holds when the means differ by at most LITTLE.
 For T_tot, a run that missed the goal counts with its stop time, a lower bound of its T_tot,
 so that failures weigh against a configuration instead of vanishing from it.
 
-Beside them, our SubT means next to the paper's Table III (means of its 20 runs).
+Beside them, our SubT means next to the paper's Table III (means of its 20 runs), and first
+what the runs were: how many reached the goal, and the wall time they took.
 """
 
 from __future__ import annotations
@@ -141,8 +142,10 @@ def _num(v: float) -> str:
     return f"{v:.3g}" if abs(v) < 10 else f"{v:.1f}"
 
 
-def findings_markdown(rows: list[dict[str, Any]]) -> str:
-    lines = ["# The paper's findings in these runs\n",
+def findings_markdown(rows: list[dict[str, Any]], jobs: int | None = None) -> str:
+    """The whole of findings.md; ``jobs``: runs at once when the grid ran (for its wall time)."""
+    lines = ["# The paper's findings in these runs\n", *runs_summary(rows, jobs), "",
+             "## The claims\n",
              f"Means of group a vs group b; p: two-sided Mann-Whitney U (significant below "
              f"{ALPHA}). T_tot of a run that missed the goal counts as its stop time. \"Matters "
              f"little\": means within {LITTLE:.0%} of each other.\n",
@@ -159,6 +162,43 @@ def findings_markdown(rows: list[dict[str, Any]]) -> str:
     if subt:
         lines += ["", *_beside_paper(subt)]
     return "\n".join(lines) + "\n"
+
+
+def runs_summary(rows: list[dict[str, Any]], jobs: int | None = None) -> list[str]:
+    """Runs per configuration, goals missed, collisions, and wall time per run and per grid."""
+    if not rows:
+        return ["No runs yet."]
+    per_config: dict[str, int] = {}
+    for r in rows:
+        per_config[r["config"]] = per_config.get(r["config"], 0) + 1
+    lo, hi = min(per_config.values()), max(per_config.values())
+    missed = [r for r in rows if r.get("T_tot") is None]
+    lines = [f"- {len(rows)} runs of {len(per_config)} configurations, "
+             f"{lo if lo == hi else f'{lo}-{hi}'} seeds each: {len(rows) - len(missed)} reached "
+             f"the goal, {len(missed)} stopped before it"
+             + "".join(f"{'; ' if i else ' ('}{r['config']} seed {r['seed']} at "
+                       f"{100 * float(r['coverage_final'] or 0):.1f}%"
+                       for i, r in enumerate(missed)) + (")" if missed else "")
+             + f"; {sum(int(r.get('collisions') or 0) for r in rows)} collisions in all."]
+    walls = {w: [float(r["wall_time"]) for r in rows if r["world"] == w
+                 and r.get("wall_time") is not None] for w in sorted({r["world"] for r in rows})}
+    at_once = f" ({jobs} at once)" if jobs else ""
+    for world, wall in walls.items():
+        if wall:
+            lines.append(f"- Wall time per {world} run{at_once}: median {np.median(wall):.0f} s,"
+                         f" range {min(wall):.0f}-{max(wall):.0f} s.")
+    every = [w for wall in walls.values() for w in wall]
+    sim = sum(float(r.get("sim_time") or 0.0) for r in rows)
+    if every and jobs:
+        hours = sum(every) / jobs / 3600
+        full = float(np.mean(every)) * len(per_config) * 20 / jobs / 3600
+        lines.append(f"- The grid: {sum(every) / 3600:.1f} h of run wall time, about {hours:.1f}"
+                     f" h at {jobs} at once, {sim / (sum(every) / jobs):.1f}x real time in all. "
+                     f"20 seeds of these {len(per_config)} configurations would take about "
+                     f"{full:.1f} h.")
+    elif every:
+        lines.append(f"- The runs: {sum(every) / 3600:.1f} h of wall time in all.")
+    return lines
 
 
 def _beside_paper(subt: list[dict[str, Any]]) -> list[str]:

@@ -277,12 +277,21 @@ def _curve_band(ax: Any, curves: list, label: str, method: str, ext: str) -> Non
 # --------------------------------------------------------------------------- all of it
 
 
+def grid_jobs(grid_dir: Path) -> int | None:
+    """Runs at once, as ``swarm bench paper`` recorded it in grid.json (None: not known)."""
+    try:
+        jobs = json.loads((grid_dir / "grid.json").read_text()).get("jobs")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return jobs if isinstance(jobs, int) and not isinstance(jobs, bool) and jobs > 0 else None
+
+
 def build(grid_dir: Path) -> dict[str, Any]:
     """(Re)build results.csv, table.md and the figures; returns what was written."""
     rows = collect(grid_dir)
     write_csv(rows, grid_dir / "results.csv")
     (grid_dir / "table.md").write_text(table_markdown(rows))
-    (grid_dir / "findings.md").write_text(findings_markdown(rows))
+    (grid_dir / "findings.md").write_text(findings_markdown(rows, grid_jobs(grid_dir)))
     figures: list[str] = []
     metrics = sorted({r["metric"] for r in rows})
     for metric in metrics:

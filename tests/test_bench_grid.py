@@ -66,6 +66,8 @@ def test_tiny_grid_runs_reports_and_resumes(tmp_path: Path) -> None:
     assert (out / "results.csv").read_text().count("\n") == 3
     assert (out / "table.md").exists() and (out / "fig_T_tot.png").exists()
     assert "2 runs, 0 already done, 2 to run" in res.output
+    assert json.loads((out / "grid.json").read_text())["jobs"] == 2
+    assert "h at 2 at once" in (out / "findings.md").read_text()  # the grid's wall time
 
     stamps = {r: (r / "metrics.json").stat().st_mtime_ns for r in runs}
     (runs[0] / "metrics.json").unlink()  # as if that run had been cut short

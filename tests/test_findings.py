@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from launch.bench import COMMS, EXTS, METHODS
-from launch.findings import compare, findings, findings_markdown
+from launch.findings import compare, findings, findings_markdown, runs_summary
 
 
 def grid_rows(world: str, t_tot: Any, d_std: Any, seeds: int = 5) -> list[dict[str, Any]]:
@@ -17,7 +17,10 @@ def grid_rows(world: str, t_tot: Any, d_std: Any, seeds: int = 5) -> list[dict[s
                 for seed in range(seeds):
                     t = t_tot(comm, ext, method, seed)
                     rows.append({"world": world, "method": method, "comm": comm, "ext": ext,
-                                 "seed": seed, "T_tot": t, "sim_time": 1500.0 if t is None else t,
+                                 "config": f"{world}-{method}-geodesic-{comm}-{ext}",
+                                 "seed": seed, "T_tot": t, "wall_time": 100.0 + seed,
+                                 "coverage_final": 0.93 if t is None else 0.95,
+                                 "collisions": 0, "sim_time": 1500.0 if t is None else t,
                                  "D_avg": 300.0, "D_std": d_std(comm, ext, method, seed),
                                  "rho_conn": 0.2, "B_tot": 20.0})
     return rows
@@ -92,3 +95,18 @@ def test_markdown_puts_subt_beside_the_papers_table() -> None:
     line = next(x for x in text.splitlines() if x.startswith("| Ext | Voronoi |"))
     assert "400.0 / 300.8" in line and "5 / 4.9" in line
     assert text.count("| Ext lowers D_std under Loc | subt |") == 2
+
+
+def test_the_summary_counts_missed_goals_and_turns_run_walls_into_grid_time() -> None:
+    rows = grid_rows("maze", t_tot=lambda c, e, m, s: None if (s, e) == (4, "samp") else 300.0,
+                     d_std=lambda *a: 5.0)
+    rows[0]["collisions"] = 2
+    text = "\n".join(runs_summary(rows, jobs=2))
+    # 12 configurations x 5 seeds; seed 4 of the 4 Samp configurations missed at 93%
+    assert "60 runs of 12 configurations, 5 seeds each: 56 reached the goal, 4 stopped" in text
+    assert text.count("seed 4 at 93.0%") == 4 and "2 collisions in all" in text
+    # walls 100..104 s, 60 of them: 6120 s, 2 at once -> 0.85 h; 20 seeds -> 12*20*102/2 s
+    assert "median 102 s, range 100-104 s" in text
+    assert "1.7 h of run wall time, about 0.8 h at 2 at once" in text
+    assert "would take about 3.4 h" in text
+    assert "at once" not in "\n".join(runs_summary(rows))
