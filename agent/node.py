@@ -3,6 +3,11 @@
 The only file of ``agent/`` that talks. Callbacks (on Zenoh's threads) only file messages by
 tick under one condition variable; the main thread runs tick k once everything due at k is
 there, so the result never depends on arrival order.
+
+A lockstep world that hears nothing for a while re-sends its tick; an agent that had already
+answered that tick answers it again (the same Tx and Cmd), because a lost answer would
+otherwise stall netem and the world for good. Both drop the copy when the first one did
+arrive.
 """
 
 from __future__ import annotations
@@ -80,6 +85,12 @@ class AgentNode:
         self.poses: dict[int, wire.UavState] = {}
         self.rx: dict[int, list[wire.Rx]] = defaultdict(list)
         self.done = -1
+        self.last_tick: wire.Tick | None = None
+        self.answer: tuple[wire.Tx, wire.Cmd] | None = None
+        """What this agent published for tick ``done``, kept to publish again."""
+        self.resend_due = False
+        self.resent = 0
+        """Answers published again for a re-sent tick (in agent-<i>.mcap's summary)."""
         self.drops: Counter[str] = Counter()
         self.stop_reason: str | None = None
         self.world = WorldWatch()
@@ -88,8 +99,16 @@ class AgentNode:
 
     # ------------------------------------------------------------------ callbacks
     def _on_tick(self, _key: str, msg: wire.Tick) -> None:
-        if msg.run == self.s.run.id:
-            self._file(lambda: self.ticks.__setitem__(msg.k, msg), msg.k)
+        if msg.run != self.s.run.id:
+            return
+        with self.cv:
+            if msg.k > self.done:
+                self.ticks[msg.k] = msg
+            elif self.answer is not None and msg.k == self.answer[0].k:
+                self.resend_due = True  # the world re-sent a tick we answered: ours may be lost
+            else:
+                return
+            self.cv.notify_all()
 
     def _on_scan(self, _key: str, msg: wire.Scan) -> None:
         if msg.uav == self.uav:
@@ -141,7 +160,10 @@ class AgentNode:
                 tick = self._next_ready()
                 if tick is None:
                     break
-                self._step(tick)
+                if tick.k == self.done:
+                    self._publish_answer()  # a re-sent tick
+                else:
+                    self._step(tick)
         finally:
             self._close()
         return self.stop_reason or "stopped"
@@ -157,6 +179,9 @@ class AgentNode:
                 tick = self._ready()
                 if tick is not None:
                     return tick
+                if self.resend_due and self.answer is not None:
+                    self.resend_due = False
+                    return self.last_tick
                 self.cv.wait(0.5)
 
     def _ready(self) -> wire.Tick | None:
@@ -198,7 +223,7 @@ class AgentNode:
             pose = self.poses.pop(tick.k)
             scan = self.scans.pop(tick.k, None)
             rx = self.rx.pop(tick.k, [])
-            self.done = tick.k
+            self.done, self.last_tick, self.resend_due = tick.k, tick, False
             for store in (self.ticks, self.poses, self.scans, self.rx):
                 for old in [k for k in store if k <= tick.k]:
                     del store[old]
@@ -212,14 +237,19 @@ class AgentNode:
         sensed = None if scan is None else (np.asarray(scan.origin), scan.ends, scan.hits)
         decision = self.explorer.tick(tick.k, tick.t, np.asarray(pose.position), sensed, shares,
                                       velocity=np.asarray(pose.velocity))
-        self.bus.publish(
-            self.keys.tx(self.uav), wire.Tx(k=tick.k, src=self.uav, packets=decision.packets)
-        )
-        self.bus.publish(
-            self.keys.cmd(self.uav), wire.Cmd(k=tick.k, uav=self.uav, path=decision.path)
-        )
+        self.answer = (wire.Tx(k=tick.k, src=self.uav, packets=decision.packets),
+                       wire.Cmd(k=tick.k, uav=self.uav, path=decision.path))
+        self._publish_answer(first=True)
         if decision.allocated:
             self._report(tick, decision)
+
+    def _publish_answer(self, first: bool = False) -> None:
+        """Tick ``done``'s Tx, then its Cmd (netem must have the Tx before the world moves on)."""
+        assert self.answer is not None
+        tx, cmd = self.answer
+        self.bus.publish(self.keys.tx(self.uav), tx)
+        self.bus.publish(self.keys.cmd(self.uav), cmd)
+        self.resent += 0 if first else 1
 
     # ------------------------------------------------------------------ status and logs
     def _report(self, tick: wire.Tick, d: Decision) -> None:
@@ -333,6 +363,7 @@ class AgentNode:
                 "bytes_sent": ex.knowledge.bytes_sent,
                 "merged_batches": ex.merged_batches,
                 "drops": dict(self.drops + Counter(self.bus.drop_counts())),
+                "resent_answers": self.resent,
                 "stop_reason": self.stop_reason,
                 "joined_k": self.joined_k,
                 "epoch": self.explorer.knowledge.epoch,

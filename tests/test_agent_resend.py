@@ -1,0 +1,71 @@
+"""A real `swarm agent` process answers a re-sent tick again, over real Zenoh on loopback.
+
+A lockstep world that hears nothing for a while re-sends its tick. The agent had answered it,
+but its Tx may have been lost on the way to netem (seen once in a 120-run grid on an
+overloaded machine: netem waited for that Tx, the world for netem, for good). So the agent
+publishes the same Tx and Cmd again; here the test plays the world.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from procs import wait_for
+
+from swarm import config, wire
+from swarm.keys import Keys
+from swarm.logs import LogReader
+from swarm.transport import Bus, free_port, loopback, run_router
+
+pytestmark = pytest.mark.e2e
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_an_answered_tick_sent_again_gets_the_same_answer_again(tmp_path: Path) -> None:
+    endpoint = loopback(free_port())
+    stop_router = threading.Event()
+    threading.Thread(target=run_router, args=((endpoint,), stop_router), daemon=True).start()
+    sc = config.load(ROOT / "launch/scenarios/small.toml",
+                     {"run.id": "resend", "run.agents": 1, "zenoh.connect": [endpoint]})
+    keys = Keys(sc.run.id)
+    world = Bus(sc.zenoh, keys, "world")
+    got: dict[str, list[Any]] = defaultdict(list)
+    alive: set[tuple[str, str]] = set()
+    world.subscribe(keys.tx(0), lambda _k, m: got["tx"].append(m), expect=wire.Tx)
+    world.subscribe(keys.cmd(0), lambda _k, m: got["cmd"].append(m), expect=wire.Cmd)
+    world.watch_alive(lambda role, inst, up: (alive.add if up else alive.discard)((role, inst)))
+    cfg = tmp_path / "config.toml"
+    cfg.write_text(config.to_toml(sc))
+    agent = subprocess.Popen([sys.executable, "-m", "launch.cli", "agent", "--id", "0",
+                              "--scenario", str(cfg), "--out", str(tmp_path)],
+                             cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    try:
+        assert wait_for(lambda: ("agent", "0") in alive, 30), "the agent did not come up"
+        state = wire.UavState(uav=0, position=(1.0, 1.0, 1.0), velocity=(0.0, 0.0, 0.0),
+                              yaw=0.0, distance=0.0, collisions=0)
+        tick = wire.Tick(run=sc.run.id, k=0, t=0.0, agents=[0], sensed=[], expect={})
+        world.publish(keys.pose(0), wire.Poses(k=0, t=0.0, uavs=[state]))
+        world.publish(keys.clock, tick)
+        assert wait_for(lambda: len(got["cmd"]) == 1, 30), "no answer to tick 0"
+        world.publish(keys.clock, tick)  # as if its answer had been lost
+        assert wait_for(lambda: len(got["cmd"]) == 2, 10), "a re-sent tick got no answer"
+        world.publish(keys.stop, wire.Stop(reason="done"))
+        _, err = agent.communicate(timeout=30)
+    finally:
+        if agent.poll() is None:
+            agent.kill()
+        world.close()
+        stop_router.set()
+    assert agent.returncode == 0, err
+    assert [t.k for t in got["tx"]] == [0, 0] and [c.k for c in got["cmd"]] == [0, 0]
+    assert got["tx"][0].packets == got["tx"][1].packets
+    assert np.array_equal(got["cmd"][0].path, got["cmd"][1].path)
+    summary = [r.data for r in LogReader(tmp_path / "agent-0.mcap").records(["/agent/summary"])]
+    assert summary[-1]["resent_answers"] == 1 and summary[-1]["ticks"] == 1
