@@ -160,8 +160,9 @@ class AgentNode:
                 tick = self._next_ready()
                 if tick is None:
                     break
-                if tick.k == self.done:
-                    self._publish_answer()  # a re-sent tick
+                if tick.k == self.done:  # a re-sent tick
+                    self.resent += 1
+                    self._publish_answer()
                 else:
                     self._step(tick)
         finally:
@@ -239,17 +240,16 @@ class AgentNode:
                                       velocity=np.asarray(pose.velocity))
         self.answer = (wire.Tx(k=tick.k, src=self.uav, packets=decision.packets),
                        wire.Cmd(k=tick.k, uav=self.uav, path=decision.path))
-        self._publish_answer(first=True)
+        self._publish_answer()
         if decision.allocated:
             self._report(tick, decision)
 
-    def _publish_answer(self, first: bool = False) -> None:
+    def _publish_answer(self) -> None:
         """Tick ``done``'s Tx, then its Cmd (netem must have the Tx before the world moves on)."""
         assert self.answer is not None
         tx, cmd = self.answer
         self.bus.publish(self.keys.tx(self.uav), tx)
         self.bus.publish(self.keys.cmd(self.uav), cmd)
-        self.resent += 0 if first else 1
 
     # ------------------------------------------------------------------ status and logs
     def _report(self, tick: wire.Tick, d: Decision) -> None:

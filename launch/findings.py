@@ -13,6 +13,7 @@ what the runs were: how many reached the goal, and the wall time they took.
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
@@ -168,37 +169,37 @@ def runs_summary(rows: list[dict[str, Any]], jobs: int | None = None) -> list[st
     """Runs per configuration, goals missed, collisions, and wall time per run and per grid."""
     if not rows:
         return ["No runs yet."]
-    per_config: dict[str, int] = {}
-    for r in rows:
-        per_config[r["config"]] = per_config.get(r["config"], 0) + 1
+    per_config = Counter(r["config"] for r in rows)
     lo, hi = min(per_config.values()), max(per_config.values())
     missed = [r for r in rows if r.get("T_tot") is None]
+    where = "; ".join(f"{r['config']} seed {r['seed']} at "
+                      f"{100 * float(r['coverage_final'] or 0):.1f}%" for r in missed)
+    collisions = sum(int(r.get("collisions") or 0) for r in rows)
     lines = [f"- {len(rows)} runs of {len(per_config)} configurations, "
              f"{lo if lo == hi else f'{lo}-{hi}'} seeds each: {len(rows) - len(missed)} reached "
-             f"the goal, {len(missed)} stopped before it"
-             + "".join(f"{'; ' if i else ' ('}{r['config']} seed {r['seed']} at "
-                       f"{100 * float(r['coverage_final'] or 0):.1f}%"
-                       for i, r in enumerate(missed)) + (")" if missed else "")
-             + f"; {sum(int(r.get('collisions') or 0) for r in rows)} collisions in all."]
+             f"the goal, {len(missed)} stopped before it{f' ({where})' if where else ''}; "
+             f"{collisions} collisions in all."]
     walls = {w: [float(r["wall_time"]) for r in rows if r["world"] == w
                  and r.get("wall_time") is not None] for w in sorted({r["world"] for r in rows})}
     at_once = f" ({jobs} at once)" if jobs else ""
-    for world, wall in walls.items():
-        if wall:
-            lines.append(f"- Wall time per {world} run{at_once}: median {np.median(wall):.0f} s,"
-                         f" range {min(wall):.0f}-{max(wall):.0f} s.")
+    lines += [f"- Wall time per {world} run{at_once}: median {np.median(wall):.0f} s, range "
+              f"{min(wall):.0f}-{max(wall):.0f} s." for world, wall in walls.items() if wall]
     every = [w for wall in walls.values() for w in wall]
-    sim = sum(float(r.get("sim_time") or 0.0) for r in rows)
     if every and jobs:
-        hours = sum(every) / jobs / 3600
-        full = float(np.mean(every)) * len(per_config) * 20 / jobs / 3600
-        lines.append(f"- The grid: {sum(every) / 3600:.1f} h of run wall time, about {hours:.1f}"
-                     f" h at {jobs} at once, {sim / (sum(every) / jobs):.1f}x real time in all. "
-                     f"20 seeds of these {len(per_config)} configurations would take about "
-                     f"{full:.1f} h.")
+        lines.append(_grid_time(rows, every, jobs, len(per_config)))
     elif every:
         lines.append(f"- The runs: {sum(every) / 3600:.1f} h of wall time in all.")
     return lines
+
+
+def _grid_time(rows: list[dict[str, Any]], walls: list[float], jobs: int, configs: int) -> str:
+    """The grid's wall time from its runs' (run ``jobs`` at once), and the paper's 20 seeds."""
+    grid_s = sum(walls) / jobs
+    sim = sum(float(r.get("sim_time") or 0.0) for r in rows)
+    full_h = float(np.mean(walls)) * configs * 20 / jobs / 3600
+    return (f"- The grid: {sum(walls) / 3600:.1f} h of run wall time, about {grid_s / 3600:.1f} h"
+            f" at {jobs} at once, {sim / grid_s:.1f}x real time in all. 20 seeds of these "
+            f"{configs} configurations would take about {full_h:.1f} h.")
 
 
 def _beside_paper(subt: list[dict[str, Any]]) -> list[str]:
