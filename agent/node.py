@@ -83,14 +83,17 @@ class AgentNode:
         self.ticks: dict[int, wire.Tick] = {}
         self.scans: dict[int, wire.Scan] = {}
         self.poses: dict[int, wire.UavState] = {}
-        self.rx: dict[int, list[wire.Rx]] = defaultdict(list)
+        self.rx: dict[int, dict[tuple[int, int], wire.Rx]] = defaultdict(dict)
+        """Deliveries by the tick that takes them, keyed by (k_due, seq): a copy is kept once."""
+        self.rx_copies = 0
         self.done = -1
         self.last_tick: wire.Tick | None = None
         self.answer: tuple[wire.Tx, wire.Cmd] | None = None
         """What this agent published for tick ``done``, kept to publish again."""
         self.resend_due = False
         self.resent = 0
-        """Answers published again for a re-sent tick (in agent-<i>.mcap's summary)."""
+        """Answers published again for a re-sent tick (in agent-<i>.mcap's summary, with
+        ``rx_copies``: deliveries netem re-sent that this agent already had)."""
         self.drops: Counter[str] = Counter()
         self.stop_reason: str | None = None
         self.world = WorldWatch()
@@ -124,7 +127,14 @@ class AgentNode:
             self.drops["misaddressed"] += 1
             return
         with self.cv:
-            self.rx[max(msg.k_due, self.done + 1)].append(msg)  # a late one joins the next tick
+            if self.s.run.realtime == 0 and msg.k_due <= self.done:
+                self.rx_copies += 1  # netem re-sent what this agent already had
+                return
+            taken_at = self.rx[max(msg.k_due, self.done + 1)]  # a late one joins the next tick
+            if (msg.k_due, msg.seq) in taken_at:
+                self.rx_copies += 1
+                return
+            taken_at[(msg.k_due, msg.seq)] = msg
             self.cv.notify_all()
 
     def _on_stop(self, _key: str, msg: wire.Stop) -> None:
@@ -223,7 +233,7 @@ class AgentNode:
         with self.cv:
             pose = self.poses.pop(tick.k)
             scan = self.scans.pop(tick.k, None)
-            rx = self.rx.pop(tick.k, [])
+            rx = list(self.rx.pop(tick.k, {}).values())
             self.done, self.last_tick, self.resend_due = tick.k, tick, False
             for store in (self.ticks, self.poses, self.scans, self.rx):
                 for old in [k for k in store if k <= tick.k]:
@@ -364,6 +374,7 @@ class AgentNode:
                 "merged_batches": ex.merged_batches,
                 "drops": dict(self.drops + Counter(self.bus.drop_counts())),
                 "resent_answers": self.resent,
+                "rx_copies": self.rx_copies,
                 "stop_reason": self.stop_reason,
                 "joined_k": self.joined_k,
                 "epoch": self.explorer.knowledge.epoch,

@@ -73,7 +73,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
                             "netem.Payload"),
     "/netem/stats": _obj({"t": _NUM, "k": _INT,
                           "sent": _INT, "sent_bytes": _INT, "delivered": _INT,
-                          "delivered_bytes": _INT,
+                          "delivered_bytes": _INT, "rx_resent": _INT,
                           "dropped": {"type": "object", "additionalProperties": _INT},
                           "ignored": {"type": "object", "additionalProperties": _INT}},
                          "netem.Stats"),
@@ -118,6 +118,8 @@ class Relay:
         self.pending: dict[int, list[Pending]] = {}
         self.logged_payloads: set[tuple[int, int, int]] = set()
         self.counts: Counter[str] = Counter()
+        self.last_rx: list[tuple[int, wire.Rx]] = []
+        """The Rx published at the end of tick ``done_k`` (due at ``done_k + 1``)."""
         self.dropped: Counter[str] = Counter()
         self.ignored: Counter[str] = Counter()
         self._next_stats = 0.0
@@ -135,7 +137,14 @@ class Relay:
             self.finish_tick()
         if self.tick is None or tick.k > self.tick.k:
             self.tick = tick
+        elif tick.k == self.done_k + 1:
+            self._resend_rx()  # the world re-sent the tick: an agent may miss an Rx due now
         self.try_finish()
+
+    def _resend_rx(self) -> None:
+        for dst, rx in self.last_rx:
+            self._publish(dst, rx)
+        self.counts["rx_resent"] += len(self.last_rx)
 
     def on_poses(self, poses: wire.Poses) -> None:
         if poses.k > self.done_k:
@@ -231,6 +240,7 @@ class Relay:
 
     def _deliver(self, k: int, t_due: float, live: set[int]) -> dict[int, int]:
         due = dict.fromkeys(sorted(live), 0)
+        self.last_rx = []
         ready = [kd for kd in self.pending if kd <= k + 1]
         items = sorted((p for kd in ready for p in self.pending.pop(kd)), key=Pending.order)
         for p in items:
@@ -240,8 +250,10 @@ class Relay:
                                  p.dup, t_sent=p.t_sent)
                 continue
             self._write_payload(t_due, p)
-            self._publish(p.dst, wire.Rx(k_sent=p.k_sent, k_due=k + 1, src=p.src, dst=p.dst,
-                                         payload=p.payload))
+            rx = wire.Rx(k_sent=p.k_sent, k_due=k + 1, src=p.src, dst=p.dst, seq=due[p.dst],
+                         payload=p.payload)
+            self._publish(p.dst, rx)
+            self.last_rx.append((p.dst, rx))
             due[p.dst] += 1
             self.counts["delivered"] += 1
             self.counts["delivered_bytes"] += nbytes
@@ -300,6 +312,7 @@ class Relay:
             "t": t, "k": k, "sent": self.counts["sent"], "sent_bytes": self.counts["sent_bytes"],
             "delivered": self.counts["delivered"],
             "delivered_bytes": self.counts["delivered_bytes"],
+            "rx_resent": self.counts["rx_resent"],
             "dropped": dict(self.dropped), "ignored": dict(self.ignored)},
             "netem.Stats", SCHEMAS["/netem/stats"])
         self._log.write("/netem/drops", t, {"t": t, "k": k, "final": force,

@@ -64,14 +64,17 @@ def load(path: str | Path) -> Recording:
 def deliveries(rec: Recording) -> list[Delivery]:
     """Every recorded delivery with its payload, in the order netem published them."""
     out = []
+    seq: Counter[tuple[int, int]] = Counter()  # deliveries so far per (dst, k_due)
     for t_due, m in rec.messages:
         if not m["delivered"]:
             continue
         payload = rec.payloads.get((m["src"], m["k"], m["packet"]))
         if payload is None:  # a file cut before its payload record: skip what we cannot send
             continue
+        n = seq[(m["dst"], m["k_due"])]
+        seq[(m["dst"], m["k_due"])] += 1
         out.append(Delivery(t_due, wire.Rx(k_sent=m["k"], k_due=m["k_due"], src=m["src"],
-                                           dst=m["dst"], payload=payload)))
+                                           dst=m["dst"], seq=n, payload=payload)))
     return out
 
 

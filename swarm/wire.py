@@ -18,7 +18,8 @@ from typing import Any, TypeVar, Union
 import msgpack
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""2: Rx carries ``seq``."""
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
 """Frames above this are refused on both sides (a large share is chunked by its sender)."""
 
@@ -238,12 +239,16 @@ class Tx:
 
 @message("rx")
 class Rx:
-    """A delivery: sent by ``src`` at tick ``k_sent``, due at ``dst`` at tick ``k_due``."""
+    """A delivery: sent by ``src`` at tick ``k_sent``, due at ``dst`` at tick ``k_due``.
+
+    ``seq`` numbers the deliveries due at ``dst`` at ``k_due`` from 0 (netem re-sends them when
+    the world re-sends the tick; a receiver keeps one copy of each)."""
 
     k_sent: int
     k_due: int
     src: int
     dst: int
+    seq: int
     payload: bytes
 
 

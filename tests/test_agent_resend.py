@@ -1,4 +1,5 @@
-"""A real `swarm agent` process answers a re-sent tick again, over real Zenoh on loopback.
+"""A real `swarm agent` process answers a re-sent tick again and keeps one copy of a re-sent
+delivery, over real Zenoh on loopback.
 
 A lockstep world that hears nothing for a while re-sends its tick. The agent had answered it,
 but its Tx may have been lost on the way to netem (seen once in a 120-run grid on an
@@ -56,6 +57,18 @@ def test_an_answered_tick_sent_again_gets_the_same_answer_again(tmp_path: Path) 
         assert wait_for(lambda: len(got["cmd"]) == 1, 30), "no answer to tick 0"
         world.publish(keys.clock, tick)  # as if its answer had been lost
         assert wait_for(lambda: len(got["cmd"]) == 2, 10), "a re-sent tick got no answer"
+        # Tick 1 is due two deliveries: two copies of the first are not both.
+        rx = [wire.Rx(k_sent=0, k_due=1, src=1, dst=0, seq=i, payload=b"not a share")
+              for i in (0, 1)]
+        world.publish(keys.pose(0), wire.Poses(k=1, t=0.1, uavs=[state]))
+        world.publish(keys.clock, wire.Tick(run=sc.run.id, k=1, t=0.1, agents=[0], sensed=[],
+                                            expect={0: 2}))
+        world.publish(keys.rx(0), rx[0])
+        world.publish(keys.rx(0), rx[0])
+        assert not wait_for(lambda: len(got["cmd"]) == 3, 2.0), "a copy counted as a delivery"
+        world.publish(keys.rx(0), rx[1])
+        assert wait_for(lambda: len(got["cmd"]) == 3, 10), "no answer to tick 1"
+        world.publish(keys.rx(0), rx[1])  # netem re-sending what the agent already took
         world.publish(keys.stop, wire.Stop(reason="done"))
         _, err = agent.communicate(timeout=30)
     finally:
@@ -64,8 +77,9 @@ def test_an_answered_tick_sent_again_gets_the_same_answer_again(tmp_path: Path) 
         world.close()
         stop_router.set()
     assert agent.returncode == 0, err
-    assert [t.k for t in got["tx"]] == [0, 0] and [c.k for c in got["cmd"]] == [0, 0]
+    assert [t.k for t in got["tx"]] == [0, 0, 1] and [c.k for c in got["cmd"]] == [0, 0, 1]
     assert got["tx"][0].packets == got["tx"][1].packets
     assert np.array_equal(got["cmd"][0].path, got["cmd"][1].path)
     summary = [r.data for r in LogReader(tmp_path / "agent-0.mcap").records(["/agent/summary"])]
-    assert summary[-1]["resent_answers"] == 1 and summary[-1]["ticks"] == 1
+    assert summary[-1]["resent_answers"] == 1 and summary[-1]["ticks"] == 2
+    assert summary[-1]["rx_copies"] == 2 and summary[-1]["drops"] == {"bad_share": 2}

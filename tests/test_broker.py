@@ -154,6 +154,19 @@ def test_a_resent_tick_gets_the_same_netdone_again() -> None:
     assert sink.out[n:] == [sink.out[n - 1]] and relay.done_k == 0
 
 
+def test_a_tick_resent_before_its_tx_gets_the_rx_due_at_it_again() -> None:
+    relay, sink = relay_for(config.from_dict({"netem": {"comm": "glob"}}))
+    feed(relay, tick_inputs(0, [0, 1]))
+    due_at_1 = [o for o in sink.out if o[0] == "rx"]
+    assert sorted((dst, rx.seq) for _, dst, rx in due_at_1) == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    tick_1 = [e for e in tick_inputs(1, [0, 1]) if e[0] != "tx"]
+    feed(relay, tick_1)
+    n = len(sink.out)
+    feed(relay, [e for e in tick_1 if e[0] == "tick"])  # re-sent: an agent may miss an Rx
+    assert sink.out[n:] == due_at_1 and relay.counts["rx_resent"] == 4
+    assert relay.done_k == 0  # still waiting for the Tx of tick 1
+
+
 # ---------------------------------------------------------------------- over real Zenoh
 
 

@@ -91,7 +91,7 @@ def sample(cls: type, run: str) -> object:
         wire.Status: wire.Status(k=7, t=0.7, uav=0, goal=None, medoids={}, part_sizes={},
                                  tau_ms=1.0, graph=wire.GraphSummary(1, 0, 0, 0), drops={}),
         wire.Tx: wire.Tx(k=7, src=0, packets=[wire.Packet(dst=-1, payload=b"x" * 50)]),
-        wire.Rx: wire.Rx(k_sent=6, k_due=7, src=1, dst=0, payload=b"x" * 50),
+        wire.Rx: wire.Rx(k_sent=6, k_due=7, src=1, dst=0, seq=0, payload=b"x" * 50),
     }[cls]
 
 
@@ -104,7 +104,8 @@ def payloads(cls: type, run: str, rng: np.random.Generator) -> list[tuple[str, b
     out = [("random", rng.bytes(int(rng.integers(0, 3000)))) for _ in range(PER_KEY["random"])]
     out += [("truncated", frame[:int(rng.integers(0, len(frame)))])
             for _ in range(PER_KEY["truncated"])]
-    versions = [0, 2, 255, "1", None, 1.0]
+    v = wire.SCHEMA_VERSION
+    versions = [v - 1, v + 1, 255, str(v), None, float(v)]
     out += [("version", msgpack.packb([versions[n % len(versions)], *body[1:]],
                                       use_bin_type=True))
             for n in range(PER_KEY["version"])]

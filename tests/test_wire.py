@@ -138,7 +138,7 @@ def _reason(data: bytes, expect: type | None) -> str:
 
 def test_wrong_field_types_are_refused() -> None:
     with pytest.raises(wire.WireError, match="rx.src"):
-        wire.decode(msgpack.packb([wire.SCHEMA_VERSION, "rx", 1, 2, "three", 4, b""]))
+        wire.decode(msgpack.packb([wire.SCHEMA_VERSION, "rx", 1, 2, "three", 4, 0, b""]))
     with pytest.raises(wire.WireError, match="fields"):
         wire.decode(msgpack.packb([wire.SCHEMA_VERSION, "rx", 1, 2]))
 
@@ -154,7 +154,8 @@ def test_array_header_must_match_its_bytes() -> None:
 
 
 def test_size_limit_applies_both_ways() -> None:
-    big = wire.Rx(k_sent=0, k_due=1, src=0, dst=1, payload=b"x" * (wire.MAX_MESSAGE_BYTES + 1))
+    big = wire.Rx(k_sent=0, k_due=1, src=0, dst=1, seq=0,
+                  payload=b"x" * (wire.MAX_MESSAGE_BYTES + 1))
     with pytest.raises(wire.WireError, match="limit"):
         wire.encode(big)
     with pytest.raises(wire.WireError, match="limit"):
