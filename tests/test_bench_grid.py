@@ -104,23 +104,26 @@ def _processes_mentioning(text: str) -> list[int]:
 
 def test_interrupted_grid_stops_its_runs_and_keeps_none_half_done(tmp_path: Path) -> None:
     out = tmp_path / "grid"
-    # The maze, not the small world: a small run can reach its goal before the interrupt
-    # when the machine is busy.
-    args = ["bench", "paper", "--world", "maze", "--agents", "2", "--runs", "1", "--max-time",
-            "600", "--comm", "loc", "--ext", "ext", "--method", "voronoi", "--jobs", "1",
-            "--no-report", "--out", str(out)]
+    args = ["bench", "paper", *TINY[:6], "--max-time", "600", "--comm", "loc", "--ext", "ext",
+            "--method", "voronoi", "--jobs", "1", "--no-report", "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-c", APP_SCRIPT, *args], cwd=tmp_path,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    run_dir = out / "runs" / "maze-voronoi-geodesic-loc-ext" / "0"
+    run_dir = out / "runs" / "small-voronoi-geodesic-loc-ext" / "0"
     while time.monotonic() < deadline and not (run_dir / "world.mcap").exists():
         time.sleep(0.2)
-    time.sleep(2.0)
+    time.sleep(0.5)  # into the run, well before a small run's goal even on a busy machine
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=90)
+    try:
+        _, err = proc.communicate(timeout=90)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        log = run_dir / "launch.log"
+        pytest.fail(f"the grid did not stop: {proc.communicate()[1]}\n"
+                    f"{log.read_text() if log.exists() else 'no launch.log'}")
     assert proc.returncode == 130, err
     assert "run the same command again" in err
-    assert not is_done(out, grid(["maze"], 1, methods=["voronoi"], comms=["loc"],
+    assert not is_done(out, grid(["small"], 1, methods=["voronoi"], comms=["loc"],
                                  exts=["ext"])[0])
     assert (run_dir / "world.mcap").exists()  # the run finished its logs before stopping
     assert _processes_mentioning(str(run_dir)) == []
