@@ -6,7 +6,10 @@ these runs; ``register`` adds them to the app.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import signal
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -185,7 +188,8 @@ def bench_paper(
     if out_dir.exists() and not out_dir.is_dir():
         fail(f"--out: {out} exists and is not a directory")
     try:
-        outcomes = bench.run_grid(specs, out_dir, jobs=jobs, cluster=cluster)
+        with _stopped_by_signals():
+            outcomes = bench.run_grid(specs, out_dir, jobs=jobs, cluster=cluster)
     except KeyboardInterrupt:
         typer.echo("grid interrupted: run the same command again to continue", err=True)
         raise typer.Exit(130) from None
@@ -201,6 +205,22 @@ def bench_paper(
     if failed:
         typer.echo(f"{len(failed)} runs failed (see {out_dir / 'failures.jsonl'})", err=True)
         raise typer.Exit(1)
+
+
+@contextlib.contextmanager
+def _stopped_by_signals() -> Iterator[None]:
+    """SIGINT and SIGTERM both stop the grid cleanly (its runs are their own sessions, so a
+    grid that just died would leave them running), even where SIGINT came in ignored, as it
+    does for a job a non-interactive shell starts in the background."""
+    def interrupt(*_: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _worlds(world: str) -> list[str]:

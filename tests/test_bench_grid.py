@@ -102,18 +102,23 @@ def _processes_mentioning(text: str) -> list[int]:
     return pids
 
 
-def test_interrupted_grid_stops_its_runs_and_keeps_none_half_done(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["sigint", "sigterm"])
+def test_interrupted_grid_stops_its_runs_and_keeps_none_half_done(tmp_path: Path,
+                                                                  sig: int) -> None:
     out = tmp_path / "grid"
     args = ["bench", "paper", *TINY[:6], "--max-time", "600", "--comm", "loc", "--ext", "ext",
             "--method", "voronoi", "--jobs", "1", "--no-report", "--out", str(out)]
+    # SIGINT comes in ignored, as for a background job of a non-interactive shell (a CI
+    # script): the grid must still stop on it.
     proc = subprocess.Popen([sys.executable, "-c", APP_SCRIPT, *args], cwd=tmp_path,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     deadline = time.monotonic() + 60
     run_dir = out / "runs" / "small-voronoi-geodesic-loc-ext" / "0"
     while time.monotonic() < deadline and not (run_dir / "world.mcap").exists():
         time.sleep(0.2)
     time.sleep(0.5)  # into the run, well before a small run's goal even on a busy machine
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     try:
         _, err = proc.communicate(timeout=90)
     except subprocess.TimeoutExpired:
