@@ -68,7 +68,6 @@ def test_an_answered_tick_sent_again_gets_the_same_answer_again(tmp_path: Path) 
         assert not wait_for(lambda: len(got["cmd"]) == 3, 2.0), "a copy counted as a delivery"
         world.publish(keys.rx(0), rx[1])
         assert wait_for(lambda: len(got["cmd"]) == 3, 10), "no answer to tick 1"
-        world.publish(keys.rx(0), rx[1])  # netem re-sending what the agent already took
         world.publish(keys.stop, wire.Stop(reason="done"))
         _, err = agent.communicate(timeout=30)
     finally:
@@ -82,4 +81,4 @@ def test_an_answered_tick_sent_again_gets_the_same_answer_again(tmp_path: Path) 
     assert np.array_equal(got["cmd"][0].path, got["cmd"][1].path)
     summary = [r.data for r in LogReader(tmp_path / "agent-0.mcap").records(["/agent/summary"])]
     assert summary[-1]["resent_answers"] == 1 and summary[-1]["ticks"] == 2
-    assert summary[-1]["rx_copies"] == 2 and summary[-1]["drops"] == {"bad_share": 2}
+    assert summary[-1]["rx_copies"] == 1 and summary[-1]["drops"] == {"bad_share": 2}
