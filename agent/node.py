@@ -17,6 +17,7 @@ import threading
 import time
 from collections import Counter, defaultdict
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -28,6 +29,8 @@ from swarm.transport import Bus, WorldWatch
 
 WORLD_GONE = "the world process is gone"
 """Stop reason when the world's liveliness token goes before a Stop arrived."""
+RESEND: Literal["resend"] = "resend"
+"""What the main loop gets when the world re-sent a tick this agent had answered."""
 GRAPH_LOG_PERIOD = 5.0
 """Simulated seconds between two graph snapshots in agent-<i>.mcap (they are large)."""
 
@@ -87,7 +90,6 @@ class AgentNode:
         """Deliveries by the tick that takes them, keyed by (k_due, seq): a copy is kept once."""
         self.rx_copies = 0
         self.done = -1
-        self.last_tick: wire.Tick | None = None
         self.answer: tuple[wire.Tx, wire.Cmd] | None = None
         """What this agent published for tick ``done``, kept to publish again."""
         self.resend_due = False
@@ -170,7 +172,7 @@ class AgentNode:
                 tick = self._next_ready()
                 if tick is None:
                     break
-                if tick.k == self.done:  # a re-sent tick
+                if tick == RESEND:
                     self.resent += 1
                     self._publish_answer()
                 else:
@@ -179,7 +181,8 @@ class AgentNode:
             self._close()
         return self.stop_reason or "stopped"
 
-    def _next_ready(self) -> wire.Tick | None:
+    def _next_ready(self) -> wire.Tick | Literal["resend"] | None:
+        """The next tick to run, RESEND to answer tick ``done`` again, or None to stop."""
         with self.cv:
             while True:
                 if self.stop_reason is None and self.world.lost:
@@ -190,9 +193,9 @@ class AgentNode:
                 tick = self._ready()
                 if tick is not None:
                     return tick
-                if self.resend_due and self.answer is not None:
+                if self.resend_due:
                     self.resend_due = False
-                    return self.last_tick
+                    return RESEND
                 self.cv.wait(0.5)
 
     def _ready(self) -> wire.Tick | None:
@@ -234,7 +237,7 @@ class AgentNode:
             pose = self.poses.pop(tick.k)
             scan = self.scans.pop(tick.k, None)
             rx = list(self.rx.pop(tick.k, {}).values())
-            self.done, self.last_tick, self.resend_due = tick.k, tick, False
+            self.done, self.resend_due = tick.k, False
             for store in (self.ticks, self.poses, self.scans, self.rx):
                 for old in [k for k in store if k <= tick.k]:
                     del store[old]
