@@ -17,8 +17,12 @@ Choices where the paper is open:
   braking detour of a turn at the current speed (``agent.turn_cost``).
 * A GES is done when nothing more of it can be seen (``agent.viewpoint.mark_seen``, on every
   GES a scan or a peer's batch changed), usually before the UAV gets there; the next path
-  then starts from the UAV's stopping point, so flight does not stop at a target. The dwell
-  (``dwell_time`` at the path's end learning under DWELL_MIN_GAIN) is only a safety net.
+  then starts from the UAV's stopping point, so flight does not stop at a target. At its last
+  viewpoint a UAV deems the GES explored when at most ``visit_tolerance`` of it is left
+  ("visited"), and gives it up at once when no reachable cell sees any of the rest
+  ("unseeable": set aside, or infeasible from inside it or the DWELL_STRIKES-th time). The
+  dwell (``dwell_time`` at the path's end learning less than DWELL_MIN_GAIN of what is left)
+  is only a safety net.
 * A target the UAV finds no path to (or whose legs stall) is set aside for
   ``unreachable_rest`` and deemed infeasible for good, and the peers told, the
   ``no_path_tries``-th time, so no frontier without a path keeps a swarm cycling.
@@ -103,7 +107,8 @@ class Explorer:
         self._unreachable: dict[tuple[int, int, int], int] = {}
         self._retry_k = 0
         self._dwell_since: int | None = None
-        self._dwell_known = 0.0  # known share of the target GES when the dwell (re)started
+        self._dwell_known = 0  # known voxels of the target when the dwell (re)started
+        self._dwell_gain = 0.0  # newly known voxels that count as still learning
         self._dwell_strikes: dict[tuple[int, int, int], int] = {}
         self._final_leg = False
         self._reach = np.inf  # graph distance to the target when the current path was planned
@@ -377,45 +382,82 @@ class Explorer:
             if self.target_ges is None or not self._at_path_end(position):
                 self._dwell_since = None
                 return
-        elif self._aims < MAX_AIMS and self._aim_again(position):
-            self._aims += 1
-            self._dwell_since = None
+        elif self._visited(self.target_ges):
             return
-        known = self.map.known_fraction(self.target_ges)
-        if self._dwell_since is None or known >= self._dwell_known + DWELL_MIN_GAIN:
-            self._dwell_since, self._dwell_known = k, known  # still learning: keep scanning
+        elif self._aims < MAX_AIMS:
+            outcome = self._aim_again(position)
+            if outcome == _AIMED:
+                self._aims += 1
+                self._dwell_since = None
+                return
+            if outcome == _UNSEEABLE:
+                self._give_up(k, position, "unseeable")
+                return
+        free, occupied, _ = self.map.ges_counts(self.target_ges)
+        known = free + occupied
+        if self._dwell_since is None or known >= self._dwell_known + self._dwell_gain:
+            # (re)start: still learning, keep scanning
+            left = len(self.map.frontier_voxels(self.target_ges))
+            self._dwell_since, self._dwell_known = k, known
+            self._dwell_gain = max(DWELL_MIN_VOXELS, DWELL_MIN_GAIN * left)
         elif k - self._dwell_since >= self.params.dwell_ticks:
-            self._give_up_dwell(k, position)
+            self._give_up(k, position, "safety net")
 
-    def _aim_again(self, position: np.ndarray) -> bool:
+    def _visited(self, ges: Ges) -> bool:
+        """At the target's last viewpoint: explored if what is left is within visit_tolerance
+        (the rest is edges the rays graze; the UAV flies on instead of hovering)."""
+        _, _, total = self.map.ges_counts(ges)
+        if len(self.map.frontier_voxels(ges)) > self.s.visit_tolerance * total:
+            return False
+        self.map.set_stage(ges, EXPLORED)
+        self._pending.ges.add(ges)
+        self._end_reason = "visited"
+        self._drop_target()
+        return True
+
+    def _aim_again(self, position: np.ndarray) -> str:
         """At a viewpoint with the target still open: a path to where the rest is seen from
-        (what is left moved as the UAV saw more), else into the GES; False when neither leads
-        anywhere new (the dwell, the safety net, runs)."""
+        (what is left moved as the UAV saw more), else into the GES (_AIMED); _UNSEEABLE when
+        no reachable cell sees any of the rest; _HERE when nothing new is to be flown to (the
+        dwell, the safety net, runs)."""
         ges = self.target_ges
         assert ges is not None
         radius = _search_radius(self._reach)
-        path = view_path(self.free, self.map, position, ges, radius, self.s.view_distance)
+        aim = view_path(self.free, self.map, position, ges, radius, self.s.view_distance,
+                        self.params.sight)
+        if aim.unseeable:
+            return _UNSEEABLE
+        path = aim.path
         if path is None or float(np.linalg.norm(path[-1] - position)) < ARRIVAL_RADIUS:
             if self.map.ges_of_point(position) == ges:
-                return False
+                return _HERE
             path = self.updater.path_to_ges(position, ges, radius)
         if path is None or float(np.linalg.norm(path[-1] - position)) < ARRIVAL_RADIUS:
-            return False
+            return _HERE
         self.path = np.asarray(path, np.float32)
-        return True
+        return _AIMED
 
-    def _give_up_dwell(self, k: int, position: np.ndarray) -> None:
+    def _give_up(self, k: int, position: np.ndarray, reason: str) -> None:
         ges = self.target_ges
         assert ges is not None
         inside = self.map.ges_of_point(position) == ges
         strikes = self._dwell_strikes.get(ges, 0) + 1
         self._dwell_strikes[ges] = strikes
         if inside or strikes >= DWELL_STRIKES:
-            self.map.set_stage(ges, INFEASIBLE)
-            self._pending.ges.add(ges)
+            self._deem_infeasible(ges)
         else:
             self._unreachable[ges] = k + self.params.unreachable_ticks
-        self._end_reason = "safety net"
+            self._drop_target()
+        self._end_reason = reason
+
+    def _deem_infeasible(self, ges: Ges) -> None:
+        """``ges`` cannot be finished (paper stage 3); the peers learn it from the next batch."""
+        self.map.set_stage(ges, INFEASIBLE)
+        self._pending.ges.add(ges)
+        self._end_reason = "infeasible"
+        self._drop_target()
+
+    def _drop_target(self) -> None:
         self.target_ges, self._dwell_since = None, None
         self.path = np.zeros((0, 3), np.float32)
 
@@ -444,7 +486,7 @@ class Explorer:
         if self._final_leg:
             radius = _search_radius(reach)
             path = view_path(self.free, self.map, start, self.target_ges, radius,
-                             self.s.view_distance)
+                             self.s.view_distance, self.params.sight).path
             if path is None:  # no viewpoint sees the rest: into the GES, as its HF edge goes
                 path = self.updater.path_to_ges(start, self.target_ges, radius)
         else:
@@ -473,13 +515,19 @@ class Explorer:
         return stop if self.free.line_of_sight(position, stop) else position
 
 
-TARGET_ENDS = ("explored", "infeasible", "safety net", "no path", "reassigned")
-"""How a target stops being the target: explored (seen, by this UAV or a peer), infeasible
-(deemed so: the map's seal rule, no path no_path_tries times, or a peer's word), safety net
-(the dwell timed out at the target), no path (set aside for unreachable_rest), reassigned
-(another target chosen while it was still a frontier)."""
-DWELL_MIN_GAIN = 0.02
-"""Growth of the known share of the target GES that counts as still learning."""
+TARGET_ENDS = ("explored", "visited", "infeasible", "unseeable", "safety net", "no path",
+               "reassigned")
+"""How a target stops being the target: explored (seen, by this UAV or a peer), visited
+(within visit_tolerance at its last viewpoint), infeasible (deemed so: the map's seal rule,
+no path no_path_tries times, or a peer's word), unseeable (no reachable cell sees the rest),
+safety net (the dwell timed out at the target), no path (set aside for unreachable_rest),
+reassigned (another target chosen while it was still a frontier)."""
+DWELL_MIN_GAIN = 0.1
+DWELL_MIN_VOXELS = 8
+"""A UAV dwelling at its target counts as still learning while it comes to know voxels of it
+worth DWELL_MIN_GAIN of the frontier voxels left when the dwell (re)started (at least
+DWELL_MIN_VOXELS): measured against what can still be seen, not the GES's size, since voxels
+inside walls never become known."""
 DWELL_STRIKES = 2
 """Dwells given up at the edge of a GES before it is deemed infeasible; earlier ones only set
 it aside."""
@@ -512,6 +560,10 @@ PEER_MOVED = 0.05
 """Distance (m) a peer's record must move before its M node is moved (and relinked)."""
 SAME_GOAL = 1e-3
 """Tolerance (m) within which a peer's announced goal is the same GES centre as ours."""
+
+
+_AIMED, _UNSEEABLE, _HERE = "aimed", "unseeable", "here"
+"""Outcomes of ``Explorer._aim_again``."""
 
 
 def _search_radius(graph_distance: float) -> float:

@@ -194,3 +194,47 @@ def _cube_clear(trav, shape, i, j, k):
                 if not trav[i + di, j + dj, k + dk]:
                     return False
     return True
+
+
+@njit(cache=True, nogil=True)
+def lines_free(eyes, point, grid, free):
+    """Per row of ``eyes`` (voxel units, like ``point``): whether every voxel the segment
+    eye -> point crosses, the point's own excepted, holds ``free`` in ``grid`` (3-D). An exact
+    voxel walk (Amanatides-Woo): a segment cannot slip between two voxels that touch at an
+    edge, as samples along it can."""
+    shape = grid.shape
+    end = np.floor(point).astype(np.int64)
+    out = np.zeros(eyes.shape[0], np.bool_)
+    v = np.empty(3, np.int64)
+    step = np.empty(3, np.int64)
+    left = np.empty(3, np.int64)
+    t_next = np.empty(3, np.float64)
+    t_delta = np.empty(3, np.float64)
+    for r in range(eyes.shape[0]):
+        for a in range(3):
+            v[a] = int(np.floor(eyes[r, a]))
+            d = point[a] - eyes[r, a]
+            left[a] = abs(end[a] - v[a])
+            step[a] = 1 if d > 0 else -1
+            if d != 0.0:
+                edge = v[a] + 1 if d > 0 else v[a]
+                t_next[a] = (edge - eyes[r, a]) / d
+                t_delta[a] = 1.0 / abs(d)
+            else:
+                t_next[a] = np.inf
+                t_delta[a] = np.inf
+        ok = True
+        for _ in range(left[0] + left[1] + left[2]):
+            if not (0 <= v[0] < shape[0] and 0 <= v[1] < shape[1] and 0 <= v[2] < shape[2]) \
+                    or grid[v[0], v[1], v[2]] != free:
+                ok = False
+                break
+            a = -1
+            for b in range(3):
+                if left[b] > 0 and (a < 0 or t_next[b] < t_next[a]):
+                    a = b
+            v[a] += step[a]
+            t_next[a] += t_delta[a]
+            left[a] -= 1
+        out[r] = ok
+    return out

@@ -9,6 +9,7 @@ value is chosen and commented). Durations are seconds there and ticks here, conv
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +19,7 @@ from agent.freespace import FreeSpaceParams
 from agent.knowledge import ShareParams
 from agent.mapping import MapParams
 from agent.update import UpdateParams
+from agent.viewpoint import Sight
 from swarm.config import BRAKE_FRACTION, AgentSettings, WorldSettings
 
 
@@ -45,6 +47,8 @@ class ExplorerParams:
     """Ticks of scanning at the target GES without learning more before giving up on it."""
     unreachable_ticks: int
     """Ticks a target without a path (or set aside) rests before it is tried again."""
+    sight: Sight
+    """What the UAV's depth sensor covers, for choosing viewpoints (``agent.viewpoint``)."""
     brake: float
     """Deceleration (m/s^2) the UAV can count on, for stopping-point planning: what the
     world's speed profile brakes with."""
@@ -75,8 +79,16 @@ class ExplorerParams:
             alloc_ticks=alloc_ticks,
             dwell_ticks=to_ticks(agent.dwell_time, dt),
             unreachable_ticks=to_ticks(agent.unreachable_rest, dt),
+            sight=_sight(world),
             brake=BRAKE_FRACTION * world.max_accel,
         )
+
+
+def _sight(world: WorldSettings) -> Sight:
+    """The sensor's cone less half an elevation step at its rims, so a viewpoint reached
+    within a planning cell of its centre still has the point in view."""
+    step = math.radians(world.fov_v_deg) / world.rays_v
+    return Sight(range=world.sense_range, half_fov=math.radians(world.fov_v_deg) / 2 - step / 2)
 
 
 def _vec(v: npt.ArrayLike) -> tuple[float, float, float]:

@@ -12,11 +12,21 @@ target):
   about four frontier voxels each. Why not a viewpoint-gain test like GVP-MREP's (fewer than 6
   of 60 viewpoints with gain): it needs a ray cast per viewpoint and GES, where this is one
   dilation of a 22^3 block, and it asks the same question of the map.
-* **Viewpoint.** A UAV flies to a viewpoint, not into the GES: the reachable planning cell
-  nearest by path whose centre is within ``view_distance`` of the target's frontier voxel
-  nearest to their centroid and sees it through known free space. It may lie outside the
-  GES. The GES is often seen before the UAV gets there; then the next path starts at once
-  from where the UAV is heading (its stopping point), so flight does not stop at a target.
+* **Viewpoint.** A UAV flies to a viewpoint, not into the GES. The target's frontier voxels
+  are grouped (26-connected; groups apart are often on two sides of a wall) and each group,
+  largest first, gets foci: its voxel nearest to its centroid, then its extreme ones along
+  each axis. The viewpoint is the reachable planning cell nearest by path whose centre is
+  within ``view_distance`` of the first focus that has one, has it inside the depth sensor's
+  cone (``Sight``: within range and the vertical field of view, so floor and ceiling voxels
+  are looked at from a distance, not from straight above or below) and sees it through known
+  free space (an exact voxel walk). It may lie outside the GES. When no reachable cell sees
+  any focus, the rest is unseeable from here (``Aim.unseeable``). The GES is often seen
+  before the UAV gets there; then the next path starts at once from where the UAV is heading
+  (its stopping point), so flight does not stop.
+* **Visited.** At the last viewpoint, a GES with at most ``visit_tolerance`` of it left as
+  frontier voxels is explored (``Explorer``): what a UAV there still counts are mostly wall
+  edges its rays graze, which hovering does not reveal (maze seed 0: none of them in line of
+  sight of the hovering UAV).
 * **Turn cost.** The next-target score adds the braking detour a turn costs at the current
   speed, ``(1 - cos turn) / 2 * v^2 / brake`` metres (stop, come back), so a UAV flying along
   a tunnel does not turn back for a GES behind it when one ahead is nearly as close.
@@ -25,11 +35,30 @@ target):
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from agent.freespace import DistanceField, FreeSpace
+from agent.kernels import lines_free
 from agent.mapping import EXPLORED, FREE, FRONTIER, Ges, ScanDelta, VoxelMap
+
+
+@dataclass(frozen=True)
+class Sight:
+    """What the UAV's own depth sensor covers: points within ``range`` (m) and at most
+    ``half_fov`` (rad) above or below the horizon of the eye."""
+
+    range: float
+    half_fov: float
+
+    def covers(self, eyes: np.ndarray, point: np.ndarray) -> np.ndarray:
+        """Per row of ``eyes``: whether ``point`` lies in the sensor's cone from there."""
+        d = np.asarray(point, np.float64) - np.asarray(eyes, np.float64).reshape(-1, 3)
+        flat = np.linalg.norm(d[:, :2], axis=1)
+        return (np.linalg.norm(d, axis=1) <= self.range) & \
+            (np.abs(np.arctan2(d[:, 2], flat)) <= self.half_fov)
 
 
 def is_seen(vmap: VoxelMap, ges: Ges, tolerance: float) -> bool:
@@ -49,43 +78,61 @@ def mark_seen(vmap: VoxelMap, deltas: list[ScanDelta], tolerance: float) -> list
     return done
 
 
-def focus_of(vmap: VoxelMap, ges: Ges) -> np.ndarray | None:
-    """The frontier voxel of ``ges`` nearest to the centroid of them all (a point a UAV can
-    look at: the centroid itself may lie in a wall), None when there is none."""
+def foci(vmap: VoxelMap, ges: Ges) -> list[np.ndarray]:
+    """Points to look at for each group of ``ges``'s frontier voxels (26-connected), largest
+    group first, at most MAX_GROUPS: per group a (k, 3) array, its voxel nearest to its
+    centroid (the centroid itself may lie in a wall), then its extreme voxels along each axis
+    (a group wraps round unknown space: the side nearest its centre may face a wall). Groups
+    apart are often on two sides of a wall: they are seen from different places, and one may
+    be out of reach."""
     pts = vmap.frontier_voxels(ges)
     if len(pts) == 0:
-        return None
-    return pts[int(np.argmin(np.linalg.norm(pts - pts.mean(axis=0), axis=1)))]
+        return []
+    idx = np.rint((pts - pts.min(axis=0)) / vmap.voxel).astype(np.int64)
+    mask = np.zeros(tuple(idx.max(axis=0) + 1), bool)
+    mask[tuple(idx.T)] = True
+    labels, count = ndimage.label(mask, structure=np.ones((3, 3, 3), bool))
+    group = labels[tuple(idx.T)]
+    sizes = np.bincount(group, minlength=count + 1)
+    order = sorted(range(1, count + 1), key=lambda g: (-int(sizes[g]), g))[:MAX_GROUPS]
+    out = []
+    for g in order:
+        members = pts[group == g]
+        picks = [int(np.argmin(np.linalg.norm(members - members.mean(axis=0), axis=1)))]
+        for axis in range(3):
+            picks += [int(np.argmin(members[:, axis])), int(np.argmax(members[:, axis]))]
+        out.append(members[list(dict.fromkeys(picks))])
+    return out
 
 
 def sees(vmap: VoxelMap, eyes: np.ndarray, point: np.ndarray) -> np.ndarray:
-    """Per row of ``eyes``: only known-free voxels on the segment to ``point`` (sampled every
-    half voxel, the point's own voxel excluded). Unknown voxels would let a ray through too,
-    but unknown space beside a frontier voxel is as often the inside of a wall. (Letting the
-    last voxel of the segment be unknown as well, so that rays grazing a corner count, gave
-    viewpoints that saw less: maze Voronoi-Loc-Ext seed 0, T_tot 262 s against 217 s.)"""
+    """Per row of ``eyes``: only known-free voxels on the segment to ``point`` (an exact voxel
+    walk, the point's own voxel excluded). Unknown voxels would let a ray through too, but
+    unknown space beside a frontier voxel is as often the inside of a wall. (Letting the last
+    voxel of the segment be unknown as well, so that rays grazing a corner count, gave
+    viewpoints that saw less: maze Voronoi-Loc-Ext seed 0, T_tot 262 s against 217 s. Samples
+    every half voxel slipped between voxels that touch at an edge: UAVs hovered at viewpoints
+    of wall edges they could not see.)"""
     eyes = np.asarray(eyes, np.float64).reshape(-1, 3)
     if len(eyes) == 0:
         return np.zeros(0, bool)
-    span = float(np.max(np.linalg.norm(eyes - point, axis=1)))
-    steps = max(2, int(np.ceil(span / (0.5 * vmap.voxel))))
-    frac = np.linspace(0.0, 1.0, steps + 1)[:-1]
-    samples = eyes[:, None, :] + frac[None, :, None] * (point - eyes)[:, None, :]
-    flat, inside = vmap.voxel_of_points(samples)
-    own, _ = vmap.voxel_of_points(np.asarray(point, np.float64).reshape(1, 3))
-    blocked = ~inside | ((vmap.grid.reshape(-1)[flat] != FREE) & (flat != own[0]))
-    return ~blocked.any(axis=1)
+    scale = 1.0 / vmap.voxel
+    return lines_free((eyes - vmap.origin) * scale,
+                      (np.asarray(point, np.float64).reshape(3) - vmap.origin) * scale,
+                      vmap.grid, FREE)
 
 
 def view_cell(fld: DistanceField, free: FreeSpace, vmap: VoxelMap, focus: np.ndarray,
-              view_distance: float) -> int | None:
-    """The reachable cell nearest by path that sees ``focus`` from within ``view_distance``."""
+              view_distance: float, sight: Sight) -> int | None:
+    """The reachable cell nearest by path that sees ``focus`` from within ``view_distance``
+    and has it in ``sight``."""
     reach = np.isfinite(fld.dist) if fld.dist.size else np.zeros(0, bool)
     cells = fld.cells[reach]
     if cells.size == 0:
         return None
     centres = free.cell_centers(cells)
-    near = np.linalg.norm(centres - focus, axis=1) <= view_distance
+    near = (np.linalg.norm(centres - focus, axis=1) <= view_distance) & \
+        sight.covers(centres, focus)
     cells, centres, dist = cells[near], centres[near], fld.dist[reach][near]
     order = np.argsort(dist, kind="stable")
     for chunk in np.array_split(order, max(1, len(order) // 64)):  # nearest first, few casts
@@ -95,20 +142,33 @@ def view_cell(fld: DistanceField, free: FreeSpace, vmap: VoxelMap, focus: np.nda
     return None
 
 
+@dataclass(frozen=True)
+class Aim:
+    """Where to see the rest of a target from."""
+
+    path: np.ndarray | None
+    """Smoothed path from the start to the viewpoint of the first group that has one."""
+    unseeable: bool
+    """Frontier voxels are left and no reachable cell within reach sees any group of them:
+    what remains cannot be seen from the free space known around the UAV."""
+
+
 def view_path(free: FreeSpace, vmap: VoxelMap, start: np.ndarray, ges: Ges, max_dist: float,
-              view_distance: float) -> np.ndarray | None:
-    """Smoothed path from ``start`` to a viewpoint of ``ges``'s remaining unknown, or None
-    (no frontier voxel left, or no reachable cell sees it)."""
-    focus = focus_of(vmap, ges)
-    if focus is None:
-        return None
+              view_distance: float, sight: Sight) -> Aim:
+    """Path from ``start`` to a viewpoint of ``ges``'s remaining unknown (``foci``), searched
+    within ``max_dist`` of path; no path when no frontier voxel is left or none is seen."""
+    points = foci(vmap, ges)
+    if not points:
+        return Aim(None, unseeable=False)
     start = np.asarray(start, np.float64).reshape(3)
     fld = free.shortest_paths(start, max_dist)
-    cell = view_cell(fld, free, vmap, focus, view_distance)
-    if cell is None:
-        return None
-    pts = free.cell_centers(fld.cell_path(cell))
-    return free.smooth(np.vstack([start, pts]))
+    for candidates in points:
+        for focus in candidates:
+            cell = view_cell(fld, free, vmap, focus, view_distance, sight)
+            if cell is not None:
+                pts = free.cell_centers(fld.cell_path(cell))
+                return Aim(free.smooth(np.vstack([start, pts])), unseeable=False)
+    return Aim(None, unseeable=True)
 
 
 def turn_penalty(position: np.ndarray, velocity: np.ndarray, brake: float,
@@ -127,3 +187,6 @@ def turn_penalty(position: np.ndarray, velocity: np.ndarray, brake: float,
 
     return penalty
 
+
+MAX_GROUPS = 4
+"""Groups of a target's frontier voxels, largest first, a viewpoint is sought for."""

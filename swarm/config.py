@@ -198,10 +198,11 @@ class AgentSettings:
     unicast, the batches it lacks. Choice: one and a half share periods: a peer stays in
     contact until its next beacon is half a period overdue."""
     dwell_time: float = field(default=2.0, metadata=_range(0, lo_open=True))
-    """Simulated seconds a UAV scans at its target GES without its known share growing by 2%
-    (the explorer's DWELL_MIN_GAIN) before it gives up on the rest from there (from inside
-    the GES: deemed infeasible). Choice: 10 scans at 5 Hz. A safety net since GES end when
-    seen (seen_tolerance) and targets are viewed from viewpoints: a few % of targets end so."""
+    """Simulated seconds a UAV scans at its target GES without coming to know a tenth of what
+    is left to see there (the explorer's DWELL_MIN_GAIN) before it gives up on the rest from
+    there (from inside the GES: deemed infeasible). Choice: 10 scans at 5 Hz. A safety net
+    since GES end when seen (seen_tolerance) or visited (visit_tolerance) and targets are
+    viewed from viewpoints: 0-2% of targets end so (seed 0, maze and SubT)."""
     unreachable_rest: float = field(default=5.0, metadata=_range(0, lo_open=True))
     """Simulated seconds a target the UAV found no path to (or set aside) rests before it is
     tried again; a UAV that dwelt at a GES's edge sets the GES aside as long. Choice: five
@@ -212,6 +213,13 @@ class AgentSettings:
     than its free voxels (so a GES a few rays merely grazed stays open). Choice: 0.01, 80
     voxels of a 2 m GES, a patch of wall surface the rays' gaps left: at the 2 s dwell rule's
     give-ups, 12 of 16 GES held fewer (maze, a lone UAV). Voxels inside walls never count."""
+    visit_tolerance: float = field(default=0.03, metadata=_range(0, 1))
+    """A UAV that has flown to its target's last viewpoint (no other one sees more of it)
+    deems the GES explored there, without hovering, when its frontier voxels are at most this
+    share of its voxels. Choice: 0.03, 240 voxels of a 2 m GES: what a UAV at its viewpoint
+    still counts is mostly wall edges its rays graze (maze seed 0: a median ~1.5% at the
+    dwell's give-ups, in line of sight of the UAV for none of them). Dong et al. deem a GES
+    explored at 15% of it unknown, viewpoint gain aside."""
     view_distance: float = field(default=2.0, metadata=_range(0, lo_open=True))
     """Metres from a target's remaining frontier voxel within which a UAV's viewpoint lies
     (with line of sight to it, possibly outside the GES). Choice: half the sensing range, where

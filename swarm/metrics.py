@@ -22,9 +22,9 @@ the mean over the UAVs that had such ticks (None if none did).
 Motion: ``mean_speed`` = D_avg / T_tot (the horizon; paper Table III: 1.05-1.11 m/s),
 ``slow_share``: share of (UAV, tick) pairs up to the horizon with speed below SLOW_SPEED (how
 much of the run the UAVs hovered). ``target_ends``: how the agents' targets ended (explored,
-infeasible, safety net, no path, reassigned; agent.explorer.TARGET_ENDS), summed over agents
-from each one's ``/agent/summary`` (its last ``/agent/status`` when it was killed), and
-``safety_net_share`` their share ended by the dwell safety net.
+visited, infeasible, unseeable, safety net, no path, reassigned; agent.explorer.TARGET_ENDS),
+summed over agents from each one's ``/agent/summary`` (its last ``/agent/status`` when it
+was killed), and ``safety_net_share`` their share ended by the dwell safety net.
 
 Overlap: share of the volume seen by the horizon that more than one UAV has seen
 (``multi_seen_m3 / seen_m3`` of ``/world/coverage``; None for logs without the field).

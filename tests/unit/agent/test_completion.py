@@ -11,13 +11,15 @@ from __future__ import annotations
 import numpy as np
 
 from agent.explorer import MAX_STALLED_LEGS
+from agent.freespace import FreeSpace
 from agent.mapping import FREE, FRONTIER, INFEASIBLE, OCCUPIED, MapParams, VoxelMap
-from agent.viewpoint import focus_of, is_seen, sees, turn_penalty
-from tests.unit.agent.scenario import SCENARIO
+from agent.viewpoint import Sight, foci, is_seen, sees, turn_penalty, view_path
+from tests.unit.agent.scenario import SCENARIO, explorer_params
 from tests.unit.agent.test_explorer_rules import Z, corridor_world, explorer, fly, goal_is
 
 GES = (0, 0, 0)
 TOL = SCENARIO.agent.seen_tolerance
+RUN = explorer_params((0.0, 0.0, 0.0), (6.0, 4.0, 2.0))
 
 
 def vmap() -> VoxelMap:
@@ -76,13 +78,45 @@ def test_unseen_free_space_behind_a_corner_keeps_it_open():
     setv(m, (x == 10) & (y < 12), OCCUPIED)
     assert len(m.frontier_voxels(GES)) >= 8 * 20
     assert not is_seen(m, GES, TOL)
-    focus = focus_of(m, GES)
-    assert focus is not None and focus[0] > 1.0 and focus[1] > 1.2  # around the corner
+    (group,) = foci(m, GES)  # one group: the unknown around the corner
+    focus = group[0]
+    assert focus[0] > 1.0 and focus[1] > 1.2  # around the corner
     eyes = focus + np.array([[-0.6, 0.0, 0.0], [-0.6, 0.05, 0.4], [-0.3, -0.6, 0.0]])
     # straight on and from above see it; the third ray would cross the wall's unknown corner
     assert sees(m, eyes, focus).tolist() == [True, True, False]
     setv(m, (x == 7) & (z >= 11), OCCUPIED)  # a screen before the second eye
     assert sees(m, eyes, focus).tolist() == [True, False, False]
+
+
+def test_a_line_of_sight_cannot_slip_between_voxels_touching_at_an_edge():
+    m = vmap()
+    setv(m, np.ones(m.shape, bool), FREE)
+    # two occupied voxels meeting at an edge, on the diagonal between eye and point
+    m.grid[10, 11, 10] = OCCUPIED
+    m.grid[11, 10, 10] = OCCUPIED
+    c = lambda i, j, k: m.origin + (np.array([i, j, k]) + 0.5) * m.voxel  # noqa: E731
+    eye, point = c(8, 8, 10), c(13, 13, 10)
+    assert sees(m, eye, point).tolist() == [False]
+    m.grid[10, 11, 10] = FREE
+    m.grid[11, 10, 10] = FREE
+    assert sees(m, eye, point).tolist() == [True]
+
+
+def test_frontier_voxels_on_two_sides_of_a_wall_are_two_foci_largest_first():
+    m = vmap()
+    x, y, z = ix()
+    # free on both sides of an unknown slab; the far side only for y < 1 m: a smaller face
+    setv(m, (x < 5) | ((x > 14) & (y <= 9)), FREE)
+    near, far = foci(m, GES)
+    assert (near[:, 0] < 1.0).all() and (far[:, 0] > 1.4).all()
+
+
+def test_the_sight_is_the_sensors_cone():
+    sight = Sight(range=4.0, half_fov=np.radians(55.0))
+    eyes = np.array([[0, 0, 1.0], [0, 0, 2.5], [1.0, 0, 1.0], [5.0, 0, 0]])
+    # level, straight above, 45 degrees below, out of range
+    assert sight.covers(eyes, np.zeros(3)).tolist() == [False, False, True, False]
+    assert sight.covers(np.array([[3.0, 0, 0.0]]), np.zeros(3)).tolist() == [True]
 
 
 def test_a_ges_a_few_rays_only_grazed_stays_open():
@@ -112,3 +146,30 @@ def test_a_target_whose_legs_keep_failing_is_deemed_infeasible_and_not_taken_aga
     assert taken == tries  # set aside tries - 1 times, then given up for good
     assert ex.map.stage((3, 0, 0)) == INFEASIBLE and not any(aims[-50:])
     assert ex.target_ends["infeasible"] == 1 and ex.target_ends["no path"] == tries - 1
+
+
+def walled_room(door_width: float) -> tuple[VoxelMap, FreeSpace]:
+    """The 6 x 4 x 2 m room of test_freespace cut at x = 3 m by a wall (with a door when
+    ``door_width`` > 0), all known but a pocket of unknown beyond the wall, in GES (1, 0, 0)."""
+    vm = VoxelMap(RUN.map)
+    x, y, z = vm.origin[:, None, None, None] + (np.indices(vm.shape) + 0.5) * vm.voxel
+    grid = np.full(vm.shape, FREE, np.uint8)
+    grid[(np.abs(x - 3.0) < 0.1) & (np.abs(y - 2.0) >= door_width / 2)] = OCCUPIED
+    grid[:, :, 0] = OCCUPIED
+    grid[(x > 3.3) & (x < 3.6) & (y > 0.5) & (y < 1.5) & (z > 0.5) & (z < 1.5)] = 0  # unknown
+    idx = np.flatnonzero(grid.reshape(-1))
+    vm.apply(idx, grid.reshape(-1)[idx])
+    return vm, FreeSpace(vm, RUN.free)
+
+
+def test_the_rest_of_a_ges_beyond_a_wall_is_unseeable_until_a_door_leads_there():
+    start, ges = np.array([1.0, 1.0, 1.0]), (1, 0, 0)
+    vm, fs = walled_room(0.0)
+    aim = view_path(fs, vm, start, ges, 10.0, RUN.settings.view_distance, RUN.sight)
+    assert aim.unseeable and aim.path is None
+    vm, fs = walled_room(1.4)
+    aim = view_path(fs, vm, start, ges, 10.0, RUN.settings.view_distance, RUN.sight)
+    assert not aim.unseeable and aim.path is not None
+    end = aim.path[-1]
+    assert end[0] > 3.1  # seen from beyond the wall, through the door
+    assert RUN.sight.covers(end[None, :], foci(vm, ges)[0]).any()

@@ -20,7 +20,7 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from agent.explorer import DWELL_MIN_GAIN, DWELL_STRIKES, MAX_STALLED_LEGS, Decision, Explorer
+from agent.explorer import DWELL_STRIKES, MAX_STALLED_LEGS, Decision, Explorer
 from agent.mapping import EXPLORED, FREE, FRONTIER, INFEASIBLE, encode_delta
 from swarm import wire
 from tests.unit.agent.scenario import explorer_params
@@ -156,7 +156,7 @@ def test_a_dwell_goes_on_while_scanning_still_adds_to_the_target():
                        scans=scans):
         assert goal_is(ex, d, TARGET), f"gave up at tick {k} while still learning"
         known.append(ex.map.known_fraction(TARGET))
-    assert known[-1] - known[0] >= reveals * DWELL_MIN_GAIN  # it did learn all along
+    assert known[-1] - known[0] >= reveals * 0.05  # it did learn all along
     assert ex.map.stage(TARGET) == FRONTIER
     # once it stops learning, it gives up dwell_ticks later
     rest = fly(ex, inside_world(ex), np.array([2.5, 3.0, Z]),
