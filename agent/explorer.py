@@ -141,6 +141,8 @@ class Explorer:
             deltas.extend(self._merge(share, k))
         self._mark_seen(deltas)
         before, self._end_reason = self.target_ges, None
+        if self._near_viewpoint(position):
+            self._visited(self.target_ges)  # before the allocation, which then runs at once
         report = self.updater.step(position, deltas)
         for h in report.added_history:
             self._pending.history.append(self.graph.position(h))
@@ -403,9 +405,14 @@ class Explorer:
         elif k - self._dwell_since >= self.params.dwell_ticks:
             self._give_up(k, position, "safety net")
 
+    def _near_viewpoint(self, position: np.ndarray) -> bool:
+        """On the final leg to a target still open, within VISIT_RADIUS of the path's end."""
+        return self._final_leg and self._target_valid() and bool(len(self.path)) and \
+            float(np.linalg.norm(self.path[-1] - position)) < VISIT_RADIUS
+
     def _visited(self, ges: Ges) -> bool:
-        """At the target's last viewpoint: explored if what is left is within visit_tolerance
-        (the rest is edges the rays graze; the UAV flies on instead of hovering)."""
+        """Near the target's viewpoint: explored if what is left is within visit_tolerance
+        (the rest is edges the rays graze; the UAV flies on instead of braking to hover)."""
         _, _, total = self.map.ges_counts(ges)
         if len(self.map.frontier_voxels(ges)) > self.s.visit_tolerance * total:
             return False
@@ -540,6 +547,9 @@ MIN_LEG_PROGRESS = 1.0
 MAX_STALLED_LEGS = 3
 """Legs toward a far target that bring it less than MIN_LEG_PROGRESS (m of graph distance)
 closer, in a row, before the target is set aside as unreachable for now."""
+VISIT_RADIUS = 1.0
+"""Distance (m) to the final leg's end within which a target with little left is deemed
+visited: before the UAV brakes for the viewpoint (Dong et al. re-target within 1 m of it)."""
 ARRIVAL_RADIUS = 0.4
 """Distance (m) to a path's end within which the leg counts as flown (the next one is planned,
 or the dwell at the target runs): two planning cells, so the UAV need not settle exactly on

@@ -5,6 +5,7 @@ batches, so that one GES (or two) is the only frontier: the target. The UAV is f
 where its path ends, short of it, or held), and what is asserted is what the explorer shows:
 its Decision's goal and path, the map's GES stages and the batches it sends its peer.
 
+- Visited: a UAV at its target's viewpoint with little of it left deems it explored at once.
 - Dwell: a UAV at its target GES gives up on it only when scanning stops adding to it. From
   inside, it deems the GES infeasible and tells the peers; from its edge, it first sets it
   aside and deems it infeasible the second time.
@@ -118,6 +119,21 @@ def told_peer(packets: list[wire.Packet], ges: tuple[int, int, int], stage: int)
 def inside_world(ex: Explorer) -> wire.Batch:
     """The target's far half (x in [3, 4) m) unknown; the UAV can hover inside the rest."""
     return known_but(ex, (3.0, 2.0, 0.0), (4.0, 4.0, 2.0))
+
+
+def test_a_target_with_little_left_is_explored_at_its_viewpoint_without_a_dwell():
+    # a 0.6 x 0.6 x 1 m block of the target unknown (4.5% of it: open by the 97% rule),
+    # 216 frontier voxels on its faces (2.7%): more than seen_tolerance, within visit_tolerance
+    ex = explorer()
+    world = known_but(ex, (3.0, 2.0, 0.0), (3.6, 2.6, 1.0))
+    flight = list(fly(ex, world, np.array([2.5, 3.0, Z]), range(20)))
+    assert goal_is(ex, flight[0][1], TARGET) and len(flight[0][1].path)
+    k = dropped_at(ex, iter(flight))
+    assert k is not None and k <= 3  # at the first viewpoint, not dwell_ticks later
+    assert ex.map.stage(TARGET) == EXPLORED and ex.target_ends["visited"] == 1
+    assert "safety net" not in ex.target_ends
+    after = [p for _, d, _ in flight[k:] for p in d.packets]
+    assert told_peer(after, TARGET, EXPLORED)
 
 
 def test_a_dwell_inside_the_target_that_learns_nothing_deems_it_infeasible():
