@@ -6,9 +6,12 @@ is the only code that moves these over Zenoh, so this whole loop is testable in-
 
 Choices where the paper is open:
 
-* Allocation (extension + distances + partition + assignment) runs every ``alloc_period``
-  and again at once when the current target is finished (explored, infeasible or gone), so a
-  UAV never idles until the next period; tau times each of them.
+* Allocation (extension + distances + partition + assignment) runs every ``alloc_period``;
+  tau times each. With ``replan = "paper"`` (the default, III-B) a UAV whose target is done
+  between allocations picks the next from the partition in force, read on the graph of now,
+  the frontiers it found since given to it by the paper's rule (``agent.planner``); with
+  ``"immediate"`` the allocation also runs again at once. An allocation takes effect
+  ``alloc_latency`` after it starts (the UAV flies its plan meanwhile).
 * Targets are base-graph frontier nodes of the UAV's own part (extension nodes shape the
   partition; they are undiscovered, so no path leads into them). Far ones are approached leg
   by leg along the graph; the final leg goes over known free space to a viewpoint of the
@@ -37,7 +40,7 @@ Choices where the paper is open:
 from __future__ import annotations
 
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -58,7 +61,13 @@ from agent.mapping import (
 )
 from agent.params import ExplorerParams
 from agent.partition import Allocation, allocate
-from agent.planner import choose_target, graph_route
+from agent.planner import (
+    assign_new_frontiers,
+    base_frontier,
+    carry_over,
+    choose_target,
+    graph_route,
+)
 from agent.update import GraphUpdater
 from agent.viewpoint import mark_seen, turn_penalty, view_path
 from swarm.wire import Packet, Share
@@ -120,6 +129,8 @@ class Explorer:
         self.target_ends: Counter[str] = Counter()
         """How targets ended (TARGET_ENDS), for the status and summary records."""
         self.taus: list[float] = []
+        self._pending_allocs: deque[tuple[int, ExplorationGraph, Allocation]] = deque()
+        """Allocations computed but not yet in force (alloc_latency): (due tick, G_ext, it)."""
         self.merged_batches = 0
 
     # ------------------------------------------------------------------ one tick
@@ -141,7 +152,7 @@ class Explorer:
             deltas.extend(self._merge(share, k))
         self._mark_seen(deltas)
         before, self._end_reason = self.target_ges, None
-        if self._near_viewpoint(position):
+        if self.target_ges is not None and self._near_viewpoint(position):
             self._visited(self.target_ges)  # before the allocation, which then runs at once
         report = self.updater.step(position, deltas)
         for h in report.added_history:
@@ -151,12 +162,19 @@ class Explorer:
             self._cut_batch(t)
 
         allocated, tau_ms = False, 0.0
+        if self._pending_allocs and k >= self._pending_allocs[0][0]:
+            self._install(k, position)
         periodic = k % self.params.alloc_ticks == 0
-        if periodic or (not self._target_valid() and k >= self._retry_k):
+        retry = not self._target_valid() and k >= self._retry_k
+        if periodic or (retry and self.s.replan == "immediate"):
             tau_ms = self._allocate(k, position)
             allocated = True
             if self.target_ges is None:
                 self._retry_k = k + self.params.alloc_ticks  # nothing to do: the next period
+        elif retry:
+            self._choose_between(k, position)
+            if self.target_ges is None:
+                self._retry_k = k + self.params.alloc_ticks
         elif self._at_path_end(position):
             self._next_leg(k, position)
         elif not self._path_clear(position) and not self._plan(position):
@@ -281,27 +299,54 @@ class Explorer:
                      uav_positions=uav_positions, rng=self.rng, origin=self.params.map.box_min,
                      window=self.s.samp_window, samples=self.s.samp_samples)
         alloc = allocate(ext, self.s.method, self.s.metric, rng=self.rng,
-                         max_iter=self.s.kmedoids_iters)
+                         max_iter=self.s.kmedoids_iters,
+                         cell_medoids=self.s.planning_medoid == "cell")
         tau_ms = (time.perf_counter() - start) * 1000
         self.taus.append(tau_ms)
-        self.extended, self.allocation = ext, alloc
-        self._choose(k, position)
+        latency = self.params.alloc_latency_ticks
+        if latency == 0:
+            self.extended, self.allocation = ext, alloc
+            self._choose(k, position, ext, alloc)
+        else:
+            self._pending_allocs.append((k + latency, ext, alloc))
+            if not self._target_valid():
+                self._choose_between(k, position)
         return tau_ms
 
-    def _choose(self, k: int, position: np.ndarray) -> None:
-        """The best target there is a path to; targets without one rest for a while."""
-        ext, alloc = self.extended, self.allocation
-        assert ext is not None and alloc is not None
+    def _install(self, k: int, position: np.ndarray) -> None:
+        """The latest allocation whose latency has run out takes effect, read on the graph of
+        now (``planner.carry_over``), and targets are chosen from it."""
+        while self._pending_allocs and self._pending_allocs[0][0] <= k:
+            _, self.extended, self.allocation = self._pending_allocs.popleft()
+        self._choose_between(k, position)
+
+    def _choose_between(self, k: int, position: np.ndarray) -> None:
+        """A target from the partition in force, on the graph of now, with the frontiers found
+        since given by the paper's rule (``planner.assign_new_frontiers``); none before the
+        first allocation."""
+        if self.allocation is None or self.extended is None:
+            return
+        alloc = carry_over(self.allocation, self.extended, self.graph)
+        alloc = assign_new_frontiers(self.graph, alloc, self.uav, self.graph.nodes_of_kind("F"))
+        self._choose(k, position, self.graph, alloc)
+
+    def _choose(self, k: int, position: np.ndarray, graph: ExplorationGraph,
+                alloc: Allocation) -> None:
+        """The best target of ``alloc`` on ``graph`` there is a path to; targets without one
+        rest for a while."""
         self._unreachable = {g: until for g, until in self._unreachable.items() if until > k}
         if self._finishing(position, k * self.dt):
             return
-        excluded = {n for n in ext.nodes_of_kind("F") if ext.ges_of(n) in self._unreachable}
+        excluded = {n for n in graph.nodes_of_kind("F") if graph.ges_of(n) in self._unreachable}
         penalty = turn_penalty(position, self.velocity, self.params.brake) \
             if self.s.turn_cost else None
         for _ in range(MAX_TARGET_TRIES):
-            target = choose_target(ext, alloc, self.uav, w_uav=self.s.w_uav,
-                                   w_medoid=self.s.w_medoid, exclude=excluded, penalty=penalty)
-            ges = None if target is None else ext.ges_of(target)
+            target = choose_target(graph, alloc, self.uav, w_uav=self.s.w_uav,
+                                   w_medoid=self.s.w_medoid, exclude=excluded, penalty=penalty,
+                                   include_extension=self.s.extension_targets)
+            if target is not None:
+                target = base_frontier(graph, target)
+            ges = None if target is None else graph.ges_of(target)
             if ges is not None and ges == self.target_ges and len(self.path) \
                     and self._path_clear(position):
                 return  # same target, path still good: keep flying it

@@ -43,6 +43,8 @@ class ExplorerParams:
     share: ShareParams
     alloc_ticks: int
     """Ticks between two periodic allocations."""
+    alloc_latency_ticks: int
+    """Ticks from an allocation's start until it takes effect (0: in the same tick)."""
     dwell_ticks: int
     """Ticks of scanning at the target GES without learning more before giving up on it."""
     unreachable_ticks: int
@@ -77,11 +79,24 @@ class ExplorerParams:
                 contact_ticks=to_ticks(agent.contact_timeout, dt),
             ),
             alloc_ticks=alloc_ticks,
+            alloc_latency_ticks=round(alloc_latency(agent) / dt),
             dwell_ticks=to_ticks(agent.dwell_time, dt),
             unreachable_ticks=to_ticks(agent.unreachable_rest, dt),
             sight=_sight(world),
             brake=BRAKE_FRACTION * world.max_accel,
         )
+
+
+PAPER_TAU = {("voronoi", "std"): 3e-4}
+"""The paper's Table III tau (s) per (method, extension); 1.1 s for every other."""
+PAPER_TAU_OTHERS = 1.1
+
+
+def alloc_latency(agent: AgentSettings) -> float:
+    """``agent.alloc_latency`` in seconds: the number, or for ``"paper"`` Table III's tau."""
+    if agent.alloc_latency == "paper":
+        return PAPER_TAU.get((agent.method, agent.ext), PAPER_TAU_OTHERS)
+    return float(agent.alloc_latency)
 
 
 def _sight(world: WorldSettings) -> Sight:

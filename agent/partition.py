@@ -28,6 +28,7 @@ Readings of steps the paper leaves open:
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -117,6 +118,15 @@ def _voronoi(ctx: Context, *, rng: np.random.Generator | None, max_iter: int) ->
     for u, c in ctx.uav_cols.items():
         owner[c] = u
     return MethodResult(owner, dict(ctx.uav_cols))
+
+
+def _cell_medoid(ctx: Context, owner: np.ndarray, uav: int, own_col: int) -> int:
+    """The closeness medoid of ``uav``'s part, M nodes excluded (its M node if none)."""
+    members = np.flatnonzero((owner == uav) & ~ctx.mobile)
+    if len(members) == 0:
+        return own_col
+    first = int(members[np.argmin(ctx.rank[members])])
+    return ctx.medoid_update(ctx, members, first)
 
 
 # --------------------------------------------------------------------------- k-medoids
@@ -276,14 +286,17 @@ def allocate(
     *,
     max_iter: int,
     rng: np.random.Generator | None = None,
+    cell_medoids: bool = False,
 ) -> Allocation:
     """Partition `graph` among its M nodes' UAVs; few-source Dijkstra, exact pruned medoids.
 
     `max_iter` bounds the K-medoids updates (the scenario's `agent.kmedoids_iters`). `rng` is
     passed to the method; the built-in methods are deterministic and ignore it.
+    `cell_medoids` (`agent.planning_medoid = "cell"`): a Voronoi part's medoid is the
+    closeness medoid of its non-M nodes instead of the UAV's M node.
     """
     return allocate_with(graph, method, metric, Distances, pruned_medoid,
-                         max_iter=max_iter, rng=rng)
+                         max_iter=max_iter, rng=rng, cell_medoids=cell_medoids)
 
 
 def allocate_with(
@@ -295,6 +308,7 @@ def allocate_with(
     *,
     max_iter: int,
     rng: np.random.Generator | None,
+    cell_medoids: bool = False,
 ) -> Allocation:
     """`allocate` with another row cache and medoid update (the tests' all-pairs reference)."""
     fn = METHODS[method]
@@ -315,6 +329,9 @@ def allocate_with(
         medoid_update=medoid_update,
     )
     res: MethodResult = fn(ctx, rng=rng, max_iter=max_iter)
+    if cell_medoids and method == "voronoi":
+        res = dataclasses.replace(res, medoid={u: _cell_medoid(ctx, res.owner, u, c)
+                                               for u, c in res.medoid.items()})
     uav_rows = dict(zip(uav_cols, dist.rows(list(uav_cols.values())), strict=True))
     medoid_rows = {u: dist.row(c) for u, c in res.medoid.items()}
     ids = space.ids

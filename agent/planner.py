@@ -18,6 +18,12 @@ Readings of steps the paper leaves open:
 * New frontiers (between allocations) go to the discovering UAV when a graph neighbour is in
   its part, or when they are strictly closer to its medoid than to every other medoid;
   otherwise they stay unowned until the next allocation.
+* Between allocations a partition is read on the base graph of the current tick
+  (``carry_over``): owners of the nodes still there; extension nodes dropped (their ids are
+  reused by nodes added since); a medoid no longer there (or an extension node) moved to the
+  graph node nearest its position.
+* An extension node chosen as a target (``agent.extension_targets``) is flown to through the
+  base frontier it extends (``base_frontier``): no path leads into an undiscovered GES.
 """
 
 from __future__ import annotations
@@ -153,6 +159,39 @@ def assign_new_frontiers(
         if np.isfinite(d_mine) and all(d_mine < dist.from_node(m)[col] for m in others):
             owner[n] = uav
     return dataclasses.replace(allocation, owner=owner)
+
+
+def carry_over(allocation: Allocation, extended: ExplorationGraph, graph: ExplorationGraph,
+               ) -> Allocation:
+    """``allocation``, made on ``extended``, read on ``graph``, a later base graph (module
+    docstring); no distance rows are carried."""
+    def kept(n: int) -> bool:
+        return extended.has_node(n) and not extended.is_extension(n) and graph.has_node(n)
+
+    owner = {n: u for n, u in allocation.owner.items() if kept(n)}
+    medoid = {}
+    if len(graph):
+        ids, coords = graph.to_csr()[0], graph.coords()
+        for u, m in allocation.medoid.items():
+            if kept(m):
+                medoid[u] = m
+            elif u in allocation.medoid_pos:
+                near = np.argmin(np.linalg.norm(coords - allocation.medoid_pos[u], axis=1))
+                medoid[u] = int(ids[near])
+    ids, _, index = graph.to_csr()
+    return dataclasses.replace(allocation, owner=owner, medoid=medoid, uav_node=graph.uavs(),
+                               ids=ids, index=index, uav_rows={}, medoid_rows={}, rows={},
+                               revision=(-1, -1))
+
+
+def base_frontier(graph: ExplorationGraph, node: int) -> int:
+    """``node`` if it is a base-graph F node, else the base F node it extends: its nearest
+    neighbour by edge length that is one (ties by position); ``node`` when it has none."""
+    if not graph.is_extension(node):
+        return node
+    parents = [(length, tuple(graph.position(n)), n) for n, length in graph.iter_neighbors(node)
+               if graph.kind(n) == "F" and not graph.is_extension(n)]
+    return min(parents)[2] if parents else node
 
 
 def graph_route(graph: ExplorationGraph, src: int, dst: int,

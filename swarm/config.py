@@ -164,6 +164,26 @@ class AgentSettings:
     metric: str = field(default="geodesic", metadata=_choices("geodesic", "euclidean"))
     ext: str = field(default="ext", metadata=_choices("std", "ext", "samp"))
     alloc_period: float = field(default=1.0, metadata=_range(0, lo_open=True))
+    replan: str = field(default="paper", metadata=_choices("paper", "immediate"))
+    """When a UAV's partition is recomputed. ``paper`` (III-B: "the planning stage is
+    decoupled from the allocation stage"): every alloc_period only; a UAV whose target is done
+    in between picks the next from its last partition, the frontiers it has discovered since
+    given to it by the paper's rule (adjacent to its part, or nearer its medoid than any
+    other). ``immediate``: also at once whenever the target is done, so the partition is never
+    older than the target."""
+    alloc_latency: float | str = field(default=0.0, metadata={**_range(0), **_choices("paper")})
+    """Simulated seconds from an allocation's start until it takes effect (the UAV flies its
+    previous plan meanwhile): a number, or ``paper``, Table III's tau per configuration
+    (3e-4 s for Voronoi-Std, 1.1 s for every other). Choice: 0, the allocation takes effect in
+    the tick it is computed."""
+    planning_medoid: str = field(default="uav", metadata=_choices("uav", "cell"))
+    """The medoid of a Voronoi part in the planning score (w_medoid): ``uav``, the UAV's own
+    M node (the paper: UAVs act as medoids), or ``cell``, the closeness medoid of the UAV's
+    Voronoi cell of G_ext (what "avoids planning toward overly peripheral regions" needs to
+    mean anything for Voronoi). K-medoid parts keep their cluster medoid either way."""
+    extension_targets: bool = False
+    """Whether F nodes added by an extension may be targets. Choice: no; they are undiscovered
+    GES of unknown reachability that shape the partition."""
     voxel: float = field(default=0.1, metadata=_range(0, lo_open=True))
     ges_size: float = field(default=2.0, metadata=_range(0, lo_open=True))
     explored_fraction: float = field(default=0.97, metadata=_range(0, 1, lo_open=True))
@@ -366,9 +386,15 @@ def _convert(tp: Any, v: Any, where: str) -> Any:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
     if origin in (Union, types.UnionType):
-        if v is None:
+        if v is None and type(None) in args:
             return None
-        return _convert(next(a for a in args if a is not type(None)), v, where)
+        options = [a for a in args if a is not type(None)]
+        for a in options[:-1]:
+            try:
+                return _convert(a, v, where)
+            except ConfigError:
+                continue
+        return _convert(options[-1], v, where)
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return _build(tp, v, where)
     if tp is bool:
@@ -401,9 +427,12 @@ def _convert(tp: Any, v: Any, where: str) -> Any:
 
 def _validate(f: dataclasses.Field, value: Any, where: str) -> None:
     choices = list(f.metadata.get("choices", ())) + _CHOICES.get(where.split("[")[0], [])
-    if choices and value not in choices:
+    numeric = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if "range" in f.metadata and choices and not numeric and value not in choices:
+        raise ConfigError(where, f"{value!r} is neither a number nor one of {', '.join(choices)}")
+    if choices and value not in choices and not ("range" in f.metadata and numeric):
         raise ConfigError(where, f"{value!r} is not one of {', '.join(choices)}")
-    if "range" in f.metadata:
+    if "range" in f.metadata and numeric:
         lo, hi, lo_open = f.metadata["range"]
         if lo is not None and (value < lo or (lo_open and value == lo)):
             bound = f"> {lo}" if lo_open else f">= {lo}"
