@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agent.explorer import MAX_STALLED_LEGS
+from agent.flight import MAX_STALLED_LEGS
 from agent.freespace import FreeSpace
 from agent.mapping import FREE, FRONTIER, INFEASIBLE, OCCUPIED, MapParams, VoxelMap
 from agent.viewpoint import Sight, foci, is_seen, sees, turn_penalty, view_path

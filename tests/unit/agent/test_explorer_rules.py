@@ -21,7 +21,8 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from agent.explorer import DWELL_STRIKES, MAX_STALLED_LEGS, Decision, Explorer
+from agent.explorer import Decision, Explorer
+from agent.flight import DWELL_STRIKES, MAX_STALLED_LEGS
 from agent.mapping import EXPLORED, FREE, FRONTIER, INFEASIBLE, encode_delta
 from swarm import wire
 from tests.unit.agent.scenario import explorer_params

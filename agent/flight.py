@@ -1,0 +1,312 @@
+"""How a UAV flies to its target and decides, there, that it is done (the explorer's final leg).
+
+``TargetFlight`` is the part of ``agent.explorer.Explorer`` that plans legs toward the target
+GES and reads what the UAV finds at the end of them; the explorer chooses the targets. Readings
+of what the paper leaves open (its stage 3 "fully explored or deemed infeasible"):
+
+* Far targets are approached leg by leg along the graph (LOCAL_PLAN); the final leg goes over
+  known free space to a viewpoint of the target's remaining unknown (``agent.viewpoint``; into
+  the GES when no cell sees it), re-aimed up to MAX_AIMS times as what is left moves.
+* Within VISIT_RADIUS of the final leg's end, a target with at most ``visit_tolerance`` of it
+  left as frontier voxels is explored ("visited"), before the UAV brakes for its viewpoint.
+  When no reachable cell sees any of the rest, it is given up at once ("unseeable").
+* The dwell (``dwell_time`` at the path's end coming to know less than DWELL_MIN_GAIN of what
+  is left) is a safety net: from inside the GES it deems it infeasible, from its edge it first
+  sets it aside and deems it infeasible the DWELL_STRIKES-th time.
+* A target the UAV finds no path to (or whose legs stall) is set aside for ``unreachable_rest``
+  and deemed infeasible for good, and the peers told, the ``no_path_tries``-th time.
+* New paths start at the UAV's stopping point when that drift is clear, so flight does not stop.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+
+from agent.freespace import FreeSpace
+from agent.graph import ExplorationGraph
+from agent.mapping import EXPLORED, FRONTIER, INFEASIBLE, Ges, VoxelMap
+from agent.params import ExplorerParams
+from agent.planner import graph_route
+from agent.update import GraphUpdater
+from agent.viewpoint import view_path
+from swarm.config import AgentSettings
+
+
+class TargetFlight:
+    """Legs toward ``target_ges`` and the rules at their end; state the explorer sets up."""
+
+    uav: int
+    params: ExplorerParams
+    s: AgentSettings
+    map: VoxelMap
+    free: FreeSpace
+    graph: ExplorationGraph
+    updater: GraphUpdater
+    velocity: np.ndarray
+    target_ges: Ges | None
+    path: np.ndarray
+    _final_leg: bool
+    _reach: float
+    _stalled_legs: int
+    _aims: int
+    _dwell_since: int | None
+    _dwell_known: int
+    _dwell_gain: float
+    _dwell_strikes: dict[Ges, int]
+    _unreachable: dict[Ges, int]
+    _no_path: Counter[Ges]
+    _end_reason: str | None
+
+    def _changed_ges(self, ges: Ges) -> None:
+        """Tell the peers of ``ges``'s new stage through the next batch (the explorer's)."""
+        raise NotImplementedError
+
+    def _target_valid(self) -> bool:
+        if self.target_ges is None:
+            return False
+        return self.map.stage(self.target_ges) == FRONTIER and \
+            self.graph.frontier_of(self.target_ges) is not None
+
+    def _at_path_end(self, position: np.ndarray) -> bool:
+        return bool(len(self.path)) and \
+            float(np.linalg.norm(self.path[-1] - position)) < ARRIVAL_RADIUS
+
+    def _path_clear(self, position: np.ndarray) -> bool:
+        """Whether the rest of the path is still traversable (new obstacles may have been
+        mapped): its segments sampled every PATH_CHECK_STEP must lie in traversable cells.
+
+        Sampled from the waypoint behind the UAV on, never from the path's first point (where
+        the UAV was when it planned, possibly within the clearance of a wall it flies along).
+        """
+        if len(self.path) < 3:
+            return True
+        pts = self.path.astype(np.float64)
+        ahead = int(np.argmin(np.linalg.norm(pts - position, axis=1)))
+        rest = pts[max(ahead - 1, 1):]
+        if len(rest) < 2:
+            return True
+        seg = np.diff(rest, axis=0)
+        n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / PATH_CHECK_STEP).astype(int), 1)
+        samples = np.vstack([a + np.outer(np.arange(m) / m, d)
+                             for a, d, m in zip(rest[:-1], seg, n, strict=True)] + [rest[-1:]])
+        return bool(self.free.is_traversable(samples).all())
+
+    def _plan(self, position: np.ndarray) -> bool:
+        """Path toward the target GES; False when there is none.
+
+        Near targets (graph distance up to LOCAL_PLAN) get a direct free-space path into the
+        GES; far ones a path to the farthest node of the graph path within that distance, so
+        every search stays in a small window and the graph's own structure guides the rest.
+        """
+        self.path = np.zeros((0, 3), np.float32)
+        if self.target_ges is None:
+            return False
+        me = self.graph.uav_node(self.uav)
+        goal = self.graph.frontier_of(self.target_ges)
+        if me is None or goal is None:
+            return False
+        route = graph_route(self.graph, me, goal)
+        if route is None:
+            return False
+        nodes, dist = route
+        reach = float(dist[-1])
+        self._reach = reach
+        self._final_leg = reach <= LOCAL_PLAN
+        start = self._stopping_point(position)
+        if self._final_leg:
+            radius = _search_radius(reach)
+            path = view_path(self.free, self.map, start, self.target_ges, radius,
+                             self.s.view_distance, self.params.sight).path
+            if path is None:  # no viewpoint sees the rest: into the GES, as its HF edge goes
+                path = self.updater.path_to_ges(start, self.target_ges, radius)
+        else:
+            i = int(np.searchsorted(dist, LOCAL_PLAN, side="right")) - 1
+            via = nodes[max(i, 1)]
+            path = self.free.path(start, self.graph.position(via),
+                                  _search_radius(float(dist[max(i, 1)])))
+        if path is None:
+            return False
+        if start is not position:
+            path = np.vstack([position, path])
+        self.path = np.asarray(path, np.float32)
+        return True
+
+    def _stopping_point(self, position: np.ndarray) -> np.ndarray:
+        """Where a new path should start so that momentum is planned for: where the UAV would
+        stop braking now if that drift is in line of sight (every sample amid traversable
+        cells, as the smoothed path itself), else the UAV itself. A sample merely inside a
+        traversable cell may lie a half cell nearer the wall than the cell's centre: a UAV
+        sinking toward the floor planned from ever lower stopping points until it touched."""
+        v = self.velocity
+        speed = float(np.linalg.norm(v))
+        if speed < DRIFT_MIN_SPEED:
+            return position
+        stop = position + v * (speed / (2.0 * self.params.brake))
+        return stop if self.free.line_of_sight(position, stop) else position
+
+    def _next_leg(self, k: int, position: np.ndarray) -> None:
+        """At the end of the path: plan the next leg; if there is none to fly (the UAV is at
+        its target GES) and scanning stops adding to what is known of it, what is left cannot
+        be seen from there. From inside the GES that means from its free space: it is deemed
+        infeasible (paper stage 3) and the peers are told through the next batch. A UAV that
+        could only reach the GES's edge sets it aside instead (another approach, or a peer, may
+        see the rest), and deems it infeasible the DWELL_STRIKES-th time."""
+        if self.target_ges is None:
+            return
+        if not self._final_leg:
+            before = self._reach
+            if not self._plan(position):
+                self.target_ges = None
+            elif self._reach > before - MIN_LEG_PROGRESS:
+                self._stalled_legs += 1
+                if self._stalled_legs >= MAX_STALLED_LEGS:  # routes swing: leave it for a while
+                    self._no_path_to(self.target_ges, k)
+                    self.target_ges, self.path = None, np.zeros((0, 3), np.float32)
+            else:
+                self._stalled_legs = 0
+            if self.target_ges is None or not self._at_path_end(position):
+                self._dwell_since = None
+                return
+        elif self._visited(self.target_ges):
+            return
+        elif self._aims < MAX_AIMS:
+            outcome = self._aim_again(position)
+            if outcome == _AIMED:
+                self._aims += 1
+                self._dwell_since = None
+                return
+            if outcome == _UNSEEABLE:
+                self._give_up(k, position, "unseeable")
+                return
+        free, occupied, _ = self.map.ges_counts(self.target_ges)
+        known = free + occupied
+        if self._dwell_since is None or known >= self._dwell_known + self._dwell_gain:
+            # (re)start: still learning, keep scanning
+            left = len(self.map.frontier_voxels(self.target_ges))
+            self._dwell_since, self._dwell_known = k, known
+            self._dwell_gain = max(DWELL_MIN_VOXELS, DWELL_MIN_GAIN * left)
+        elif k - self._dwell_since >= self.params.dwell_ticks:
+            self._give_up(k, position, "safety net")
+
+    def _near_viewpoint(self, position: np.ndarray) -> bool:
+        """On the final leg to a target still open, within VISIT_RADIUS of the path's end."""
+        return self._final_leg and self._target_valid() and bool(len(self.path)) and \
+            float(np.linalg.norm(self.path[-1] - position)) < VISIT_RADIUS
+
+    def _visited(self, ges: Ges) -> bool:
+        """Near the target's viewpoint: explored if what is left is within visit_tolerance
+        (the rest is edges the rays graze; the UAV flies on instead of braking to hover)."""
+        _, _, total = self.map.ges_counts(ges)
+        if len(self.map.frontier_voxels(ges)) > self.s.visit_tolerance * total:
+            return False
+        self.map.set_stage(ges, EXPLORED)
+        self._changed_ges(ges)
+        self._end_reason = "visited"
+        self._drop_target()
+        return True
+
+    def _aim_again(self, position: np.ndarray) -> str:
+        """At a viewpoint with the target still open: a path to where the rest is seen from
+        (what is left moved as the UAV saw more), else into the GES (_AIMED); _UNSEEABLE when
+        no reachable cell sees any of the rest; _HERE when nothing new is to be flown to (the
+        dwell, the safety net, runs)."""
+        ges = self.target_ges
+        assert ges is not None
+        radius = _search_radius(self._reach)
+        aim = view_path(self.free, self.map, position, ges, radius, self.s.view_distance,
+                        self.params.sight)
+        if aim.unseeable:
+            return _UNSEEABLE
+        path = aim.path
+        if path is None or float(np.linalg.norm(path[-1] - position)) < ARRIVAL_RADIUS:
+            if self.map.ges_of_point(position) == ges:
+                return _HERE
+            path = self.updater.path_to_ges(position, ges, radius)
+        if path is None or float(np.linalg.norm(path[-1] - position)) < ARRIVAL_RADIUS:
+            return _HERE
+        self.path = np.asarray(path, np.float32)
+        return _AIMED
+
+    def _give_up(self, k: int, position: np.ndarray, reason: str) -> None:
+        ges = self.target_ges
+        assert ges is not None
+        inside = self.map.ges_of_point(position) == ges
+        strikes = self._dwell_strikes.get(ges, 0) + 1
+        self._dwell_strikes[ges] = strikes
+        if inside or strikes >= DWELL_STRIKES:
+            self._deem_infeasible(ges)
+        else:
+            self._unreachable[ges] = k + self.params.unreachable_ticks
+            self._drop_target()
+        self._end_reason = reason
+
+    def _no_path_to(self, ges: Ges, k: int) -> None:
+        """No path to ``ges`` (or its legs stalled): set aside for a while, and deemed
+        infeasible for good (and the peers told) the no_path_tries-th time, so a frontier that
+        cannot be reached cannot keep UAVs cycling."""
+        self._no_path[ges] += 1
+        if self._no_path[ges] >= self.s.no_path_tries:
+            self.map.set_stage(ges, INFEASIBLE)
+            self._changed_ges(ges)
+            self._end_reason = "infeasible"
+        else:
+            self._unreachable[ges] = k + self.params.unreachable_ticks
+            self._end_reason = "no path"
+
+    # ------------------------------------------------------------------ allocation, planning
+
+    def _deem_infeasible(self, ges: Ges) -> None:
+        """``ges`` cannot be finished (paper stage 3); the peers learn it from the next batch."""
+        self.map.set_stage(ges, INFEASIBLE)
+        self._changed_ges(ges)
+        self._end_reason = "infeasible"
+        self._drop_target()
+
+    def _drop_target(self) -> None:
+        self.target_ges, self._dwell_since = None, None
+        self.path = np.zeros((0, 3), np.float32)
+
+
+DWELL_MIN_GAIN = 0.1
+DWELL_MIN_VOXELS = 8
+"""A UAV dwelling at its target counts as still learning while it comes to know voxels of it
+worth DWELL_MIN_GAIN of the frontier voxels left when the dwell (re)started (at least
+DWELL_MIN_VOXELS): measured against what can still be seen, not the GES's size, since voxels
+inside walls never become known."""
+DWELL_STRIKES = 2
+"""Dwells given up at the edge of a GES before it is deemed infeasible; earlier ones only set
+it aside."""
+LOCAL_PLAN = 6.0
+"""Graph distance (m) within which a target gets a direct free-space path."""
+MAX_AIMS = 3
+"""Viewpoints (or entries into the GES) tried in turn at one target before the dwell runs."""
+MIN_LEG_PROGRESS = 1.0
+MAX_STALLED_LEGS = 3
+"""Legs toward a far target that bring it less than MIN_LEG_PROGRESS (m of graph distance)
+closer, in a row, before the target is set aside as unreachable for now."""
+VISIT_RADIUS = 1.0
+"""Distance (m) to the final leg's end within which a target with little left is deemed
+visited: before the UAV brakes for the viewpoint (Dong et al. re-target within 1 m of it)."""
+ARRIVAL_RADIUS = 0.4
+"""Distance (m) to a path's end within which the leg counts as flown (the next one is planned,
+or the dwell at the target runs): two planning cells, so the UAV need not settle exactly on
+the last waypoint."""
+PATH_CHECK_STEP = 0.1
+"""Step (m) at which the rest of the path is sampled for traversability: half a planning cell,
+one voxel."""
+DRIFT_MIN_SPEED = 0.3
+"""Speed (m/s) below which a new path starts at the UAV itself: braking from it drifts 3 cm
+at 1.5 m/s^2, well within a planning cell."""
+DETOUR_FACTOR = 1.25
+DETOUR_SLACK = 1.5
+"""A free-space search toward a point at graph distance d is bounded at DETOUR_FACTOR * d +
+DETOUR_SLACK (m): the route is measured between graph nodes, while the path starts at the
+UAV's stopping point and may end anywhere in the target GES, so it may be somewhat longer;
+a search much wider than the route would only cost time."""
+_AIMED, _UNSEEABLE, _HERE = "aimed", "unseeable", "here"
+"""Outcomes of ``Explorer._aim_again``."""
+def _search_radius(graph_distance: float) -> float:
+    """How far a free-space search for a leg of this graph distance may reach (DETOUR_*)."""
+    return graph_distance * DETOUR_FACTOR + DETOUR_SLACK
