@@ -5,11 +5,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+from scipy.sparse.csgraph import dijkstra
 
 from agent import partition
 from agent.graph import ExplorationGraph
 from agent.partition import Allocation
-from agent.planner import assign_new_frontiers, choose_target
+from agent.planner import assign_new_frontiers, base_frontier, carry_over, choose_target
 from tests.unit.agent.scenario import SCENARIO
 
 
@@ -146,3 +147,47 @@ def test_unknown_uav_is_an_error() -> None:
     with pytest.raises(KeyError):
         target(g, alloc, 5)
     assert np.isfinite(alloc.uav_rows[0]).all()
+
+
+def test_a_partition_carried_to_a_later_graph_drops_extension_ids_and_moves_medoids() -> None:
+    g, n = corridor()
+    ext = g.copy()
+    e = ext.add_frontier((9, 1, 0), (18.0, 2.0, 1.0), extension=True)
+    ext.add_edge(e, n["far"], 2.0)
+    alloc = allocate(ext, "kmedoids", "geodesic")
+    alloc = dataclasses.replace(alloc, owner={**alloc.owner, e: 1}, medoid={0: n["h2"], 1: e},
+                                medoid_pos={0: g.position(n["h2"]),
+                                            1: np.array([13.6, 0.0, 1.0])})
+    later = g.copy()
+    new = later.add_frontier((8, 1, 0), (16.0, 2.0, 1.0))  # added since: e's id again
+    later.add_edge(new, n["h8"], 2.0)
+    assert new == e
+    carried = carry_over(alloc, ext, later)
+    assert new not in carried.owner  # e's owner is not the new node's
+    assert carried.medoid == {0: n["h2"], 1: n["h7"]}  # e's, moved to the nearest node
+    assert carried.rows == {} and carried.revision == (-1, -1)
+    assert {v: u for v, u in alloc.owner.items() if v != e} == carried.owner
+    # the new frontier then goes by the paper's rule: adjacent to UAV 1's part (h8)
+    assert assign_new_frontiers(later, carried, 1, [new]).owner[new] == 1
+
+
+def test_an_extension_target_is_flown_to_through_the_frontier_it_extends() -> None:
+    g, n = corridor()
+    e = g.add_frontier((7, 3, 0), (14.0, 4.0, 1.0), extension=True)
+    g.add_edge(e, n["far"], 2.0)
+    g.add_edge(e, n["h8"], 4.5)  # not a frontier: never the one flown through
+    assert base_frontier(g, e) == n["far"] and base_frontier(g, n["far"]) == n["far"]
+
+
+def test_a_cell_medoid_is_the_closeness_medoid_of_the_uavs_voronoi_part() -> None:
+    g, n = corridor()
+    plain = allocate(g, "voronoi", "geodesic")
+    assert plain.medoid == {0: n["m0"], 1: n["m1"]}
+    cell = partition.allocate(g, "voronoi", "geodesic", max_iter=1, cell_medoids=True)
+    assert cell.owner == plain.owner
+    ids, csr, index = g.to_csr()
+    for uav in (0, 1):  # the part's member with the least distance sum to the others
+        part = plain.part(uav)
+        d = dijkstra(csr, directed=False, indices=[index[v] for v in part])
+        sums = d[:, [index[v] for v in part]].sum(axis=1)
+        assert sums[part.index(cell.medoid[uav])] == sums.min()

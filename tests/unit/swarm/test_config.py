@@ -50,6 +50,10 @@ def test_shipped_scenarios_choose_the_agent_values_of_config_py(path: Path) -> N
         ({"netem.links": [{"src": 0, "dst": 1, "profile": {"loss": "sometimes"}}]},
          "netem.links[0].profile.loss", "none, bernoulli, gemodel"),
         ({"zenoh.connect": "tcp/1.2.3.4:7447"}, "zenoh.connect", "list"),
+        ({"agent.alloc_latency": "soon"}, "agent.alloc_latency", "neither a number nor"),
+        ({"agent.alloc_latency": -1.0}, "agent.alloc_latency", ">= 0"),
+        ({"agent.replan": "never"}, "agent.replan", "paper, immediate"),
+        ({"agent.planning_medoid": "centre"}, "agent.planning_medoid", "uav, cell"),
     ],
 )
 def test_bad_fields_are_named(overrides: dict, field: str, says: str) -> None:
