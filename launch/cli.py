@@ -28,7 +28,15 @@ import worldsim.cli
 from launch import evaluate, secure, viewer
 from launch.benchmarks import cli as benchmarks
 from swarm import config
-from swarm.cliutil import PLUGIN_HELP, fail, load_scenario, shipped_names, shipped_scenario
+from swarm.cliutil import (
+    PLUGIN_HELP,
+    SET_HELP,
+    fail,
+    load_scenario,
+    parse_settings,
+    shipped_names,
+    shipped_scenario,
+)
 
 
 class OneLineErrors(typer.Typer):
@@ -151,6 +159,7 @@ def launch(
     view_host: str = typer.Option(viewer.DEFAULT_HOST, "--view-host",
                                   help="Address the live view listens on."),
     plugin: list[str] = typer.Option(None, "--plugin", metavar="MODULE", help=PLUGIN_HELP),
+    settings: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
 ) -> None:
     """Run a whole swarm on this machine: router, world, netem and N agents, each a process."""
     from launch.console import run_with_progress
@@ -158,7 +167,8 @@ def launch(
 
     overrides = {"run.agents": agents, "world.name": world, "agent.method": method,
                  "agent.metric": metric, "netem.comm": comm, "agent.ext": ext, "run.seed": seed,
-                 "run.realtime": realtime, "run.max_time": max_time, "run.goal": goal}
+                 "run.realtime": realtime, "run.max_time": max_time, "run.goal": goal,
+                 **parse_settings(settings)}
     base = scenario or _shipped_or_default(world)
     sc = named_after_world(load_scenario(base, overrides, process="launch", plugin=plugin))
     check_startable(sc)

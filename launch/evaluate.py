@@ -15,7 +15,16 @@ from typing import Any
 
 import typer
 
-from swarm.cliutil import PLUGIN_HELP, fail, load_plugins, shipped_names, shipped_scenario
+from swarm.cliutil import (
+    PLUGIN_HELP,
+    SET_HELP,
+    fail,
+    load_plugins,
+    load_scenario,
+    parse_settings,
+    shipped_names,
+    shipped_scenario,
+)
 
 LAUNCH_KEYS = ("wall_time", "speedup", "stop_reason", "lost_processes", "failed_processes")
 """metrics.json keys only the launcher knows; a recompute keeps them."""
@@ -156,6 +165,12 @@ def plot(
 # --------------------------------------------------------------------------- bench paper
 
 
+def _settings(items: list[str] | None) -> list[str]:
+    """``--set`` flags, checked against the scenario now so a typo fails before any run."""
+    load_scenario(None, parse_settings(items), process="bench paper")
+    return list(items or [])
+
+
 def bench_paper(
     world: str = typer.Option("all", "--world", help="maze | subt | small | all (maze+subt)."),
     runs: int = typer.Option(20, "--runs", help="Seeds 0..RUNS-1 per configuration."),
@@ -171,11 +186,13 @@ def bench_paper(
     ext: list[str] = typer.Option(None, "--ext", help="Only these extensions (repeat)."),
     no_report: bool = typer.Option(False, "--no-report", help="Skip table and figures."),
     plugin: list[str] = typer.Option(None, "--plugin", metavar="MODULE", help=PLUGIN_HELP),
+    settings: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
 ) -> None:
     """The paper's grid: {voronoi,kmedoids} x {glob,loc} x {std,ext,samp} x seeds, per world.
 
     A plugin's method, metric or extension joins it by name (``--plugin MODULE --method
-    voronoi --method mine``); every run loads the plugin, and the report tables it."""
+    voronoi --method mine``); every run loads the plugin, and the report tables it. ``--set``
+    fields go to every run (a study: e.g. ``--set agent.planning_medoid=cell --out study``)."""
     from launch import grid
     from swarm.config import choices
 
@@ -192,7 +209,7 @@ def bench_paper(
                       agents=_positive("--agents", agents),
                       max_time=_positive("--max-time", max_time),
                       wall_limit=_positive("--wall-limit", wall_limit),
-                      plugins=plugin or [])
+                      plugins=plugin or [], settings=_settings(settings))
     if cluster is not None:
         _check_cluster(cluster)
     out_dir = Path(out)

@@ -57,6 +57,8 @@ class RunSpec:
     wall_limit: float | None = None
     plugins: tuple[str, ...] = ()
     """Modules each run loads (``--plugin``), for methods the plugins register."""
+    settings: tuple[str, ...] = ()
+    """``--set KEY=VALUE`` flags every run gets (a study's fields)."""
 
     @property
     def config(self) -> str:
@@ -82,6 +84,8 @@ class RunSpec:
                 argv += [flag, str(value)]
         for module in self.plugins:
             argv += ["--plugin", module]
+        for item in self.settings:
+            argv += ["--set", item]
         return argv
 
     @property
@@ -92,11 +96,13 @@ class RunSpec:
 def grid(worlds: Iterable[str], runs: int, *, metrics: Iterable[str] = ("geodesic",),
          methods: Iterable[str] = METHODS, comms: Iterable[str] = COMMS,
          exts: Iterable[str] = EXTS, agents: int | None = None, max_time: float | None = None,
-         wall_limit: float | None = None, plugins: Iterable[str] = ()) -> list[RunSpec]:
+         wall_limit: float | None = None, plugins: Iterable[str] = (),
+         settings: Iterable[str] = ()) -> list[RunSpec]:
     """Every run, seeds innermost-last so early results already cover every configuration."""
     configs = [(w, m, d, c, e) for w in worlds for d in metrics for c in comms for e in exts
                for m in methods]
-    return [RunSpec(w, m, d, c, e, s, agents, max_time, wall_limit, tuple(plugins))
+    return [RunSpec(w, m, d, c, e, s, agents, max_time, wall_limit, tuple(plugins),
+                    tuple(settings))
             for s in range(runs) for (w, m, d, c, e) in configs]
 
 
@@ -233,7 +239,8 @@ def _tail(path: Path, lines: int = 12) -> str:
 
 def remote_run(spec_fields: dict[str, Any]) -> dict[str, Any]:
     """A Dask task: one launch in a scratch directory; the run directory's files as bytes."""
-    spec = RunSpec(**{**spec_fields, "plugins": tuple(spec_fields.get("plugins", ()))})
+    spec = RunSpec(**{**spec_fields, "plugins": tuple(spec_fields.get("plugins", ())),
+                      "settings": tuple(spec_fields.get("settings", ()))})
     scratch = Path(tempfile.mkdtemp(prefix="swarm-grid-"))
     try:
         out = execute(spec, scratch / "run")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any, NoReturn
@@ -43,6 +44,25 @@ def scenario_path(name_or_path: str) -> Path:
     if shipped is None:
         fail(f"--scenario: no file {name_or_path!r} and no shipped scenario of that name")
     return shipped
+
+
+SET_HELP = ("Set a scenario field, e.g. agent.replan=immediate or agent.alloc_latency=1.1 "
+            "(the value is read as TOML, else as a string). Repeat.")
+
+
+def parse_settings(items: list[str] | None) -> dict[str, Any]:
+    """``--set KEY=VALUE`` flags as dotted overrides (validated with the scenario)."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            fail(f"--set: {item!r} is not KEY=VALUE (e.g. agent.replan=immediate)")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text
+        out[key.strip()] = value
+    return out
 
 
 def load_scenario(scenario: str | None, overrides: dict[str, Any] | None = None, *,

@@ -19,7 +19,8 @@ from launch.grid import RunSpec, grid, is_done, run_grid
 
 pytestmark = pytest.mark.timeout(240)
 TINY = ["--world", "small", "--agents", "2", "--runs", "1", "--max-time", "6",
-        "--comm", "loc", "--ext", "ext", "--method", "voronoi", "--method", "kmedoids"]
+        "--comm", "loc", "--ext", "ext", "--method", "voronoi", "--method", "kmedoids",
+        "--set", "agent.replan=immediate"]
 APP_SCRIPT = """
 import typer, launch.evaluate
 app = typer.Typer(); bench = typer.Typer(); app.add_typer(bench, name="bench")
@@ -62,6 +63,7 @@ def test_tiny_grid_runs_reports_and_resumes(tmp_path: Path) -> None:
         assert m["overlap"] is not None and m["coverage_curve"]
     cfgs = [tomllib.loads((r / "config.toml").read_text()) for r in runs]
     assert len({c["run"]["id"] for c in cfgs}) == 2  # each run its own run id
+    assert {c["agent"]["replan"] for c in cfgs} == {"immediate"}  # --set reached every run
     assert len({c["zenoh"]["connect"][0] for c in cfgs}) == 2  # and its own router port
     assert (out / "results.csv").read_text().count("\n") == 3
     assert (out / "table.md").exists() and (out / "fig_T_tot.png").exists()

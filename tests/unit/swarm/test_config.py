@@ -83,3 +83,14 @@ def test_user_methods_can_be_allowed() -> None:
     config.extend_choices("agent.method", "my_partition")
     assert config.replace(Scenario(), {"agent.method": "my_partition"}).agent.method == \
         "my_partition"
+
+
+def test_set_flags_are_read_as_toml_else_as_strings() -> None:
+    from swarm.cliutil import parse_settings
+
+    got = parse_settings(["agent.replan=immediate", "agent.alloc_latency=1.1",
+                          'agent.alloc_latency="paper"', "agent.turn_cost=false"])
+    assert got == {"agent.replan": "immediate", "agent.alloc_latency": "paper",
+                   "agent.turn_cost": False}
+    sc = config.replace(Scenario(), parse_settings(["agent.alloc_latency=1.1"]))
+    assert sc.agent.alloc_latency == 1.1
