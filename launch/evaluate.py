@@ -172,7 +172,8 @@ def _settings(items: list[str] | None) -> list[str]:
 
 
 def bench_paper(
-    world: str = typer.Option("all", "--world", help="maze | subt | small | all (maze+subt)."),
+    world: str = typer.Option("all", "--world",
+                              help="maze | subt | small | all (maze+subt) | a .png/.json world."),
     runs: int = typer.Option(20, "--runs", help="Seeds 0..RUNS-1 per configuration."),
     jobs: int = typer.Option(1, "--jobs", "-j", help="Runs at once."),
     out: str = typer.Option(..., "--out", help="Grid directory (resumed if it exists)."),
@@ -252,10 +253,17 @@ def _stopped_by_signals() -> Iterator[None]:
 
 
 def _worlds(world: str) -> list[str]:
+    from launch.grid import WORLD_FILES
+
     if world == "all":
         return ["maze", "subt"]
+    if Path(world).suffix in WORLD_FILES:
+        if not Path(world).is_file():
+            fail(f"--world: no such file {world!r}")
+        return [world]
     if shipped_scenario(world) is None:
-        fail(f"--world: unknown world {world!r} (one of {', '.join(shipped_names())}, all)")
+        fail(f"--world: unknown world {world!r} (one of {', '.join(shipped_names())}, all, "
+             "or a .png / .json world file)")
     return [world]
 
 

@@ -59,6 +59,8 @@ class RunSpec:
     """Modules each run loads (``--plugin``), for methods the plugins register."""
     settings: tuple[str, ...] = ()
     """``--set KEY=VALUE`` flags every run gets (a study's fields)."""
+    world_path: str | None = None
+    """A user's world file (``world`` is then its name, the file's stem)."""
 
     @property
     def config(self) -> str:
@@ -74,7 +76,8 @@ class RunSpec:
 
     def argv(self, out: Path) -> list[str]:
         """The launch command; the interpreter running the grid, so no PATH is needed."""
-        argv = [sys.executable, "-m", "launch.cli", "launch", "--world", self.world,
+        argv = [sys.executable, "-m", "launch.cli", "launch", "--world",
+                self.world_path or self.world,
                 "--method", self.method, "--metric", self.metric, "--comm", self.comm,
                 "--ext", self.ext, "--seed", str(self.seed), "--out", str(out), "--quiet",
                 "--stop-on-loss"]  # a run that lost a UAV is not a data point of the grid
@@ -101,9 +104,17 @@ def grid(worlds: Iterable[str], runs: int, *, metrics: Iterable[str] = ("geodesi
     """Every run, seeds innermost-last so early results already cover every configuration."""
     configs = [(w, m, d, c, e) for w in worlds for d in metrics for c in comms for e in exts
                for m in methods]
-    return [RunSpec(w, m, d, c, e, s, agents, max_time, wall_limit, tuple(plugins),
-                    tuple(settings))
+    return [RunSpec(world_name(w), m, d, c, e, s, agents, max_time, wall_limit, tuple(plugins),
+                    tuple(settings), None if world_name(w) == w else str(Path(w).resolve()))
             for s in range(runs) for (w, m, d, c, e) in configs]
+
+
+def world_name(world: str) -> str:
+    """A built-in world's name, or a world file's stem (``caves.png`` -> ``caves``)."""
+    return Path(world).stem if Path(world).suffix in WORLD_FILES else world
+
+
+WORLD_FILES = (".png", ".json")
 
 
 def method_label(method: str) -> str:

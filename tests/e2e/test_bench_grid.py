@@ -48,6 +48,11 @@ def test_grid_enumerates_methods_comms_exts_seeds_per_world() -> None:
                         ("--max-time", "100.0"), ("--out", "/o")):
         assert argv[argv.index(flag) + 1] == value
     assert "--quiet" in argv and "--wall-limit" not in argv
+    (own,) = grid(["examples/worlds/tunnels.png"], 1, methods=["voronoi"], comms=["loc"],
+                  exts=["ext"])
+    assert own.config == "tunnels-voronoi-geodesic-loc-ext"  # a user's world by its name
+    argv = own.argv(Path("/o"))
+    assert Path(argv[argv.index("--world") + 1]) == Path("examples/worlds/tunnels.png").resolve()
 
 
 def test_tiny_grid_runs_reports_and_resumes(tmp_path: Path) -> None:
