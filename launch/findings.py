@@ -162,7 +162,33 @@ def findings_markdown(rows: list[dict[str, Any]], jobs: int | None = None) -> st
     subt = [r for r in rows if r["world"] == "subt"]
     if subt:
         lines += ["", *_beside_paper(subt)]
+    lines += ["", *motion_table(rows)]
     return "\n".join(lines) + "\n"
+
+
+MOTION_COLUMNS = ("mean_speed", "slow_share", "safety_net_share")
+
+
+def motion_table(rows: list[dict[str, Any]]) -> list[str]:
+    """How the UAVs flew, per configuration (means over its runs): mean speed D_avg / T_tot
+    (the paper's Table III: 1.05-1.11 m/s), the share of UAV ticks under 0.1 m/s, and the share
+    of targets the dwell safety net ended."""
+    lines = ["## How the UAVs flew", "",
+             "Means over each configuration's runs. Mean speed = D_avg / T_tot (paper: "
+             "1.05-1.11 m/s); slow = share of UAV ticks under 0.1 m/s; safety net = share of "
+             "targets the 2 s dwell ended.", "",
+             "| config | runs | T_tot | D_avg | mean speed (m/s) | slow | safety net |",
+             "|---|---|---|---|---|---|---|"]
+    for config in sorted({r["config"] for r in rows}):
+        group = [r for r in rows if r["config"] == config]
+        cells = []
+        for key in ("T_tot", "D_avg", *MOTION_COLUMNS):
+            got = [v for r in group if (v := value(r, key)) is not None]
+            share = key in ("slow_share", "safety_net_share")
+            mean = float(np.mean(got)) if got else None
+            cells.append("--" if mean is None else f"{mean:.1%}" if share else _num(mean))
+        lines.append(f"| {config} | {len(group)} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def runs_summary(rows: list[dict[str, Any]], jobs: int | None = None) -> list[str]:

@@ -37,7 +37,8 @@ SEED = 0
 EXT_LABEL = {"std": "Std", "ext": "Ext (ours)", "samp": "Samp"}
 COMM_LABEL = {"glob": "Glob", "loc": "Loc"}
 METRIC_COLUMNS = ("T_tot", "D_avg", "D_std", "tau", "rho_conn", "B_tot", "V_s_disc",
-                  "V_c_disc", "overlap", "collisions", "coverage_final", "sim_time")
+                  "V_c_disc", "overlap", "collisions", "coverage_final", "sim_time",
+                  "mean_speed", "slow_share", "safety_net_share")
 CSV_COLUMNS = ("world", "method", "metric", "comm", "ext", "seed", "config", *METRIC_COLUMNS,
                "lost_uavs", "interrupted_logs", "failed_processes", "stop_reason", "wall_time",
                "run_dir")

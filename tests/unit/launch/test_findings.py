@@ -110,3 +110,21 @@ def test_the_summary_counts_missed_goals_and_turns_run_walls_into_grid_time() ->
     assert "1.7 h of run wall time, about 0.8 h at 2 at once" in text
     assert "would take about 3.4 h" in text
     assert "at once" not in "\n".join(runs_summary(rows))
+
+
+def test_the_motion_table_gives_each_configurations_mean_speed_and_shares() -> None:
+    from launch.findings import motion_table
+
+    rows = [{"config": "maze-voronoi-geodesic-loc-ext", "T_tot": t, "D_avg": d,
+             "mean_speed": d / t, "slow_share": slow, "safety_net_share": net, "sim_time": t}
+            for t, d, slow, net in ((100.0, 100.0, 0.02, 0.0), (200.0, 220.0, 0.04, 0.02))]
+    rows.append({"config": "subt-kmedoids-geodesic-glob-std", "T_tot": None, "D_avg": 50.0,
+                 "mean_speed": None, "slow_share": None, "safety_net_share": None,
+                 "sim_time": 900.0})
+    lines = motion_table(rows)
+    maze = next(x for x in lines if x.startswith("| maze-voronoi"))
+    assert maze == "| maze-voronoi-geodesic-loc-ext | 2 | 150.0 | 160.0 | 1.05 | 3.0% | 1.0% |"
+    subt = next(x for x in lines if x.startswith("| subt-kmedoids"))
+    assert subt == "| subt-kmedoids-geodesic-glob-std | 1 | 900.0 | 50.0 | -- | -- | -- |"
+    grid = grid_rows("maze", t_tot=lambda c, e, m, s: 200.0, d_std=lambda c, e, m, s: 5.0)
+    assert "## How the UAVs flew" in findings_markdown(grid)
