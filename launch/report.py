@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from launch.findings import findings_markdown
-from launch.grid import COMMS, EXTS, METHODS, method_label, ordered
+from launch.grid import COMMS, EXTS, METHODS, method_label, ordered, world_name
 
 BOOTSTRAP = 2000
 SEED = 0
@@ -63,7 +63,7 @@ def row_of(run_dir: Path, grid_dir: Path) -> dict[str, Any]:
     m = json.loads((run_dir / "metrics.json").read_text())
     agent, world = cfg.get("agent", {}), cfg.get("world", {})
     row: dict[str, Any] = {
-        "world": world.get("name", ""), "method": agent.get("method", ""),
+        "world": world_name(world.get("name", "")), "method": agent.get("method", ""),
         "metric": agent.get("metric", ""), "comm": cfg.get("netem", {}).get("comm", ""),
         "ext": agent.get("ext", ""), "seed": cfg.get("run", {}).get("seed", 0)}
     row["config"] = f"{row['world']}-{row['method']}-{row['metric']}-{row['comm']}-{row['ext']}"

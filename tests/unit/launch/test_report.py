@@ -225,3 +225,14 @@ def test_plot_rejects_a_uav_the_run_does_not_have(tmp_path: Path) -> None:
     res = CliRunner().invoke(cli(), ["plot", str(tmp_path), "--png", str(tmp_path / "p.png"),
                                      "--uav", "5"])
     assert res.exit_code == 2 and "--uav: 5" in res.stderr
+
+
+def test_a_run_of_a_users_world_file_is_named_after_the_file(tmp_path: Path) -> None:
+    from launch.report import row_of
+
+    run = tmp_path / "runs" / "caves-voronoi-geodesic-loc-ext" / "0"
+    run_config(run, world="/home/me/worlds/caves.png")
+    (run / "metrics.json").write_text(json.dumps({"T_tot": 50.0, "mean_speed": 1.04}))
+    row = row_of(run, tmp_path)
+    assert row["world"] == "caves" and row["config"] == "caves-voronoi-geodesic-loc-ext"
+    assert row["mean_speed"] == 1.04
