@@ -194,3 +194,16 @@ def _cube_clear(trav, shape, i, j, k):
                 if not trav[i + di, j + dj, k + dk]:
                     return False
     return True
+
+
+def warm_kernels() -> None:
+    """Compile (or load from the cache) every kernel for the argument types the mapping core
+    passes (launch/kernel_cache.py runs this once per install)."""
+    from numba import types as t
+
+    f8, i8, i4, b1 = t.float64, t.int64, t.int32, t.boolean
+    grid = t.Array(b1, 3, "C")
+    window_dijkstra.compile((i8[::1], i4[::1], i8[::1], f8[::1], i8, f8))
+    window_nodes.compile((grid, i8[::1], i8[::1], i8[::1]))
+    traverse.compile((f8[::1], f8[:, ::1], t.UniTuple(i8, 3)))
+    segments_clear.compile((f8[::1], f8[:, ::1], f8[::1], f8, f8[::1], f8, grid))

@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from launch import kernel_cache
 from launch.supervise import Child, Supervisor, swarm_command
 from swarm import config, plugins, security, wire
 from swarm.config import Scenario
@@ -103,6 +104,7 @@ class Launch:
 
     # ------------------------------------------------------------------ processes
     def start(self) -> None:
+        kernel_cache.warm()  # compile once here, not in every process at once
         self.run_dir.mkdir(parents=True, exist_ok=True)
         cfg = self.run_dir / "config.toml"
         cfg.write_text(config.to_toml(self.scenario))

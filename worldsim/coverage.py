@@ -143,3 +143,15 @@ def first_time(curve: list[tuple[float, float]], goal: float = 0.95) -> float | 
         if frac >= goal:
             return t
     return None
+
+
+def warm_kernels() -> None:
+    """Compile (or load from the cache) ``_mark_rays`` for the argument types ``mark`` passes,
+    with the overlap bits of up to 8 and up to 16 UAVs (launch/kernel_cache.py)."""
+    from numba import types as t
+
+    f4, i8, b1 = t.float32, t.int64, t.boolean
+    for origins in (f4[::1, :], f4[:, ::1]):
+        for bits in (t.uint8, t.uint16):
+            _mark_rays.compile((origins, f4[:, ::1], f4[::1], f4[::1], f4[::1],
+                                t.UniTuple(i8, 3), b1, b1[::1], bits[::1], i8[::1], b1))
