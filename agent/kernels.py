@@ -196,6 +196,33 @@ def _cube_clear(trav, shape, i, j, k):
     return True
 
 
+@njit(cache=True, nogil=True)
+def frontier_cells(grid, lo, hi, unknown, free):
+    """Voxels of the box ``[lo, hi)`` of ``grid`` that are ``unknown`` with a ``free`` face
+    neighbour in the grid, as indices relative to ``lo`` in row-major order: (3, m), what
+    ``np.nonzero`` of a face dilation of the free voxels, masked by unknown, gave (its
+    transpose is ``np.argwhere``'s column-major (m, 3), whose layout later sums follow)."""
+    nx, ny, nz = grid.shape
+    out = np.empty((3, (hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2])), np.int64)
+    n = 0
+    for i in range(lo[0], hi[0]):
+        for j in range(lo[1], hi[1]):
+            for k in range(lo[2], hi[2]):
+                if grid[i, j, k] != unknown:
+                    continue
+                if ((i > 0 and grid[i - 1, j, k] == free)
+                        or (i + 1 < nx and grid[i + 1, j, k] == free)
+                        or (j > 0 and grid[i, j - 1, k] == free)
+                        or (j + 1 < ny and grid[i, j + 1, k] == free)
+                        or (k > 0 and grid[i, j, k - 1] == free)
+                        or (k + 1 < nz and grid[i, j, k + 1] == free)):
+                    out[0, n] = i - lo[0]
+                    out[1, n] = j - lo[1]
+                    out[2, n] = k - lo[2]
+                    n += 1
+    return out[:, :n].copy()
+
+
 def warm_kernels() -> None:
     """Compile (or load from the cache) every kernel for the argument types the mapping core
     passes (launch/kernel_cache.py runs this once per install)."""
@@ -207,3 +234,4 @@ def warm_kernels() -> None:
     window_nodes.compile((grid, i8[::1], i8[::1], i8[::1]))
     traverse.compile((f8[::1], f8[:, ::1], t.UniTuple(i8, 3)))
     segments_clear.compile((f8[::1], f8[:, ::1], f8[::1], f8, f8[::1], f8, grid))
+    frontier_cells.compile((t.Array(t.uint8, 3, "C"), i8[::1], i8[::1], i8, i8))

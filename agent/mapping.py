@@ -18,10 +18,9 @@ from dataclasses import dataclass, field
 from typing import Final
 
 import numpy as np
-from scipy import ndimage
 
 from agent.graph import as_ges, ges_center
-from agent.kernels import traverse
+from agent.kernels import frontier_cells, traverse
 
 UNKNOWN: Final = 0
 FREE: Final = 1
@@ -35,7 +34,6 @@ INFEASIBLE: Final = 3
 Ges = tuple[int, int, int]
 WITNESSES: Final = 4
 """Open voxels a GES keeps as proof that it is not sealed (4 of them survive ~94% of scans)."""
-_FACES: Final = ndimage.generate_binary_structure(3, 1)  # a voxel and its 6 face neighbours
 _HIT_NUDGE: Final = 1e-3  # voxels: how far past a hit point its occupied voxel is looked up
 
 
@@ -325,18 +323,10 @@ class VoxelMap:
         do count (a later ray may hit them), which is what the tolerance absorbs.
         """
         sl = self.ges_voxel_slices(ges)
-        lo = np.array([s.start for s in sl]) - 1
-        hi = np.array([s.stop for s in sl]) + 1
-        clip_lo, clip_hi = np.maximum(lo, 0), np.minimum(hi, self.shape)
-        window = np.zeros(tuple(hi - lo), bool)  # the GES with a one-voxel rim, padded unknown
-        inner = tuple(slice(int(a), int(b)) for a, b in zip(clip_lo - lo, clip_hi - lo,
-                                                           strict=True))
-        grid = self.grid[tuple(slice(int(a), int(b)) for a, b in zip(clip_lo, clip_hi,
-                                                                    strict=True))]
-        window[inner] = grid == FREE
-        beside_free = ndimage.binary_dilation(window, structure=_FACES)[1:-1, 1:-1, 1:-1]
-        local = np.argwhere(beside_free & (self.grid[sl] == UNKNOWN))
-        return self.origin + (local + lo + 1.5) * self.voxel
+        first = np.array([s.start for s in sl])
+        local = frontier_cells(self.grid, first, np.array([s.stop for s in sl]), UNKNOWN, FREE).T
+        # np.argwhere's layout (column-major): the centroid a caller takes sums in that order
+        return self.origin + (local + (first - 1) + 1.5) * self.voxel
 
     def stage(self, ges: Ges) -> int:
         return int(self._stages[tuple(ges)])

@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from agent.distances import Distances, EuclideanMetric, GeodesicMetric, Metric, Space
 from agent.graph import ExplorationGraph
@@ -158,6 +157,8 @@ def _assign_to_medoids(ctx: Context, domain: np.ndarray, medoids: list[int]) -> 
 
 def _hungarian(ctx: Context, medoids: list[int]) -> dict[int, int]:
     """Cluster index -> UAV id, minimising the total medoid-to-UAV distance."""
+    from scipy.optimize import linear_sum_assignment  # ~70 ms to import; K-medoids only
+
     uavs = list(ctx.uav_cols)
     if not medoids or not uavs:
         return {}

@@ -179,3 +179,22 @@ def reference_lines_of_sight(fs: FreeSpace, a: np.ndarray, bs: np.ndarray) -> np
     flat = np.where(ok, fs.flat_of(np.where(ok[..., None], corners, 0)), 0)
     good = np.all(ok & fs.trav.reshape(-1)[flat], axis=1)
     return np.logical_and.reduceat(good, np.cumsum(n) - n)
+
+
+def reference_frontier_voxels(vm: VoxelMap, ges: tuple[int, int, int]) -> np.ndarray:
+    """``VoxelMap.frontier_voxels`` as it was: a face dilation (scipy) of the free voxels of the
+    GES and its rim, masked by unknown, listed by ``np.argwhere``."""
+    from scipy import ndimage
+
+    sl = vm.ges_voxel_slices(ges)
+    lo = np.array([s.start for s in sl]) - 1
+    hi = np.array([s.stop for s in sl]) + 1
+    clip_lo, clip_hi = np.maximum(lo, 0), np.minimum(hi, vm.shape)
+    window = np.zeros(tuple(hi - lo), bool)
+    inner = tuple(slice(int(a), int(b)) for a, b in zip(clip_lo - lo, clip_hi - lo, strict=True))
+    grid = vm.grid[tuple(slice(int(a), int(b)) for a, b in zip(clip_lo, clip_hi, strict=True))]
+    window[inner] = grid == FREE
+    faces = ndimage.generate_binary_structure(3, 1)
+    beside_free = ndimage.binary_dilation(window, structure=faces)[1:-1, 1:-1, 1:-1]
+    local = np.argwhere(beside_free & (vm.grid[sl] == UNKNOWN))
+    return vm.origin + (local + lo + 1.5) * vm.voxel

@@ -12,6 +12,7 @@ from agent.params import ExplorerParams
 from agent.synthetic_maze import BOX_MAX, BOX_MIN, cast, maze_route, maze_truth, sensor_pattern
 from tests.unit.agent.kernel_oracles import (
     ReferenceGrid,
+    reference_frontier_voxels,
     reference_lines_of_sight,
     reference_sealed,
     reference_traverse,
@@ -197,3 +198,24 @@ def test_lines_of_sight_match_the_vectorized_samples() -> None:
         np.testing.assert_array_equal(got, reference_lines_of_sight(fs, pos, bs))
         seen.extend(got.tolist())
     assert any(seen) and not all(seen)
+
+
+def test_frontier_voxels_match_the_dilation_while_the_map_grows() -> None:
+    """Every GES of the map, the box's edge GES included, after scans and random clutter:
+    the same voxel centres in the same order as the scipy dilation gave."""
+    vm = VoxelMap(MAZE.map)
+    rng = np.random.default_rng(5)
+    counts = []
+    for k, (pos, ends, hits) in enumerate(_route_scans(MAZE, 40)):
+        vm.integrate(pos, ends, hits)
+        if k % 3 == 0:
+            vm.integrate(*_clutter(rng, pos, 2000, 0.4))
+        if k % 10 == 9:
+            for g in np.argwhere(np.ones(vm.ges_shape, bool)):
+                ges = tuple(int(a) for a in g)
+                got, want = vm.frontier_voxels(ges), reference_frontier_voxels(vm, ges)
+                assert got.dtype == want.dtype and got.shape == want.shape, ges
+                assert got.strides == want.strides, ges  # sums over it go in the same order
+                assert got.tobytes() == want.tobytes(), ges
+                counts.append(len(want))
+    assert max(counts) > 0 and min(counts) == 0
