@@ -10,6 +10,7 @@ it never has to guess. The size limit bounds memory before anything is parsed.
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from collections.abc import Callable
@@ -18,6 +19,8 @@ from typing import Any, TypeVar, Union, dataclass_transform
 
 import msgpack
 import numpy as np
+
+from swarm import wire_fast
 
 SCHEMA_VERSION = 2
 """2: Rx carries ``seq``."""
@@ -30,6 +33,8 @@ _ALLOWED_DTYPES = frozenset(
      "float32", "float64"}
 )
 _MAX_NDIM = 4
+_DTYPES = {np.dtype(name).str: np.dtype(name) for name in _ALLOWED_DTYPES}
+"""The allowed dtypes by the strings encode writes (np.dtype() of a string costs ~1 us)."""
 
 Vec3 = tuple[float, float, float]
 
@@ -400,16 +405,38 @@ def decode(data: bytes | bytearray | memoryview, expect: type[M] | None = None) 
     if expect is not None and cls is not expect:
         raise WrongTypeError(f"got {tag}, expected {expect.TAG}")  # type: ignore[attr-defined]
     try:
+        return _fast_builder(cls)(values)
+    except Exception:  # noqa: BLE001 - not the plainest form: the full check decides
+        pass
+    try:
         return _build(cls, values, tag)
     except WireError as exc:
         raise FieldError(str(exc)) from None
 
 
+_BUILDERS: dict[type, Callable[[list[Any]], Any]] = {}
+_NAMES: dict[type, tuple[str, ...]] = {}
+_PLAIN = frozenset({int, float, str, bytes, bool, type(None), np.ndarray})
+"""Values that go out as they are (exact types: a numpy scalar subclasses float)."""
+
+
+def _fast_builder(cls: type) -> Callable[[list[Any]], Any]:
+    fast = _BUILDERS.get(cls)
+    if fast is None:
+        fast = _BUILDERS[cls] = wire_fast.builder(cls, _hints)
+    return fast
+
+
 def _fields_out(obj: Any) -> list[Any]:
-    return [_value_out(getattr(obj, f.name)) for f in dataclasses.fields(obj)]
+    names = _NAMES.get(type(obj))
+    if names is None:
+        names = _NAMES[type(obj)] = wire_fast.field_names(type(obj))
+    return [_value_out(getattr(obj, n)) for n in names]
 
 
 def _value_out(v: Any) -> Any:
+    if type(v) in _PLAIN:
+        return v
     if dataclasses.is_dataclass(v):
         return _fields_out(v)
     if isinstance(v, (list, tuple)):
@@ -436,7 +463,9 @@ def _unpack_ext(code: int, data: bytes) -> Any:
         raise WireError(f"unknown ext type {code}")
     try:
         dtype_str, shape, raw = msgpack.unpackb(data, raw=False)
-        dtype = np.dtype(dtype_str)
+        dtype = _DTYPES.get(dtype_str) if type(dtype_str) is str else None
+        if dtype is None:
+            dtype = np.dtype(dtype_str)
     except Exception as exc:  # noqa: BLE001
         raise WireError(f"bad array header: {exc}") from exc
     if dtype.name not in _ALLOWED_DTYPES or not isinstance(raw, bytes):
@@ -444,7 +473,7 @@ def _unpack_ext(code: int, data: bytes) -> Any:
     if (not isinstance(shape, list) or len(shape) > _MAX_NDIM
             or not all(isinstance(n, int) and 0 <= n <= MAX_MESSAGE_BYTES for n in shape)):
         raise WireError(f"bad array shape {shape!r}")
-    if int(np.prod(shape, dtype=np.int64)) * dtype.itemsize != len(raw):
+    if math.prod(shape) * dtype.itemsize != len(raw):  # exact: no int64 overflow
         raise WireError(f"array of shape {shape} and dtype {dtype} needs another byte count")
     return np.frombuffer(raw, dtype=dtype).reshape(shape).copy()
 

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm import wire
+from swarm import wire, wire_fast
 
 _finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 _ints = st.integers(min_value=-(2**40), max_value=2**40)
@@ -177,3 +177,57 @@ def test_scan_arrays_keep_dtype_and_shape() -> None:
     assert back.ends.dtype == np.float32 and back.ends.shape == (4, 3)
     assert back.hits.dtype == np.bool_
     np.testing.assert_array_equal(back.ends, ends)
+
+
+def _outcome(data: bytes, cls: type | None = None) -> Any:
+    """What decode gives: the message, or the error's type and text."""
+    try:
+        return wire.decode(data, cls)
+    except wire.WireError as exc:
+        return type(exc), str(exc)
+
+
+def _full_check_only(monkeypatch: pytest.MonkeyPatch) -> None:
+    def no_fast_path(_cls: type) -> Any:
+        raise wire_fast.Mismatch
+
+    monkeypatch.setattr(wire, "_fast_builder", no_fast_path)
+
+
+@settings(max_examples=300, deadline=None)
+@given(ANY_MESSAGE)
+def test_the_fast_path_builds_what_the_full_check_builds(msg: Any) -> None:
+    data = wire.encode(msg)
+    body = msgpack.unpackb(data, ext_hook=wire._unpack_ext, raw=False, strict_map_key=False)
+    fast = wire._fast_builder(type(msg))(body[2:])  # an encoded message never needs the full check
+    full = wire._build(type(msg), body[2:], body[1])
+    assert fast == full == msg
+    assert wire.encode(fast) == wire.encode(full)
+
+
+_ODD = st.one_of(st.none(), st.booleans(), _ints, _finite, st.text(max_size=3),
+                 st.binary(max_size=3), st.lists(_ints, max_size=3),
+                 st.dictionaries(_ints, _ints, max_size=2), _arrays())
+
+
+@settings(max_examples=400, deadline=None)
+@given(ANY_MESSAGE, st.data())
+def test_the_fast_path_accepts_and_refuses_what_the_full_check_does(msg: Any,
+                                                                     data: st.DataObject) -> None:
+    """A field (or an element of one) replaced by a value of any other type: decode gives the
+    same message, or the same error with the same text, with or without the fast path."""
+    body = msgpack.unpackb(wire.encode(msg), ext_hook=wire._unpack_ext, raw=False,
+                           strict_map_key=False)
+    i = data.draw(st.integers(2, len(body) - 1))
+    odd = data.draw(_ODD)
+    if isinstance(body[i], list) and body[i] and data.draw(st.booleans()):
+        body[i][data.draw(st.integers(0, len(body[i]) - 1))] = odd
+    else:
+        body[i] = odd
+    frame = msgpack.packb(body, default=wire._pack_default, use_bin_type=True)
+    with_fast = _outcome(frame)
+    with pytest.MonkeyPatch.context() as mp:
+        _full_check_only(mp)
+        full = _outcome(frame)
+    assert type(with_fast) is type(full)
+    assert with_fast == full
