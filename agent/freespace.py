@@ -187,6 +187,11 @@ class FreeSpace:
         self.n_occ = np.zeros(self.shape, np.uint8)
         self._tables()
         self.trav = np.zeros(self.shape, bool)
+        self.version = 0
+        """Bumped whenever ``trav`` may have changed."""
+        self._last_field: tuple[tuple, DistanceField] | None = None
+        """The last field computed, with what it was computed from (a caller often asks for
+        the same one again within a tick: a view path, then a path into the GES)."""
         self._edge_len = _OFFSET_LEN * self.cell  # the 26 neighbour edges' lengths
         self.rebuild()
 
@@ -264,6 +269,7 @@ class FreeSpace:
         bad_p = np.pad(bad, self._reach).astype(np.uint16)  # the padding counts too
         self._bad_p[...] = convolve(bad_p, weights, mode="constant", cval=0)
         self.trav[...] = (self.bad_near == 0) & self.inner
+        self.version += 1
 
     def _clear(self, cells: np.ndarray) -> np.ndarray:
         return (self.n_free.reshape(-1)[cells] >= self.min_free) & (
@@ -296,6 +302,7 @@ class FreeSpace:
         now_zero = counts[moved] == 0
         flat = self._unpadded(moved)  # order-preserving: both layouts are row-major
         self.trav.reshape(-1)[flat] = now_zero
+        self.version += 1
         return FreeChange(flat[now_zero], flat[~now_zero])
 
     def _cells_of_voxels(self, voxels: np.ndarray) -> np.ndarray:
@@ -382,6 +389,19 @@ class FreeSpace:
         return self._field_in(start, lo, hi, float(max_dist))
 
     def _field_in(
+        self, start: np.ndarray, lo: np.ndarray, hi: np.ndarray, limit: float
+    ) -> DistanceField:
+        """The field, or the last one again when nothing it depends on changed: the start, the
+        window, the limit, ``trav`` and (the start's snap) the voxels. Fields are read-only."""
+        key = (start.tobytes(), tuple(lo.tolist()), tuple(hi.tolist()), float(limit),
+               self.version, self.vmap.version)
+        if self._last_field is not None and self._last_field[0] == key:
+            return self._last_field[1]
+        fld = self._compute_field(start, lo, hi, limit)
+        self._last_field = (key, fld)
+        return fld
+
+    def _compute_field(
         self, start: np.ndarray, lo: np.ndarray, hi: np.ndarray, limit: float
     ) -> DistanceField:
         src_cell = self._snap(start)

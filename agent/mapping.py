@@ -96,6 +96,8 @@ class VoxelMap:
         """Far corner of the voxel grid (the box's, to within a voxel)."""
         self.grid = np.zeros(self.shape, np.uint8)
         self._flat = self.grid.reshape(-1)
+        self.version = 0
+        """Bumped whenever a voxel changes (what is computed from the grid can be kept until)."""
         self.size = int(self._flat.size)
         self.vpg = int(round(params.ges_size / self.voxel))  # voxels per GES edge
         self.ges_size = float(params.ges_size)
@@ -217,6 +219,7 @@ class VoxelMap:
         idx, st = idx[last], st[last]
         old = self._flat[idx]
         self._flat[idx] = st
+        self.version += 1
         ges = self.ges_of_flat(idx)
         n = self.n_ges
         self._n_free += np.bincount(ges[st == FREE], minlength=n)
@@ -322,11 +325,20 @@ class VoxelMap:
         can be seen from the free space known so far. Voxels at a wall surface that rays missed
         do count (a later ray may hit them), which is what the tolerance absorbs.
         """
+        first, local = self._frontier_cells(ges)
+        # np.argwhere's layout (column-major): the centroid a caller takes sums in that order
+        return self.origin + (local.T + (first - 1) + 1.5) * self.voxel
+
+    def frontier_count(self, ges: Ges) -> int:
+        """``len(frontier_voxels(ges))``, without computing the centres."""
+        return int(self._frontier_cells(ges)[1].shape[1])
+
+    def _frontier_cells(self, ges: Ges) -> tuple[np.ndarray, np.ndarray]:
+        """The GES's first voxel and its frontier voxels relative to it, (3, m)."""
         sl = self.ges_voxel_slices(ges)
         first = np.array([s.start for s in sl])
-        local = frontier_cells(self.grid, first, np.array([s.stop for s in sl]), UNKNOWN, FREE).T
-        # np.argwhere's layout (column-major): the centroid a caller takes sums in that order
-        return self.origin + (local + (first - 1) + 1.5) * self.voxel
+        return first, frontier_cells(self.grid, first, np.array([s.stop for s in sl]),
+                                     UNKNOWN, FREE)
 
     def stage(self, ges: Ges) -> int:
         return int(self._stages[tuple(ges)])

@@ -35,7 +35,7 @@ from agent.mapping import EXPLORED, FREE, FRONTIER, Ges, ScanDelta, VoxelMap
 def is_seen(vmap: VoxelMap, ges: Ges, tolerance: float) -> bool:
     """Whether nothing more of ``ges`` can be seen, within ``tolerance`` (module docstring)."""
     free, _, total = vmap.ges_counts(ges)
-    left = len(vmap.frontier_voxels(ges))
+    left = vmap.frontier_count(ges)
     return left <= tolerance * total and left < free
 
 

@@ -266,3 +266,32 @@ def test_snapping_never_hops_through_a_thin_wall():
     assert np.linalg.norm([beside_wall[0] - trav_x.max()]) < fs.params.snap_radius
     assert fs._snap(beside_wall) == -1
     assert fs._snap(np.array([1.2, 2.0, 1.0])) >= 0
+
+
+def test_a_field_asked_again_is_reused_until_the_map_changes() -> None:
+    """The same start, window and limit with no voxel and no cell changed give the very same
+    field; after a scan (voxels, and cells, changed) it is computed again, as a fresh planning
+    grid computes it."""
+    rng = np.random.default_rng(2)
+    vm, fs = planning(RUN)
+    origin = np.array([1.5, 2.0, 1.0])
+    for step in range(3):
+        dirs = rng.normal(size=(8000, 3))
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        reach = rng.uniform(0.5, 3.0, 8000)
+        ends = origin + dirs * reach[:, None]
+        hits = (reach > 2.0) & (rng.random(8000) < 0.1)  # clutter beyond 2 m
+        fs.update(vm.integrate(origin, ends.astype(np.float32), hits))
+        first = fs.shortest_paths(origin, 3.0)
+        assert fs.shortest_paths(origin.copy(), 3.0) is first
+        assert fs.shortest_paths(origin, 2.5) is not first  # another window
+        fresh = FreeSpace(vm, RUN.free).shortest_paths(origin, 3.0)
+        again = fs.shortest_paths(origin, 3.0)
+        for got, want in ((again.cells, fresh.cells), (again.dist, fresh.dist),
+                          (again.pred, fresh.pred)):
+            np.testing.assert_array_equal(got, want)
+        if step == 1:  # only voxels change (no cell): the start's snap may see them, so again
+            before = fs.shortest_paths(origin, 3.0)
+            vm.apply(np.array([vm.size - 1]), np.array([OCCUPIED], np.uint8))
+            assert fs.shortest_paths(origin, 3.0) is not before
+    assert np.isfinite(first.dist).sum() > 10

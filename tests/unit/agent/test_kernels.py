@@ -217,5 +217,6 @@ def test_frontier_voxels_match_the_dilation_while_the_map_grows() -> None:
                 assert got.dtype == want.dtype and got.shape == want.shape, ges
                 assert got.strides == want.strides, ges  # sums over it go in the same order
                 assert got.tobytes() == want.tobytes(), ges
+                assert vm.frontier_count(ges) == len(want), ges
                 counts.append(len(want))
     assert max(counts) > 0 and min(counts) == 0
