@@ -73,7 +73,9 @@ _COMPILE = "from launch.kernel_cache import _compile_all; _compile_all()"
 
 
 def _compile_all() -> None:
-    root = Path(os.environ[CACHE_ENV])
-    root.mkdir(parents=True, exist_ok=True)
+    try:
+        Path(os.environ[CACHE_ENV]).mkdir(parents=True, exist_ok=True)
+    except OSError:  # numba falls back to a cache beside the sources, or to none
+        pass
     for name in KERNEL_MODULES:
         importlib.import_module(name).warm_kernels()
