@@ -184,7 +184,7 @@ class TargetFlight:
         known = free + occupied
         if self._dwell_since is None or known >= self._dwell_known + self._dwell_gain:
             # (re)start: still learning, keep scanning
-            left = len(self.map.frontier_voxels(self.target_ges))
+            left = self.map.frontier_count(self.target_ges)
             self._dwell_since, self._dwell_known = k, known
             self._dwell_gain = max(DWELL_MIN_VOXELS, DWELL_MIN_GAIN * left)
         elif k - self._dwell_since >= self.params.dwell_ticks:
@@ -199,7 +199,7 @@ class TargetFlight:
         """Near the target's viewpoint: explored if what is left is within visit_tolerance
         (the rest is edges the rays graze; the UAV flies on instead of braking to hover)."""
         _, _, total = self.map.ges_counts(ges)
-        if len(self.map.frontier_voxels(ges)) > self.s.visit_tolerance * total:
+        if self.map.frontier_count(ges) > self.s.visit_tolerance * total:
             return False
         self.map.set_stage(ges, EXPLORED)
         self._changed_ges(ges)
