@@ -10,6 +10,7 @@ impairment on every link of a two-UAV run.
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import time
@@ -86,6 +87,14 @@ def loss_share(recs: list[dict]) -> float:
     return sum(d["reason"] == "loss" for d in recs) / len(recs)
 
 
+def check_loss(recs: list[dict], p: float) -> None:
+    """The link lost about ``p`` of what it was offered: within three binomial standard
+    deviations for the messages it carried (a fixed band fails short runs by chance)."""
+    n = len(offered(recs))
+    share = loss_share(recs)
+    assert abs(share - p) <= 3 * math.sqrt(p * (1 - p) / n), (share, p, n)
+
+
 def mean_loss_run(recs: list[dict]) -> float:
     runs, n = [], 0
     for d in offered(recs):
@@ -130,8 +139,8 @@ def test_each_link_impaired_differently_and_the_run_completes(tmp_path: Path) ->
     per = links(out)
     shares = {link: loss_share(recs) for link, recs in per.items()}
     print(summary("mixed", m, wall), {f"{a}->{b}": round(s, 3) for (a, b), s in shares.items()})
-    assert 0.35 <= shares[(0, 1)] <= 0.65
-    assert 0.8 <= shares[(1, 0)] <= 0.98
+    check_loss(per[(0, 1)], 0.5)
+    check_loss(per[(1, 0)], 0.9)
     check_bursts([per[(0, 2)], per[(2, 0)]])
     for link in ((1, 2), (2, 1)):
         assert shares[link] == 0.0
@@ -153,5 +162,4 @@ def test_one_impairment_on_every_link(tmp_path: Path, name: str, profile: str) -
         if name == "rate64k":
             check_rate(recs)
         elif name != "gemodel":
-            low, high = {"bernoulli50": (0.35, 0.65), "bernoulli90": (0.8, 0.98)}[name]
-            assert low <= loss_share(recs) <= high
+            check_loss(recs, {"bernoulli50": 0.5, "bernoulli90": 0.9}[name])
