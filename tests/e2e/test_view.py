@@ -112,17 +112,27 @@ def test_the_uavs_a_client_sees_are_where_world_mcap_has_them(watched) -> None:
 def test_a_client_that_stops_reading_does_not_slow_the_run(watched, tmp_path: Path) -> None:
     run, _ = watched
     port = free_port()
-    proc = launch(tmp_path / "stuck", "--view", "--view-port", str(port))
+    stuck_run = tmp_path / "stuck"
+    proc = launch(stuck_run, "--view", "--view-port", str(port))
     stuck = FoxgloveClient(port, read=False).start()
     assert stuck.subscribed.wait(90), "the stuck client never subscribed"
     finish(proc)
     stuck.stop()
+    forwarded = _forwarded(stuck_run)
+    assert forwarded > 100 and len(stuck.got.messages) < forwarded / 4  # it did stop reading
     plain = tmp_path / "plain"  # a viewer nobody watches: no stream is even built
     finish(launch(plain, "--view", "--view-port", str(free_port())))
-    assert "forwarded 0 records" in (plain / "logs" / "view.log").read_text()
-    # what the run computes does not depend on who watches; its pace hardly does
-    assert results(tmp_path / "stuck") == results(plain) == results(run)
-    assert metrics(tmp_path / "stuck")["speedup"] >= 0.6 * metrics(plain)["speedup"]
+    assert _forwarded(plain) == 0
+    # what the run computes does not depend on who watches; its pace hardly does (the margin
+    # is the noise of a loaded machine: a client able to hold the clock would stall the run)
+    assert results(stuck_run) == results(plain) == results(run)
+    assert metrics(stuck_run)["speedup"] >= 0.5 * metrics(run)["speedup"]
+
+
+def _forwarded(run: Path) -> int:
+    """Records the run's viewer forwarded, from its last line."""
+    last = (run / "logs" / "view.log").read_text().strip().splitlines()[-1]
+    return int(last.split("forwarded ")[1].split()[0])
 
 
 def test_killing_the_viewer_leaves_the_run_to_finish_at_its_goal(tmp_path: Path) -> None:
