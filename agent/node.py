@@ -31,7 +31,7 @@ from swarm.viewfeed import ViewFeed
 
 GRAPH_LOG_PERIOD = 5.0
 """Simulated seconds between two graph snapshots in agent-<i>.mcap (they are large)."""
-GRAPH_VIEW_PERIOD = 1.0
+GRAPH_VIEW_PERIOD = 2.0
 """Wall seconds between two graphs sent to the live view (at most one per allocation)."""
 
 def _vec3(v: Any) -> tuple[float, float, float]:
