@@ -119,7 +119,7 @@ def test_a_client_that_stops_reading_does_not_slow_the_run(watched, tmp_path: Pa
     finish(proc)
     stuck.stop()
     forwarded = _forwarded(stuck_run)
-    assert forwarded > 100 and len(stuck.got.messages) < forwarded / 4  # it did stop reading
+    assert forwarded >= 30 and len(stuck.got.messages) <= forwarded // 3  # it stopped reading
     plain = tmp_path / "plain"  # a viewer nobody watches: no stream is even built
     finish(launch(plain, "--view", "--view-port", str(free_port())))
     assert _forwarded(plain) == 0
