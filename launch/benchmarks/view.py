@@ -1,11 +1,13 @@
 """``swarm bench view``: what the live view costs, in CPU per simulated second.
 
 The same run (same seed: the same ticks, the same simulated time) three ways: without
-``--view``; with ``--view`` but no Foxglove client (the viewer stands, so the world, netem and
-the agents build and publish their visual streams); with a client connected that subscribes
-to every channel and reads everything. CPU is each process's user + system time sampled from
-/proc (launch/supervise.py), summed over the run's processes (router, world, netem, agents)
-and reported apart for the viewer process.
+``--view``; with ``--view`` but no Foxglove client (the viewer stands but declares no
+liveliness token, so nothing should be built or published: this case measures what a viewer's
+mere presence costs); with a client connected that subscribes to every channel and reads
+everything. CPU is each process's user + system time sampled from /proc (launch/supervise.py),
+summed over the run's processes (router, world, netem, agents) and reported apart for the
+viewer process. The cases run interleaved, one of each per repeat, and each case's increase is
+taken over the run without a view of its own repeat: on a shared machine the load drifts.
 """
 
 from __future__ import annotations
@@ -82,7 +84,35 @@ def one_run(scenario: config.Scenario, case: str) -> dict[str, Any]:
     return {"case": case, "sim_time": sim, "wall_time": wall, "stop_reason": reason,
             "cpu_ms_per_sim_s": 1000 * swarm / sim,
             "viewer_cpu_ms_per_sim_s": 1000 * cpu.get(VIEWER, 0.0) / sim,
+            "process_ms_per_sim_s": {name: 1000 * s / sim for name, s in cpu.items()},
             "frames_read": counted[0]}
+
+
+def spread(values: list[float]) -> dict[str, float]:
+    """Median, lowest and highest of a case's repeats."""
+    return {"median": statistics.median(values), "min": min(values), "max": max(values)}
+
+
+def summarize(runs: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per case: CPU (swarm, viewer) and speed-up over the repeats, and the increase over the
+    run without a view of the same repeat (paired: a repeat's cases ran one after another, so
+    they shared the machine's load), swarm only and with the viewer."""
+    base = [r for r in runs if r["case"] == CASES[0]]
+    summary: dict[str, dict[str, Any]] = {}
+    for case in CASES:
+        mine = [r for r in runs if r["case"] == case]
+        pairs = list(zip(base, mine, strict=True))
+        summary[case] = {
+            "cpu_ms_per_sim_s": spread([r["cpu_ms_per_sim_s"] for r in mine]),
+            "viewer_cpu_ms_per_sim_s": spread([r["viewer_cpu_ms_per_sim_s"] for r in mine]),
+            "swarm_increase_pct": spread([100 * (r["cpu_ms_per_sim_s"] / b["cpu_ms_per_sim_s"]
+                                                 - 1) for b, r in pairs]),
+            "total_increase_pct": spread([100 * ((r["cpu_ms_per_sim_s"]
+                                                  + r["viewer_cpu_ms_per_sim_s"])
+                                                 / b["cpu_ms_per_sim_s"] - 1) for b, r in pairs]),
+            "speedup": spread([r["sim_time"] / r["wall_time"] for r in mine]),
+            "frames_read": max(r["frames_read"] for r in mine)}
+    return summary
 
 
 def view_bench(world: str, json_out: bool, max_time: float | None, repeats: int) -> None:
@@ -98,28 +128,22 @@ def view_bench(world: str, json_out: bool, max_time: float | None, repeats: int)
         overrides["run.max_time"] = max_time
     scenario = config.load(scenario_file, overrides)
     runs = [one_run(scenario, case) for _ in range(repeats) for case in CASES]  # interleaved
-    summary = {}
-    for case in CASES:
-        mine = [r for r in runs if r["case"] == case]
-        summary[case] = {
-            "cpu_ms_per_sim_s": statistics.median(r["cpu_ms_per_sim_s"] for r in mine),
-            "viewer_cpu_ms_per_sim_s": statistics.median(r["viewer_cpu_ms_per_sim_s"]
-                                                         for r in mine),
-            "speedup": statistics.median(r["sim_time"] / r["wall_time"] for r in mine),
-            "frames_read": max(r["frames_read"] for r in mine)}
-    base = summary[CASES[0]]["cpu_ms_per_sim_s"]
-    for s in summary.values():
-        s["swarm_increase_pct"] = 100 * (s["cpu_ms_per_sim_s"] / base - 1)
-        s["total_increase_pct"] = 100 * ((s["cpu_ms_per_sim_s"] + s["viewer_cpu_ms_per_sim_s"])
-                                         / base - 1)
+    summary = summarize(runs)
     if json_out:
         typer.echo(json.dumps({"world": world, "repeats": repeats, "cases": summary,
                                "runs": runs}))
         return
-    typer.echo(f"{world}, 3 agents, median of {repeats}; CPU ms per simulated s")
-    typer.echo(f"{'case':<20} {'swarm':>8} {'+%':>6} {'viewer':>8} {'all +%':>7} "
-               f"{'speed-up':>9} {'frames':>7}")
+    typer.echo(f"{world}, 3 agents, {repeats} repeats, cases interleaved; CPU ms per simulated "
+               f"s, median [min, max]; +%: over the repeat's run without a view")
+    typer.echo(f"{'case':<18} {'swarm':>19} {'+%':>19} {'viewer':>6} {'all +%':>19} "
+               f"{'speed-up':>8} {'frames':>6}")
     for case, s in summary.items():
-        typer.echo(f"{case:<20} {s['cpu_ms_per_sim_s']:>8.1f} {s['swarm_increase_pct']:>+6.1f} "
-                   f"{s['viewer_cpu_ms_per_sim_s']:>8.1f} {s['total_increase_pct']:>+7.1f} "
-                   f"x{s['speedup']:>8.1f} {s['frames_read']:>7}")
+        typer.echo(f"{case:<18} {_cell(s['cpu_ms_per_sim_s'], '.1f')} "
+                   f"{_cell(s['swarm_increase_pct'], '+.1f')} "
+                   f"{s['viewer_cpu_ms_per_sim_s']['median']:>6.1f} "
+                   f"{_cell(s['total_increase_pct'], '+.1f')} "
+                   f"x{s['speedup']['median']:>7.1f} {s['frames_read']:>6}")
+
+
+def _cell(s: dict[str, float], fmt: str) -> str:
+    return f"{s['median']:{fmt}} [{s['min']:{fmt}}, {s['max']:{fmt}}]".rjust(19)
