@@ -62,6 +62,8 @@ class Viewer:
         self.host, self.port = host, port
         self.echo = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
         self.forwarded = 0
+        self.forwarded_bytes = 0
+        """Records forwarded, and their payload bytes (the last line of its log says both)."""
         self.tokens = 0
         """Liveliness tokens declared so far (one per stretch of time with a client)."""
         self.stop_reason = ""
@@ -150,6 +152,7 @@ class Viewer:
             self._now = max(self._now, msg.t)
             when = self._now if msg.latched else msg.t
             self.forwarded += 1
+            self.forwarded_bytes += len(msg.data)
         channel.log(msg.data, log_time=logs.ns(when))
 
     def _on_stop(self, _key: str, msg: wire.Stop) -> None:
@@ -238,7 +241,8 @@ def view_command(
         fail(f"--view-port: {exc}", code=1)
     except (TransportError, ConfigError) as exc:
         fail(f"view: {exc} (check --connect and --scenario)", code=1)
-    typer.echo(f"view: {reason}; forwarded {viewer.forwarded} records", err=True)
+    typer.echo(f"view: {reason}; forwarded {viewer.forwarded} records "
+               f"({viewer.forwarded_bytes // 1000} kB)", err=True)
 
 
 def register(app: typer.Typer) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import socket
 import struct
 import threading
 import time
@@ -42,9 +43,11 @@ class Received:
 class FoxgloveClient:
     """Connects (retrying until the server is up) and, in a thread of its own, subscribes to
     every channel advertised. ``read=False``: after subscribing it never reads again (a stuck
-    client), leaving the socket to fill."""
+    client), leaving the socket to fill; its receive buffer is then the smallest the kernel
+    allows, so the server's side backs up after some kilobytes, not megabytes."""
 
     def __init__(self, port: int, *, read: bool = True, connect_timeout: float = 90.0) -> None:
+        self.port = port
         self.url = f"ws://127.0.0.1:{port}"
         self.read = read
         self.connect_timeout = connect_timeout
@@ -75,11 +78,23 @@ class FoxgloveClient:
             try:
                 return await websockets.connect(self.url, subprotocols=SUBPROTOCOLS,
                                                 proxy=None, compression=None, max_size=None,
-                                                max_queue=4)
+                                                max_queue=4, sock=self._socket())
             except OSError:
                 if time.monotonic() > end or self._stop.is_set():
                     raise
                 await asyncio.sleep(0.2)
+
+    def _socket(self) -> socket.socket:
+        """A connected TCP socket (a small receive window, set before connecting, if stuck)."""
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        try:
+            if not self.read:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+            sock.connect(("127.0.0.1", self.port))
+        except OSError:
+            sock.close()
+            raise
+        return sock
 
     async def _main(self) -> None:
         ws = await self._connect()

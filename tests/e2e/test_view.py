@@ -118,21 +118,22 @@ def test_a_client_that_stops_reading_does_not_slow_the_run(watched, tmp_path: Pa
     assert stuck.subscribed.wait(90), "the stuck client never subscribed"
     finish(proc)
     stuck.stop()
-    forwarded = _forwarded(stuck_run)
-    assert forwarded >= 30 and len(stuck.got.messages) <= forwarded // 3  # it stopped reading
+    # it stopped reading while the stream flowed (10 records: a second of it, on any machine)
+    assert len(stuck.got.messages) <= 1 and _forwarded(stuck_run)[0] >= 10
     plain = tmp_path / "plain"  # a viewer nobody watches: no stream is even built
     finish(launch(plain, "--view", "--view-port", str(free_port())))
-    assert _forwarded(plain) == 0
+    assert _forwarded(plain) == (0, 0)
     # what the run computes does not depend on who watches; its pace hardly does (the margin
     # is the noise of a loaded machine: a client able to hold the clock would stall the run)
     assert results(stuck_run) == results(plain) == results(run)
     assert metrics(stuck_run)["speedup"] >= 0.5 * metrics(run)["speedup"]
 
 
-def _forwarded(run: Path) -> int:
-    """Records the run's viewer forwarded, from its last line."""
+def _forwarded(run: Path) -> tuple[int, int]:
+    """Records and kilobytes the run's viewer forwarded, from its last line."""
     last = (run / "logs" / "view.log").read_text().strip().splitlines()[-1]
-    return int(last.split("forwarded ")[1].split()[0])
+    records, kilobytes = last.split("forwarded ")[1].split()[0:3:2]
+    return int(records), int(kilobytes.lstrip("("))
 
 
 def test_killing_the_viewer_leaves_the_run_to_finish_at_its_goal(tmp_path: Path) -> None:
