@@ -39,11 +39,23 @@ if TYPE_CHECKING:
 INSTALL_HINT = "pip install -e '.[view]' (the foxglove-sdk package)"
 DEFAULT_PORT = 8765
 DEFAULT_HOST = "127.0.0.1"
+STOP_WAIT = 2.0
+"""Wall seconds the viewer waits for its WebSocket server to stop before it exits anyway."""
 
 
 def available() -> bool:
     """Whether foxglove-sdk is installed (it is the ``[view]`` extra)."""
     return find_spec("foxglove") is not None
+
+
+def stop_server(server: WebSocketServer, wait: float = STOP_WAIT) -> bool:
+    """Stop ``server``, waiting at most ``wait`` s: the SDK's stop flushes what it queued for
+    each client, and for a client that stopped reading it gives up only after ~50 s. The
+    process may exit with the stop under way (its thread is a daemon). True if it finished."""
+    stopping = threading.Thread(target=server.stop, name="foxglove-stop", daemon=True)
+    stopping.start()
+    stopping.join(wait)
+    return not stopping.is_alive()
 
 
 class ViewerError(RuntimeError):
@@ -119,7 +131,7 @@ class Viewer:
                       f"docs/foxglove-layout.json) {server.app_url() or ''}")
             return self._loop(server, bus, stop)
         finally:
-            server.stop()
+            stop_server(server)
             bus.close()
 
     def _loop(self, server: WebSocketServer, bus: Bus, stop: threading.Event) -> str:

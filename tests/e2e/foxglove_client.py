@@ -46,10 +46,13 @@ class FoxgloveClient:
     client), leaving the socket to fill; its receive buffer is then the smallest the kernel
     allows, so the server's side backs up after some kilobytes, not megabytes."""
 
-    def __init__(self, port: int, *, read: bool = True, connect_timeout: float = 90.0) -> None:
+    def __init__(self, port: int, *, read: bool = True, channels: int = 5,
+                 connect_timeout: float = 90.0) -> None:
         self.port = port
         self.url = f"ws://127.0.0.1:{port}"
         self.read = read
+        self.channels = channels
+        """Channels advertised before it counts as subscribed (a run's viewer has 5 or more)."""
         self.connect_timeout = connect_timeout
         self.got = Received()
         self.subscribed = threading.Event()
@@ -76,9 +79,10 @@ class FoxgloveClient:
         end = time.monotonic() + self.connect_timeout
         while True:
             try:
-                return await websockets.connect(self.url, subprotocols=SUBPROTOCOLS,
-                                                proxy=None, compression=None, max_size=None,
-                                                max_queue=4, sock=self._socket())
+                return await websockets.connect(  # no keepalive: a stuck one stays connected
+                    self.url, subprotocols=SUBPROTOCOLS, proxy=None, compression=None,
+                    max_size=None, max_queue=4, ping_interval=None, close_timeout=2,
+                    sock=self._socket())
             except OSError:
                 if time.monotonic() > end or self._stop.is_set():
                     raise
@@ -128,5 +132,5 @@ class FoxgloveClient:
                 subs[sub] = ch["topic"]
                 new.append({"id": sub, "channelId": ch["id"]})
             await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
-            if len(self.got.channels) >= 5:  # the world's, an agent's and netem's are there
+            if len(self.got.channels) >= self.channels:
                 self.subscribed.set()

@@ -13,10 +13,13 @@ import os
 import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
 
+from launch.viewer import stop_server
 from swarm import logs, topics
 from swarm.logs import LogReader
 from swarm.transport import free_port
@@ -127,6 +130,45 @@ def test_a_client_that_stops_reading_does_not_slow_the_run(watched, tmp_path: Pa
     # is the noise of a loaded machine: a client able to hold the clock would stall the run)
     assert results(stuck_run) == results(plain) == results(run)
     assert metrics(stuck_run)["speedup"] >= 0.5 * metrics(run)["speedup"]
+
+
+def test_the_server_drops_for_a_stuck_client_rather_than_wait() -> None:
+    """What the viewer relies on: logging to a channel a stuck client is subscribed to never
+    blocks, however much piles up (far more than any socket buffer holds), the server goes on
+    serving a client that reads, and stopping the server does not wait for the stuck one."""
+    import foxglove
+    from foxglove.websocket import ServerListener
+
+    subscribed = threading.Semaphore(0)
+
+    class Listener(ServerListener):
+        def on_subscribe(self, client: object, channel: object) -> None:
+            subscribed.release()
+
+    context = foxglove.Context()
+    server = foxglove.start_server(port=0, context=context, server_listener=Listener())
+    channel = foxglove.Channel("/big", message_encoding="json", context=context,
+                               schema=foxglove.Schema(name="big", encoding="jsonschema",
+                                                      data=b'{"type":"object"}'))
+    stuck = FoxgloveClient(server.port, read=False, channels=1).start()
+    try:
+        assert stuck.subscribed.wait(10) and subscribed.acquire(timeout=10)
+        blob = b'{"pad":"' + b"x" * 100_000 + b'"}'
+        start = time.monotonic()
+        for _ in range(1000):  # 100 MB
+            channel.log(blob)
+        assert time.monotonic() - start < 10, "logging waited for the stuck client"
+        reader = FoxgloveClient(server.port, channels=1).start()
+        assert reader.subscribed.wait(10) and subscribed.acquire(timeout=10)
+        channel.log(b'{"pad":"late"}')
+        assert wait_for(lambda: bool(reader.got.messages), 10), "the reader got nothing"
+        reader.stop()
+        start = time.monotonic()  # nor does the viewer wait long to stop its server at the end
+        stop_server(server, wait=1.0)
+        assert time.monotonic() - start < 3
+    finally:
+        stuck.stop()
+    assert len(stuck.got.messages) <= 1
 
 
 def _forwarded(run: Path) -> tuple[int, int]:
