@@ -39,11 +39,23 @@ if TYPE_CHECKING:
 INSTALL_HINT = "pip install -e '.[view]' (the foxglove-sdk package)"
 DEFAULT_PORT = 8765
 DEFAULT_HOST = "127.0.0.1"
+STOP_WAIT = 2.0
+"""Wall seconds the viewer waits for its WebSocket server to stop before it exits anyway."""
 
 
 def available() -> bool:
     """Whether foxglove-sdk is installed (it is the ``[view]`` extra)."""
     return find_spec("foxglove") is not None
+
+
+def stop_server(server: WebSocketServer, wait: float = STOP_WAIT) -> bool:
+    """Stop ``server``, waiting at most ``wait`` s: the SDK's stop flushes what it queued for
+    each client, and for a client that stopped reading it gives up only after ~50 s. The
+    process may exit with the stop under way (its thread is a daemon). True if it finished."""
+    stopping = threading.Thread(target=server.stop, name="foxglove-stop", daemon=True)
+    stopping.start()
+    stopping.join(wait)
+    return not stopping.is_alive()
 
 
 class ViewerError(RuntimeError):
@@ -62,6 +74,8 @@ class Viewer:
         self.host, self.port = host, port
         self.echo = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
         self.forwarded = 0
+        self.forwarded_bytes = 0
+        """Records forwarded, and their payload bytes (the last line of its log says both)."""
         self.tokens = 0
         """Liveliness tokens declared so far (one per stretch of time with a client)."""
         self.stop_reason = ""
@@ -117,7 +131,7 @@ class Viewer:
                       f"docs/foxglove-layout.json) {server.app_url() or ''}")
             return self._loop(server, bus, stop)
         finally:
-            server.stop()
+            stop_server(server)
             bus.close()
 
     def _loop(self, server: WebSocketServer, bus: Bus, stop: threading.Event) -> str:
@@ -150,6 +164,7 @@ class Viewer:
             self._now = max(self._now, msg.t)
             when = self._now if msg.latched else msg.t
             self.forwarded += 1
+            self.forwarded_bytes += len(msg.data)
         channel.log(msg.data, log_time=logs.ns(when))
 
     def _on_stop(self, _key: str, msg: wire.Stop) -> None:
@@ -238,7 +253,8 @@ def view_command(
         fail(f"--view-port: {exc}", code=1)
     except (TransportError, ConfigError) as exc:
         fail(f"view: {exc} (check --connect and --scenario)", code=1)
-    typer.echo(f"view: {reason}; forwarded {viewer.forwarded} records", err=True)
+    typer.echo(f"view: {reason}; forwarded {viewer.forwarded} records "
+               f"({viewer.forwarded_bytes // 1000} kB)", err=True)
 
 
 def register(app: typer.Typer) -> None:
