@@ -84,7 +84,8 @@ def bench_view(
     world: str = typer.Option("small", "--world", help="maze | subt | small."),
     json_out: bool = _JSON,
     max_time: float = typer.Option(None, "--max-time", help="Stop after this sim time."),
-    repeats: int = typer.Option(3, "--repeats", help="Runs per case (the median is shown)."),
+    repeats: int = typer.Option(
+        3, "--repeats", help="Runs per case, interleaved (median, spread, paired increase)."),
 ) -> None:
     """CPU per simulated s of one run without --view, with a viewer, and with a client."""
     from launch.benchmarks.view import view_bench
