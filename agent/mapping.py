@@ -267,51 +267,22 @@ class VoxelMap:
         witnesses = self._open_witness.get(g, ())
         if any(self._open_voxel(w) for w in witnesses):
             return False
-        sl = self.ges_voxel_slices(as_ges(np.unravel_index(g, self.ges_shape)))
-        lo = np.array([s.start for s in sl])
-        hi = np.array([s.stop for s in sl])
-        unknown = self.grid[sl] == UNKNOWN
-        if not unknown.any():
+        ges = as_ges(np.unravel_index(g, self.ges_shape))
+        if not (self.grid[self.ges_voxel_slices(ges)] == UNKNOWN).any():
             return False
-        plo = np.maximum(lo - 1, 0)
-        phi = np.minimum(hi + 1, self.shape)
-        free = np.zeros(tuple(hi - lo + 2), bool)
-        off = plo - (lo - 1)
-        block = self.grid[plo[0] : phi[0], plo[1] : phi[1], plo[2] : phi[2]] == FREE
-        free[
-            off[0] : off[0] + block.shape[0],
-            off[1] : off[1] + block.shape[1],
-            off[2] : off[2] + block.shape[2],
-        ] = block
-        near_free = (
-            free[:-2, 1:-1, 1:-1]
-            | free[2:, 1:-1, 1:-1]
-            | free[1:-1, :-2, 1:-1]
-            | free[1:-1, 2:, 1:-1]
-            | free[1:-1, 1:-1, :-2]
-            | free[1:-1, 1:-1, 2:]
-        )
-        opened = np.flatnonzero(unknown & near_free)
-        if opened.size == 0:
+        first, opened = self._frontier_cells(ges)  # row-major, as the block's flat order
+        if opened.shape[1] == 0:
             self._open_witness.pop(g, None)
             return True
-        pick = opened[np.linspace(0, opened.size - 1, min(WITNESSES, opened.size)).astype(int)]
-        at = lo + np.stack(np.unravel_index(pick, unknown.shape), axis=1)
-        self._open_witness[g] = np.ravel_multi_index(tuple(at.T), self.shape).tolist()
+        pick = np.linspace(0, opened.shape[1] - 1, min(WITNESSES, opened.shape[1])).astype(int)
+        at = first[:, None] + opened[:, pick]
+        self._open_witness[g] = np.ravel_multi_index(tuple(at), self.shape).tolist()
         return False
 
     def _open_voxel(self, v: int) -> bool:
         """Whether voxel ``v`` is UNKNOWN with a FREE 6-neighbour inside the box."""
-        f = self._flat
-        if f[v] != UNKNOWN:
-            return False
-        nx, ny, nz = self.shape
-        sx = ny * nz
-        ix, rest = divmod(v, sx)
-        iy, iz = divmod(rest, nz)
-        return bool((ix > 0 and f[v - sx] == FREE) or (ix < nx - 1 and f[v + sx] == FREE)
-                    or (iy > 0 and f[v - nz] == FREE) or (iy < ny - 1 and f[v + nz] == FREE)
-                    or (iz > 0 and f[v - 1] == FREE) or (iz < nz - 1 and f[v + 1] == FREE))
+        at = np.array(np.unravel_index(v, self.shape), np.int64)
+        return frontier_cells(self.grid, at, at + 1, UNKNOWN, FREE).shape[1] > 0
 
     def frontier_voxels(self, ges: Ges) -> np.ndarray:
         """Centres (m, 3) of the unknown voxels of the GES that can still be observed: those
