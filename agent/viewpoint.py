@@ -11,7 +11,7 @@ target):
   second condition keeps a GES that a few rays only grazed open: a ray's free voxels leave
   about four frontier voxels each. Why not a viewpoint-gain test like GVP-MREP's (fewer than 6
   of 60 viewpoints with gain): it needs a ray cast per viewpoint and GES, where this is one
-  dilation of a 22^3 block, and it asks the same question of the map.
+  compiled scan of the GES's block, and it asks the same question of the map.
 * **Viewpoint.** A UAV flies to a viewpoint, not into the GES. The target's frontier voxels
   are grouped (26-connected; groups apart are often on two sides of a wall) and each group,
   largest first, gets foci: its voxel nearest to its centroid, then its extreme ones along
@@ -23,8 +23,8 @@ target):
   any focus, the rest is unseeable from here (``Aim.unseeable``). The GES is often seen
   before the UAV gets there; then the next path starts at once from where the UAV is heading
   (its stopping point), so flight does not stop.
-* **Visited.** At the last viewpoint, a GES with at most ``visit_tolerance`` of it left as
-  frontier voxels is explored (``Explorer``): what a UAV there still counts are mostly wall
+* **Visited.** Near its viewpoint, a GES with at most ``visit_tolerance`` of it left as
+  frontier voxels is explored (``agent.flight``): what a UAV there still counts are mostly wall
   edges its rays graze, which hovering does not reveal (maze seed 0: none of them in line of
   sight of the hovering UAV).
 * **Turn cost.** The next-target score adds the braking detour a turn costs at the current
@@ -122,18 +122,31 @@ def sees(vmap: VoxelMap, eyes: np.ndarray, point: np.ndarray) -> np.ndarray:
                       vmap.grid, FREE)
 
 
-def view_cell(fld: DistanceField, free: FreeSpace, vmap: VoxelMap, focus: np.ndarray,
-              view_distance: float, sight: Sight) -> int | None:
+@dataclass(frozen=True)
+class _Reachable:
+    """The cells a distance field reaches: ids, centres and path distances (one field serves
+    every focus a viewpoint is sought for)."""
+
+    cells: np.ndarray
+    centres: np.ndarray
+    dist: np.ndarray
+
+    @classmethod
+    def of(cls, fld: DistanceField, free: FreeSpace) -> _Reachable:
+        reach = np.isfinite(fld.dist) if fld.dist.size else np.zeros(0, bool)
+        cells = fld.cells[reach]
+        return cls(cells, free.cell_centers(cells), fld.dist[reach])
+
+
+def view_cell(reach: _Reachable, vmap: VoxelMap, focus: np.ndarray, view_distance: float,
+              sight: Sight) -> int | None:
     """The reachable cell nearest by path that sees ``focus`` from within ``view_distance``
     and has it in ``sight``."""
-    reach = np.isfinite(fld.dist) if fld.dist.size else np.zeros(0, bool)
-    cells = fld.cells[reach]
-    if cells.size == 0:
+    if reach.cells.size == 0:
         return None
-    centres = free.cell_centers(cells)
-    near = (np.linalg.norm(centres - focus, axis=1) <= view_distance) & \
-        sight.covers(centres, focus)
-    cells, centres, dist = cells[near], centres[near], fld.dist[reach][near]
+    near = (np.linalg.norm(reach.centres - focus, axis=1) <= view_distance) & \
+        sight.covers(reach.centres, focus)
+    cells, centres, dist = reach.cells[near], reach.centres[near], reach.dist[near]
     order = np.argsort(dist, kind="stable")
     for chunk in np.array_split(order, max(1, len(order) // 64)):  # nearest first, few casts
         ok = sees(vmap, centres[chunk], focus)
@@ -147,7 +160,7 @@ class Aim:
     """Where to see the rest of a target from."""
 
     path: np.ndarray | None
-    """Smoothed path from the start to the viewpoint of the first group that has one."""
+    """Smoothed path from the start to the viewpoint of the first focus that has one."""
     unseeable: bool
     """Frontier voxels are left and no reachable cell within reach sees any group of them:
     what remains cannot be seen from the free space known around the UAV."""
@@ -162,9 +175,10 @@ def view_path(free: FreeSpace, vmap: VoxelMap, start: np.ndarray, ges: Ges, max_
         return Aim(None, unseeable=False)
     start = np.asarray(start, np.float64).reshape(3)
     fld = free.shortest_paths(start, max_dist)
+    reach = _Reachable.of(fld, free)
     for candidates in points:
         for focus in candidates:
-            cell = view_cell(fld, free, vmap, focus, view_distance, sight)
+            cell = view_cell(reach, vmap, focus, view_distance, sight)
             if cell is not None:
                 pts = free.cell_centers(fld.cell_path(cell))
                 return Aim(free.smooth(np.vstack([start, pts])), unseeable=False)
