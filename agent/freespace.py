@@ -293,10 +293,10 @@ class FreeSpace:
         minus = (self._padded(gone)[:, None] + self._kernel_p[None, :]).reshape(-1)
         plus = (self._padded(came)[:, None] + self._kernel_p[None, :]).reshape(-1)
         counts = self._bad_p_flat
-        was_zero = counts[np.concatenate([minus, plus])] == 0
+        targets = np.concatenate([minus, plus])
+        was_zero = counts[targets] == 0
         np.subtract.at(counts, minus, np.uint16(1))
         np.add.at(counts, plus, np.uint16(1))
-        targets = np.concatenate([minus, plus])
         flip = (was_zero != (counts[targets] == 0)) & self._inner_p[targets]
         moved = _unique(targets[flip])
         now_zero = counts[moved] == 0
