@@ -147,12 +147,13 @@ class TargetFlight:
         return stop if self.free.line_of_sight(position, stop) else position
 
     def _next_leg(self, k: int, position: np.ndarray) -> None:
-        """At the end of the path: plan the next leg; if there is none to fly (the UAV is at
-        its target GES) and scanning stops adding to what is known of it, what is left cannot
-        be seen from there. From inside the GES that means from its free space: it is deemed
-        infeasible (paper stage 3) and the peers are told through the next batch. A UAV that
-        could only reach the GES's edge sets it aside instead (another approach, or a peer, may
-        see the rest), and deems it infeasible the DWELL_STRIKES-th time."""
+        """At the end of the path: plan the next leg toward a far target; on the final leg,
+        deem the target visited, or aim again (up to MAX_AIMS), or give it up as unseeable;
+        else dwell. A dwell that stops adding to what is known of the target means what is
+        left cannot be seen from there: from inside the GES it is deemed infeasible (paper
+        stage 3) and the peers are told through the next batch; a UAV that could only reach
+        the GES's edge sets it aside instead (another approach, or a peer, may see the rest),
+        and deems it infeasible the DWELL_STRIKES-th time."""
         if self.target_ges is None:
             return
         if not self._final_leg:
@@ -248,20 +249,20 @@ class TargetFlight:
         cannot be reached cannot keep UAVs cycling."""
         self._no_path[ges] += 1
         if self._no_path[ges] >= self.s.no_path_tries:
-            self.map.set_stage(ges, INFEASIBLE)
-            self._changed_ges(ges)
-            self._end_reason = "infeasible"
+            self._mark_infeasible(ges)
         else:
             self._unreachable[ges] = k + self.params.unreachable_ticks
             self._end_reason = "no path"
 
-    # ------------------------------------------------------------------ allocation, planning
-
-    def _deem_infeasible(self, ges: Ges) -> None:
+    def _mark_infeasible(self, ges: Ges) -> None:
         """``ges`` cannot be finished (paper stage 3); the peers learn it from the next batch."""
         self.map.set_stage(ges, INFEASIBLE)
         self._changed_ges(ges)
         self._end_reason = "infeasible"
+
+    def _deem_infeasible(self, ges: Ges) -> None:
+        """``_mark_infeasible``, and the UAV has no target any more."""
+        self._mark_infeasible(ges)
         self._drop_target()
 
     def _drop_target(self) -> None:
@@ -306,7 +307,9 @@ DETOUR_SLACK (m): the route is measured between graph nodes, while the path star
 UAV's stopping point and may end anywhere in the target GES, so it may be somewhat longer;
 a search much wider than the route would only cost time."""
 _AIMED, _UNSEEABLE, _HERE = "aimed", "unseeable", "here"
-"""Outcomes of ``Explorer._aim_again``."""
+"""Outcomes of ``TargetFlight._aim_again``."""
+
+
 def _search_radius(graph_distance: float) -> float:
     """How far a free-space search for a leg of this graph distance may reach (DETOUR_*)."""
     return graph_distance * DETOUR_FACTOR + DETOUR_SLACK

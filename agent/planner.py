@@ -168,17 +168,15 @@ def carry_over(allocation: Allocation, extended: ExplorationGraph, graph: Explor
     def kept(n: int) -> bool:
         return extended.has_node(n) and not extended.is_extension(n) and graph.has_node(n)
 
+    ids, _, index = graph.to_csr()
     owner = {n: u for n, u in allocation.owner.items() if kept(n)}
     medoid = {}
-    if len(graph):
-        ids, coords = graph.to_csr()[0], graph.coords()
-        for u, m in allocation.medoid.items():
-            if kept(m):
-                medoid[u] = m
-            elif u in allocation.medoid_pos:
-                near = np.argmin(np.linalg.norm(coords - allocation.medoid_pos[u], axis=1))
-                medoid[u] = int(ids[near])
-    ids, _, index = graph.to_csr()
+    for u, m in allocation.medoid.items():
+        if kept(m):
+            medoid[u] = m
+        elif u in allocation.medoid_pos and len(ids):
+            near = np.argmin(np.linalg.norm(graph.coords() - allocation.medoid_pos[u], axis=1))
+            medoid[u] = int(ids[near])
     return dataclasses.replace(allocation, owner=owner, medoid=medoid, uav_node=graph.uavs(),
                                ids=ids, index=index, uav_rows={}, medoid_rows={}, rows={},
                                revision=(-1, -1))
