@@ -75,6 +75,16 @@ class Decision:
     extended: ExplorationGraph | None = None
 
 
+@dataclass(frozen=True)
+class _Choice:
+    """What the current target was chosen from: for the target after it (``_next_hint``)."""
+
+    graph: ExplorationGraph
+    alloc: Allocation
+    excluded: frozenset[int]
+    target: int
+
+
 @dataclass
 class _Pending:
     """Own observations since the last batch."""
@@ -103,6 +113,8 @@ class Explorer(TargetFlight):
         self.extended: ExplorationGraph | None = None
         self.target_ges: tuple[int, int, int] | None = None
         self.path = np.zeros((0, 3), np.float32)
+        self._flown, self._flown_of, self._held = self.path, self.path, None
+        self._chosen_from: _Choice | None = None
         self._pending = _Pending()
         self._unreachable: dict[tuple[int, int, int], int] = {}
         self._retry_k = 0
@@ -177,7 +189,8 @@ class Explorer(TargetFlight):
         # one allocation late
         self.knowledge.update_self(t, tuple(position), None if goal is None else tuple(goal))
         packets = self.knowledge.outgoing(k, t)
-        return Decision(self.path, packets, allocated, tau_ms, goal, self.allocation, self.extended)
+        return Decision(self._commanded(), packets, allocated, tau_ms, goal, self.allocation,
+                        self.extended)
 
     # ------------------------------------------------------------------ map and knowledge
     def _integrate_own(
@@ -327,6 +340,8 @@ class Explorer(TargetFlight):
             if ges != self.target_ges:
                 self._dwell_since, self._stalled_legs, self._aims = None, 0, 0
             self.target_ges = ges
+            self._chosen_from = None if target is None else \
+                _Choice(graph, alloc, frozenset(excluded | {target}), target)
             if target is None or ges is None:
                 self.path = np.zeros((0, 3), np.float32)  # nothing to do: hold
                 return
@@ -336,6 +351,17 @@ class Explorer(TargetFlight):
             excluded.add(target)
         self.target_ges = None
         self.path = np.zeros((0, 3), np.float32)
+
+    def _next_hint(self) -> np.ndarray | None:
+        """The target after the current one: the best of the same partition as seen from the
+        current one's frontier node (for the final leg's run-on)."""
+        c = self._chosen_from
+        if c is None or not c.graph.has_node(c.target):
+            return None
+        nxt = choose_target(c.graph, c.alloc, self.uav, w_uav=self.s.w_uav,
+                            w_medoid=self.s.w_medoid, exclude=c.excluded, origin=c.target,
+                            include_extension=self.s.extension_targets)
+        return None if nxt is None else c.graph.position(base_frontier(c.graph, nxt))
 
     def _finishing(self, position: np.ndarray, t: float) -> bool:
         """On the final leg to a target that is still a frontier: keep it whatever the new

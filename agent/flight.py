@@ -16,6 +16,10 @@ of what the paper leaves open (its stage 3 "fully explored or deemed infeasible"
 * A target the UAV finds no path to (or whose legs stall) is set aside for ``unreachable_rest``
   and deemed infeasible for good, and the peers told, the ``no_path_tries``-th time.
 * New paths start at the UAV's stopping point when that drift is clear, so flight does not stop.
+* The final leg runs on past its viewpoint toward the target after it (``agent.fly_through``):
+  the world's speed profile brakes at a path's end, so without the run-on a UAV would stop at
+  every viewpoint even when the target is done in passing. A UAV that must dwell there holds
+  at the viewpoint instead.
 """
 
 from __future__ import annotations
@@ -58,10 +62,51 @@ class TargetFlight:
     _unreachable: dict[Ges, int]
     _no_path: Counter[Ges]
     _end_reason: str | None
+    _flown: np.ndarray
+    _flown_of: np.ndarray | None
+    _held: np.ndarray | None
 
     def _changed_ges(self, ges: Ges) -> None:
         """Tell the peers of ``ges``'s new stage through the next batch (the explorer's)."""
         raise NotImplementedError
+
+    def _next_hint(self) -> np.ndarray | None:
+        """Where the target after the current one lies (the explorer's partition), or None."""
+        raise NotImplementedError
+
+    def _commanded(self) -> np.ndarray:
+        """The path the world is to fly: ``path``, run on past a final leg's viewpoint toward
+        the next target (``_run_on``). Kept as long as ``path`` is, so the world, which restarts
+        a path that changes from its first point, keeps its progress along it."""
+        if self.path is not self._flown_of:
+            self._flown_of = self.path
+            tail = self._run_on() if self._runs_on() else None
+            self._flown = self.path if tail is None else np.vstack([self.path, tail])
+        return self._flown
+
+    def _runs_on(self) -> bool:
+        return self.s.fly_through and self._final_leg and self.target_ges is not None and \
+            len(self.path) >= 2 and self.path is not self._held
+
+    def _run_on(self) -> np.ndarray | None:
+        """A point ``runout`` m past the path's end toward the next target, if in line of
+        sight; the turn there then sets how much the UAV slows (to a stop for a reversal)."""
+        hint = self._next_hint()
+        if hint is None:
+            return None
+        end = self.path[-1].astype(np.float64)
+        away = hint - end
+        n = float(np.linalg.norm(away))
+        if n < 1e-6:
+            return None
+        tip = end + away * (min(n, self.params.runout) / n)
+        return tip[None].astype(np.float32) if self.free.line_of_sight(end, tip) else None
+
+    def _hold(self, position: np.ndarray) -> None:
+        """Stop at the viewpoint (to dwell): a UAV running on past it comes back to it."""
+        if self._commanded() is not self.path:
+            self.path = np.vstack([position, self.path[-1]]).astype(np.float32)
+            self._held = self.path
 
     def _target_valid(self) -> bool:
         if self.target_ges is None:
@@ -80,9 +125,10 @@ class TargetFlight:
         Sampled from the waypoint behind the UAV on, never from the path's first point (where
         the UAV was when it planned, possibly within the clearance of a wall it flies along).
         """
-        if len(self.path) < 3:
+        flown = self._commanded()
+        if len(flown) < 3:
             return True
-        pts = self.path.astype(np.float64)
+        pts = flown.astype(np.float64)
         ahead = int(np.argmin(np.linalg.norm(pts - position, axis=1)))
         rest = pts[max(ahead - 1, 1):]
         if len(rest) < 2:
@@ -128,9 +174,7 @@ class TargetFlight:
                                   _search_radius(float(dist[max(i, 1)])))
         if path is None:
             return False
-        if start is not position:
-            path = np.vstack([position, path])
-        self.path = np.asarray(path, np.float32)
+        self.path = _from(position, start, path)
         return True
 
     def _stopping_point(self, position: np.ndarray) -> np.ndarray:
@@ -181,6 +225,7 @@ class TargetFlight:
             if outcome == _UNSEEABLE:
                 self._give_up(k, position, "unseeable")
                 return
+        self._hold(position)
         free, occupied, _ = self.map.ges_counts(self.target_ges)
         known = free + occupied
         if self._dwell_since is None or known >= self._dwell_known + self._dwell_gain:
@@ -216,7 +261,8 @@ class TargetFlight:
         ges = self.target_ges
         assert ges is not None
         radius = _search_radius(self._reach)
-        aim = view_path(self.free, self.map, position, ges, radius, self.s.view_distance,
+        start = self._stopping_point(position)
+        aim = view_path(self.free, self.map, start, ges, radius, self.s.view_distance,
                         self.params.sight)
         if aim.unseeable:
             return _UNSEEABLE
@@ -224,10 +270,10 @@ class TargetFlight:
         if path is None or float(np.linalg.norm(path[-1] - position)) < ARRIVAL_RADIUS:
             if self.map.ges_of_point(position) == ges:
                 return _HERE
-            path = self.updater.path_to_ges(position, ges, radius)
+            path = self.updater.path_to_ges(start, ges, radius)
         if path is None or float(np.linalg.norm(path[-1] - position)) < ARRIVAL_RADIUS:
             return _HERE
-        self.path = np.asarray(path, np.float32)
+        self.path = _from(position, start, path)
         return _AIMED
 
     def _give_up(self, k: int, position: np.ndarray, reason: str) -> None:
@@ -308,6 +354,14 @@ UAV's stopping point and may end anywhere in the target GES, so it may be somewh
 a search much wider than the route would only cost time."""
 _AIMED, _UNSEEABLE, _HERE = "aimed", "unseeable", "here"
 """Outcomes of ``TargetFlight._aim_again``."""
+
+
+def _from(position: np.ndarray, start: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """A path planned from ``start`` (the UAV's stopping point, or the UAV) as flown from
+    ``position``."""
+    if start is not position:
+        path = np.vstack([position, path])
+    return np.asarray(path, np.float32)
 
 
 def _search_radius(graph_distance: float) -> float:

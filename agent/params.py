@@ -54,6 +54,10 @@ class ExplorerParams:
     brake: float
     """Deceleration (m/s^2) the UAV can count on, for stopping-point planning: what the
     world's speed profile brakes with."""
+    runout: float
+    """Length (m) of a final leg's run-on past its viewpoint (``agent.fly_through``): the
+    braking distance from full speed and RUNOUT_MARGIN, so the world's profile does not brake
+    for the run-on's end before the UAV reaches the viewpoint."""
 
     @classmethod
     def build(cls, agent: AgentSettings, world: WorldSettings,
@@ -84,9 +88,12 @@ class ExplorerParams:
             unreachable_ticks=to_ticks(agent.unreachable_rest, dt),
             sight=_sight(world),
             brake=BRAKE_FRACTION * world.max_accel,
+            runout=world.max_speed**2 / (2 * BRAKE_FRACTION * world.max_accel) + RUNOUT_MARGIN,
         )
 
 
+RUNOUT_MARGIN = 0.1
+"""Metres of run-on beyond the braking distance: half a planning cell."""
 PAPER_TAU = {("voronoi", "std"): 3e-4}
 """The paper's Table III tau (s) per (method, extension); 1.1 s for every other."""
 PAPER_TAU_OTHERS = 1.1

@@ -97,11 +97,14 @@ def choose_target(
     include_extension: bool = False,
     exclude: Collection[int] = (),
     penalty: Callable[[np.ndarray], np.ndarray] | None = None,
+    origin: int | None = None,
 ) -> int | None:
     """F node `uav` should fly to next, or None when no frontier is reachable or left.
 
     `exclude`: nodes not to choose (e.g. ones the UAV just failed to find a path to).
     `penalty`: metres added to a target's score, from the (k, 3) positions of targets.
+    `origin`: the node the UAV's distance is measured from (default its own): the target
+    after the one it flies to now is the best one as seen from there.
     """
 
     def extra(nodes: list[int]) -> np.ndarray | float:
@@ -109,7 +112,7 @@ def choose_target(
             return 0.0
         return penalty(np.array([graph.position(n) for n in nodes]).reshape(-1, 3))
 
-    me = graph.uav_node(uav)
+    me = graph.uav_node(uav) if origin is None else origin
     if me is None:
         raise KeyError(f"UAV {uav} has no node in the graph")
     dist = _Dist(graph, allocation)

@@ -253,6 +253,12 @@ class AgentSettings:
     speed: (1 - cos turn) / 2 * v^2 / brake metres (a full reversal at 1.3 m/s: ~1.1 m), so a
     UAV is not sent back and forth across a tunnel. False: distances alone (the paper's
     score)."""
+    fly_through: bool = True
+    """Whether the final leg to a target runs on past its viewpoint toward the target after it
+    (as far as the UAV brakes from full speed, where that is in line of sight), so the UAV
+    slows there only as much as the turn to the next target asks, and flies on when the
+    target is done in passing. False: it brakes to a stop at every viewpoint, as a path's end
+    asks. The paper's UAVs fly continuous trajectories at 1.1 m/s (Table I)."""
     safety_margin: float = field(default=0.2, metadata=_range(0))
     """Metres of clearance planned beyond the UAV radius (path following is not exact)."""
 
