@@ -143,8 +143,9 @@ class TargetFlight:
         """Path toward the target GES; False when there is none.
 
         Near targets (graph distance up to LOCAL_PLAN) get a direct free-space path into the
-        GES; far ones a path to the farthest node of the graph path within that distance, so
-        every search stays in a small window and the graph's own structure guides the rest.
+        GES; far ones a path to the farthest node of the graph path within that distance (or
+        the first one MIN_LEG_PROGRESS along it, past a long edge), so every search stays in a
+        small window and the graph's own structure guides the rest.
         """
         self.path = np.zeros((0, 3), np.float32)
         if self.target_ges is None:
@@ -168,10 +169,13 @@ class TargetFlight:
             if path is None:  # no viewpoint sees the rest: into the GES, as its HF edge goes
                 path = self.updater.path_to_ges(start, self.target_ges, radius)
         else:
-            i = int(np.searchsorted(dist, LOCAL_PLAN, side="right")) - 1
-            via = nodes[max(i, 1)]
-            path = self.free.path(start, self.graph.position(via),
-                                  _search_radius(float(dist[max(i, 1)])))
+            # the farthest node within LOCAL_PLAN, but one at least MIN_LEG_PROGRESS along
+            # the route even past it: a long edge next to the UAV's node must not make every
+            # leg end where the UAV already is
+            i = max(int(np.searchsorted(dist, LOCAL_PLAN, side="right")) - 1,
+                    int(np.searchsorted(dist, MIN_LEG_PROGRESS, side="right")))
+            path = self.free.path(start, self.graph.position(nodes[i]),
+                                  _search_radius(float(dist[i])))
         if path is None:
             return False
         self.path = _from(position, start, path)
