@@ -142,10 +142,11 @@ class TargetFlight:
     def _plan(self, position: np.ndarray) -> bool:
         """Path toward the target GES; False when there is none.
 
-        Near targets (graph distance up to LOCAL_PLAN) get a direct free-space path into the
-        GES; far ones a path to the farthest node of the graph path within that distance (or
-        the first one MIN_LEG_PROGRESS along it, past a long edge), so every search stays in a
-        small window and the graph's own structure guides the rest.
+        Far targets get a path to the farthest node of the graph route within LOCAL_PLAN (or
+        the first one MIN_LEG_PROGRESS along it: a long edge next to the UAV's node must not
+        end every leg where the UAV is), so every search stays in a small window and the
+        graph's own structure guides the rest; the final leg (the route's end) goes to a
+        viewpoint of the target (``agent.viewpoint``).
         """
         self.path = np.zeros((0, 3), np.float32)
         if self.target_ges is None:
@@ -158,24 +159,20 @@ class TargetFlight:
         if route is None:
             return False
         nodes, dist = route
-        reach = float(dist[-1])
-        self._reach = reach
-        self._final_leg = reach <= LOCAL_PLAN
+        self._reach = float(dist[-1])
+        i = max(int(np.searchsorted(dist, LOCAL_PLAN, side="right")) - 1,
+                int(np.searchsorted(dist, MIN_LEG_PROGRESS, side="right")))
+        i = min(i, len(nodes) - 1)
+        self._final_leg = i == len(nodes) - 1
         start = self._stopping_point(position)
+        radius = _search_radius(float(dist[i]))
         if self._final_leg:
-            radius = _search_radius(reach)
             path = view_path(self.free, self.map, start, self.target_ges, radius,
                              self.s.view_distance, self.params.sight).path
             if path is None:  # no viewpoint sees the rest: into the GES, as its HF edge goes
                 path = self.updater.path_to_ges(start, self.target_ges, radius)
         else:
-            # the farthest node within LOCAL_PLAN, but one at least MIN_LEG_PROGRESS along
-            # the route even past it: a long edge next to the UAV's node must not make every
-            # leg end where the UAV already is
-            i = max(int(np.searchsorted(dist, LOCAL_PLAN, side="right")) - 1,
-                    int(np.searchsorted(dist, MIN_LEG_PROGRESS, side="right")))
-            path = self.free.path(start, self.graph.position(nodes[i]),
-                                  _search_radius(float(dist[i])))
+            path = self.free.path(start, self.graph.position(nodes[i]), radius)
         if path is None:
             return False
         self.path = _from(position, start, path)

@@ -15,7 +15,14 @@ from agent.freespace import FreeSpace
 from agent.mapping import FREE, FRONTIER, INFEASIBLE, OCCUPIED, MapParams, VoxelMap
 from agent.viewpoint import Sight, foci, is_seen, sees, turn_penalty, view_path
 from tests.unit.agent.scenario import SCENARIO, explorer_params
-from tests.unit.agent.test_explorer_rules import Z, corridor_world, explorer, fly, goal_is
+from tests.unit.agent.test_explorer_rules import (
+    Z,
+    corridor_world,
+    explorer,
+    goal_is,
+    peer_share,
+    stalled_legs,
+)
 
 GES = (0, 0, 0)
 TOL = SCENARIO.agent.seen_tolerance
@@ -138,10 +145,12 @@ def test_a_target_whose_legs_keep_failing_is_deemed_infeasible_and_not_taken_aga
     ex = explorer()
     p = ex.params
     tries = p.settings.no_path_tries
-    start = np.array([0.5, 1.0, Z])
-    ticks = range(tries * (p.unreachable_ticks + 2 * MAX_STALLED_LEGS) + 50)
-    flight = list(fly(ex, corridor_world(ex), start, ticks, pilot=lambda d, pos: pos))
-    aims = [goal_is(ex, d, (3, 0, 0)) for _, d, _ in flight]
+    d = ex.tick(0, 0.0, np.array([0.5, 1.0, Z]), None, [peer_share(0, [corridor_world(ex)])])
+    position, _ = stalled_legs(ex)
+    aims = [goal_is(ex, d, (3, 0, 0))]
+    for k in range(1, tries * (p.unreachable_ticks + 2 * MAX_STALLED_LEGS) + 50):
+        aims.append(goal_is(ex, ex.tick(k, k * 0.1, position, None, [peer_share(k, [])]),
+                            (3, 0, 0)))
     taken = sum(1 for a, b in zip([False, *aims], aims, strict=False) if b and not a)
     assert taken == tries  # set aside tries - 1 times, then given up for good
     assert ex.map.stage((3, 0, 0)) == INFEASIBLE and not any(aims[-50:])

@@ -9,7 +9,8 @@ its Decision's goal and path, the map's GES stages and the batches it sends its 
 - Dwell: a UAV at its target GES gives up on it only when scanning stops adding to it. From
   inside, it deems the GES infeasible and tells the peers; from its edge, it first sets it
   aside and deems it infeasible the second time.
-- Stall guard: legs toward a far target that bring it no closer set it aside.
+- Legs: a long edge next to the UAV does not end its legs where it is; legs toward a far
+  target that bring it no closer set it aside.
 - Stopping point: a new path starts where the UAV would stop braking, if that drift is clear.
 - Final leg: a UAV close to its target keeps it when the partition gives it away, unless a
   peer known to be nearer flies to it.
@@ -22,7 +23,7 @@ from collections.abc import Callable, Iterator
 import numpy as np
 
 from agent.explorer import Decision, Explorer
-from agent.flight import DWELL_STRIKES, MAX_STALLED_LEGS
+from agent.flight import DWELL_STRIKES, LOCAL_PLAN, MAX_STALLED_LEGS, MIN_LEG_PROGRESS
 from agent.mapping import EXPLORED, FREE, FRONTIER, INFEASIBLE, encode_delta
 from swarm import wire
 from tests.unit.agent.scenario import explorer_params
@@ -221,31 +222,62 @@ def test_a_dwell_at_the_targets_edge_first_sets_it_aside_then_deems_it_infeasibl
 # ------------------------------------------------------------------ stall guard
 
 
-def corridor_world(ex: Explorer) -> wire.Batch:
+def corridor_world(ex: Explorer, gap: float = 0.0) -> wire.Batch:
     """Unknown but for a corridor 1.2 m wide at the UAV's height up to x = 6.1 m along y = 1
     m (its GES explored, the peer says) and the target GES (3, 0, 0) beyond it, half known: it
-    hangs from the UAV's H node by an HF edge longer than LOCAL_PLAN, so a leg toward it only
-    goes to that H node, where the UAV is."""
+    hangs from the UAV's H node by an HF edge longer than LOCAL_PLAN. ``gap``: metres of
+    unknown between the corridor's end and the target's known half (no path leads there)."""
     x, y, z = np.moveaxis(voxel_centres(ex), -1, 0)
     corridor = (x < 6.1) & (np.abs(y - 1.0) < 0.6) & (np.abs(z - Z) < 0.6)
-    target = (x >= 6.0) & (x < 7.0) & (y < 2.0)
+    target = (x >= 6.0 + gap) & (x < 7.0 + gap) & (y < 2.0)
     return peer_batch(corridor | target, explored=[(0, 0, 0), (1, 0, 0), (2, 0, 0)])
+
+
+def test_a_long_edge_next_to_the_uav_does_not_end_its_legs_where_it_is():
+    # the farthest node within LOCAL_PLAN is the UAV's own H node: the leg goes on along the
+    # route (legs ending at the UAV stalled, and a reachable target was set aside for good)
+    ex = explorer()
+    start = np.array([0.5, 1.0, Z])
+    first = ex.tick(0, 0.0, start, None, [peer_share(0, [corridor_world(ex)])])
+    assert goal_is(ex, first, (3, 0, 0))
+    assert np.linalg.norm(first.path[-1] - start) >= MIN_LEG_PROGRESS
+    assert first.path[-1][0] > start[0] + 4.0  # past the edge, at a viewpoint of the target
+    assert ex.target_ends["no path"] == 0
+
+
+def stalled_legs(ex: Explorer) -> tuple[np.ndarray, Callable[[], int]]:
+    """Routes that swing: from now on the target counts as far, and every leg the explorer
+    plans toward it leaves it as far along the graph as before (its path stays the first
+    one). Returns where that path ends (the UAV is held there) and the count of legs planned."""
+    first, legs = ex.path, [0]
+    assert len(first)
+    ex._final_leg, ex._reach = False, 2 * LOCAL_PLAN
+
+    def no_closer(_: np.ndarray) -> bool:
+        legs[0] += 1
+        ex.path, ex._final_leg, ex._reach = first, False, 2 * LOCAL_PLAN
+        return True
+
+    ex._plan = no_closer  # type: ignore[method-assign]
+    return np.asarray(ex.path[-1], float), lambda: legs[0]
 
 
 def test_legs_that_bring_a_far_target_no_closer_set_it_aside():
     ex = explorer()
     p = ex.params
-    start = np.array([0.5, 1.0, Z])
-    flight = list(fly(ex, corridor_world(ex), start, range(p.unreachable_ticks + 30),
-                      pilot=lambda d, pos: pos))  # the UAV holds: no leg brings it closer
-    aims = [goal_is(ex, d, (3, 0, 0)) for _, d, _ in flight]
-    assert aims[0] and ex.map.stage((3, 0, 0)) == FRONTIER
-    assert np.linalg.norm(flight[0][1].path[-1] - start) < 0.4  # the leg ends at the UAV
+    d = ex.tick(0, 0.0, np.array([0.5, 1.0, Z]), None, [peer_share(0, [corridor_world(ex)])])
+    assert goal_is(ex, d, (3, 0, 0))
+    position, legs = stalled_legs(ex)
+    aims = []
+    for k in range(1, p.unreachable_ticks + 30):
+        d = ex.tick(k, k * 0.1, position, None, [peer_share(k, [])])
+        aims.append(goal_is(ex, d, (3, 0, 0)))
     first_drop = aims.index(False)
-    assert first_drop == MAX_STALLED_LEGS  # three legs in a row without progress
+    assert first_drop == MAX_STALLED_LEGS - 1 and legs() >= MAX_STALLED_LEGS
+    assert ex.target_ends["no path"] >= 1
+    assert ex.map.stage((3, 0, 0)) == FRONTIER  # set aside, not condemned
     back = aims.index(True, first_drop)
-    assert back - first_drop >= p.unreachable_ticks - 1  # set aside, then tried again
-    assert ex.map.stage((3, 0, 0)) == FRONTIER
+    assert back - first_drop >= p.unreachable_ticks - 1  # then tried again
 
 
 # ------------------------------------------------------------------ stopping point
