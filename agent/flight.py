@@ -10,9 +10,10 @@ of what the paper leaves open (its stage 3 "fully explored or deemed infeasible"
 * Within VISIT_RADIUS of the final leg's end, a target with at most ``visit_tolerance`` of it
   left as frontier voxels is explored ("visited"), before the UAV brakes for its viewpoint.
   When no reachable cell sees any of the rest, it is given up at once ("unseeable").
-* The dwell (``dwell_time`` at the path's end coming to know less than DWELL_MIN_GAIN of what
-  is left) is a safety net: from inside the GES it deems it infeasible, from its edge it first
-  sets it aside and deems it infeasible the DWELL_STRIKES-th time.
+* The dwell (``dwell_time`` at the path's end, at most) is a safety net: having come to know
+  less than DWELL_MIN_GAIN of what was left, from inside the GES it deems it infeasible, from
+  its edge it first sets it aside and deems it infeasible the DWELL_STRIKES-th time; still
+  learning, it sets the target aside.
 * A target the UAV finds no path to (or whose legs stall) is set aside for ``unreachable_rest``
   and deemed infeasible for good, and the peers told, the ``no_path_tries``-th time.
 * New paths start at the UAV's stopping point when that drift is clear, so flight does not stop.
@@ -194,11 +195,12 @@ class TargetFlight:
     def _next_leg(self, k: int, position: np.ndarray) -> None:
         """At the end of the path: plan the next leg toward a far target; on the final leg,
         deem the target visited, or aim again (up to MAX_AIMS), or give it up as unseeable;
-        else dwell. A dwell that stops adding to what is known of the target means what is
-        left cannot be seen from there: from inside the GES it is deemed infeasible (paper
-        stage 3) and the peers are told through the next batch; a UAV that could only reach
-        the GES's edge sets it aside instead (another approach, or a peer, may see the rest),
-        and deems it infeasible the DWELL_STRIKES-th time."""
+        else dwell, for ``dwell_time`` at most. A dwell that added little to what is known of
+        the target means what is left cannot be seen from there: from inside the GES it is
+        deemed infeasible (paper stage 3) and the peers are told through the next batch; a
+        UAV that could only reach the GES's edge sets it aside instead (another approach, or a
+        peer, may see the rest), and deems it infeasible the DWELL_STRIKES-th time. One that
+        was still learning sets it aside: the UAV does not hover on while rays fill in."""
         if self.target_ges is None:
             return
         if not self._final_leg:
@@ -229,13 +231,15 @@ class TargetFlight:
         self._hold(position)
         free, occupied, _ = self.map.ges_counts(self.target_ges)
         known = free + occupied
-        if self._dwell_since is None or known >= self._dwell_known + self._dwell_gain:
-            # (re)start: still learning, keep scanning
+        if self._dwell_since is None:
             left = self.map.frontier_count(self.target_ges)
             self._dwell_since, self._dwell_known = k, known
             self._dwell_gain = max(DWELL_MIN_VOXELS, DWELL_MIN_GAIN * left)
         elif k - self._dwell_since >= self.params.dwell_ticks:
-            self._give_up(k, position, "safety net")
+            if known >= self._dwell_known + self._dwell_gain:
+                self._set_aside(k, "safety net")  # still learning: later, or by a peer
+            else:
+                self._give_up(k, position, "safety net")
 
     def _near_viewpoint(self, position: np.ndarray) -> bool:
         """On the final leg to a target still open, within VISIT_RADIUS of the path's end."""
@@ -285,9 +289,15 @@ class TargetFlight:
         self._dwell_strikes[ges] = strikes
         if inside or strikes >= DWELL_STRIKES:
             self._deem_infeasible(ges)
+            self._end_reason = reason
         else:
-            self._unreachable[ges] = k + self.params.unreachable_ticks
-            self._drop_target()
+            self._set_aside(k, reason)
+
+    def _set_aside(self, k: int, reason: str) -> None:
+        """Leave the target for ``unreachable_rest``; it may be taken again after."""
+        assert self.target_ges is not None
+        self._unreachable[self.target_ges] = k + self.params.unreachable_ticks
+        self._drop_target()
         self._end_reason = reason
 
     def _no_path_to(self, ges: Ges, k: int) -> None:
@@ -319,10 +329,10 @@ class TargetFlight:
 
 DWELL_MIN_GAIN = 0.1
 DWELL_MIN_VOXELS = 8
-"""A UAV dwelling at its target counts as still learning while it comes to know voxels of it
-worth DWELL_MIN_GAIN of the frontier voxels left when the dwell (re)started (at least
-DWELL_MIN_VOXELS): measured against what can still be seen, not the GES's size, since voxels
-inside walls never become known."""
+"""A UAV dwelling at its target counts as still learning if it came to know voxels of it worth
+DWELL_MIN_GAIN of the frontier voxels left when the dwell started (at least DWELL_MIN_VOXELS):
+measured against what can still be seen, not the GES's size, since voxels inside walls never
+become known."""
 DWELL_STRIKES = 2
 """Dwells given up at the edge of a GES before it is deemed infeasible; earlier ones only set
 it aside."""

@@ -218,9 +218,10 @@ class AgentSettings:
     unicast, the batches it lacks. Choice: one and a half share periods: a peer stays in
     contact until its next beacon is half a period overdue."""
     dwell_time: float = field(default=2.0, metadata=_range(0, lo_open=True))
-    """Simulated seconds a UAV scans at its target GES without coming to know a tenth of what
-    is left to see there (the explorer's DWELL_MIN_GAIN) before it gives up on the rest from
-    there (from inside the GES: deemed infeasible). Choice: 10 scans at 5 Hz. A safety net
+    """Simulated seconds a UAV scans at its target GES at most: then, having come to know less
+    than a tenth of what was left to see there (the explorer's DWELL_MIN_GAIN), it gives up on
+    the rest from there (from inside the GES: deemed infeasible); still learning, it sets the
+    target aside for unreachable_rest. Choice: 10 scans at 5 Hz. A safety net
     since GES end when seen (seen_tolerance) or visited (visit_tolerance) and targets are
     viewed from viewpoints: 0-2% of targets end so (seed 0, maze and SubT)."""
     unreachable_rest: float = field(default=5.0, metadata=_range(0, lo_open=True))

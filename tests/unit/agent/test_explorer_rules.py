@@ -6,9 +6,9 @@ where its path ends, short of it, or held), and what is asserted is what the exp
 its Decision's goal and path, the map's GES stages and the batches it sends its peer.
 
 - Visited: a UAV at its target's viewpoint with little of it left deems it explored at once.
-- Dwell: a UAV at its target GES gives up on it only when scanning stops adding to it. From
-  inside, it deems the GES infeasible and tells the peers; from its edge, it first sets it
-  aside and deems it infeasible the second time.
+- Dwell: a UAV at its target GES scans it for dwell_time at most. Having learned little, from
+  inside it deems the GES infeasible and tells the peers; from its edge, it first sets it
+  aside and deems it infeasible the second time. Still learning, it sets it aside.
 - Legs: a long edge next to the UAV does not end its legs where it is; legs toward a far
   target that bring it no closer set it aside.
 - Stopping point: a new path starts where the UAV would stop braking, if that drift is clear.
@@ -151,37 +151,31 @@ def test_a_dwell_inside_the_target_that_learns_nothing_deems_it_infeasible():
     assert not any(told_peer(d.packets, TARGET, INFEASIBLE) for _, d, _ in flight[:k])
 
 
-def test_a_dwell_goes_on_while_scanning_still_adds_to_the_target():
+def test_a_dwell_that_still_adds_to_the_target_sets_it_aside_after_dwell_time():
     ex = explorer()
-    dwell = ex.params.dwell_ticks
+    p = ex.params
+    dwell = p.dwell_ticks
     grid = np.stack(np.meshgrid(np.arange(2.05, 4.0, 0.1), np.arange(0.05, 2.0, 0.1),
                                 indexing="ij"), axis=-1).reshape(-1, 2)
-    reveals = 6
-    every = dwell // 2
+    every = dwell // 4
 
     def scans(k: int) -> Scan | None:
-        """Every dwell_ticks / 2 ticks a scan that sees one more 0.1 m layer of the unknown
-        half (400 voxels, 5% of the GES), up to ``reveals`` layers."""
+        """Every dwell_ticks / 4 ticks a scan that sees one more 0.1 m layer of the unknown
+        half (400 voxels, 5% of the GES), up to 9 layers."""
         layer = k // every
-        if k % every or not 1 <= layer <= reveals:
+        if k % every or not 1 <= layer <= 9:
             return None
         x = 3.0 + 0.1 * layer - 0.05
         ends = np.column_stack([np.full(len(grid), x), grid]).astype(np.float32)
         return np.array([2.5, 3.0, Z]), ends, np.zeros(len(ends), bool)
 
-    known = []
-    for k, d, _ in fly(ex, inside_world(ex), np.array([2.5, 3.0, Z]), range(every * reveals + 1),
-                       scans=scans):
-        assert goal_is(ex, d, TARGET), f"gave up at tick {k} while still learning"
-        known.append(ex.map.known_fraction(TARGET))
-    assert known[-1] - known[0] >= reveals * 0.05  # it did learn all along
-    assert ex.map.stage(TARGET) == FRONTIER
-    # once it stops learning, it gives up dwell_ticks later
-    rest = fly(ex, inside_world(ex), np.array([2.5, 3.0, Z]),
-               range(every * reveals + 1, every * reveals + 3 * dwell))
-    k = next(k for k, d, _ in rest if not goal_is(ex, d, TARGET))
-    assert every * reveals + dwell <= k <= every * reveals + dwell + 1
-    assert ex.map.stage(TARGET) == INFEASIBLE
+    flight = list(fly(ex, inside_world(ex), np.array([2.5, 3.0, Z]),
+                      range(dwell + p.unreachable_ticks + 10), scans=scans))
+    k = dropped_at(ex, iter(flight))
+    assert k is not None and dwell <= k <= dwell + 2  # it scanned for dwell_time, no longer
+    assert ex.map.stage(TARGET) == FRONTIER  # still learning: set aside, not condemned
+    assert ex.target_ends["safety net"] == 1 and TARGET in ex._unreachable
+    assert not any(goal_is(ex, d, TARGET) for _, d, _ in flight[k:k + p.unreachable_ticks - 1])
 
 
 def edge_world(ex: Explorer) -> wire.Batch:
