@@ -116,8 +116,11 @@ class TargetFlight:
             self.graph.frontier_of(self.target_ges) is not None
 
     def _at_path_end(self, position: np.ndarray) -> bool:
-        return bool(len(self.path)) and \
-            float(np.linalg.norm(self.path[-1] - position)) < ARRIVAL_RADIUS
+        """Within ARRIVAL_RADIUS of the path's end, or of its run-on's (where a UAV that
+        passed the viewpoint unnoticed would stop)."""
+        return bool(len(self.path)) and any(
+            float(np.linalg.norm(end - position)) < ARRIVAL_RADIUS
+            for end in (self.path[-1], self._commanded()[-1]))
 
     def _path_clear(self, position: np.ndarray) -> bool:
         """Whether the rest of the path is still traversable (new obstacles may have been

@@ -368,3 +368,46 @@ def test_a_uav_on_its_final_leg_keeps_its_target_when_the_partition_gives_it_awa
     assert all(goal_is(ex, seen[k], A) for k in range(20))
     # tick 20: the peer, nearer A, says it flies to A: this UAV turns to its own part
     assert seen[20].allocated and goal_is(ex, seen[20], B)
+
+
+# ------------------------------------------------------------------ run-on past the viewpoint
+
+
+def two_ahead_world(ex: Explorer) -> wire.Batch:
+    """All known free but two blocks ahead of the UAV along x: in the target (x 3.5-4 m) and
+    in GES (3, 1, 0) beyond it (x 7.5-8 m)."""
+    centres = voxel_centres(ex)
+    x, y = centres[..., 0], centres[..., 1]
+    row = (y >= 2.5) & (y < 3.5)
+    return peer_batch(~(row & (((x >= 3.5) & (x < 4.0)) | (x >= 7.5))))
+
+
+def test_the_final_leg_runs_on_past_its_viewpoint_toward_the_next_target():
+    start = np.array([0.5, 3.0, Z])
+    for fly_through in (True, False):
+        ex = Explorer(0, explorer_params(*BOX, fly_through=fly_through), seed=0)
+        d = ex.tick(0, 0.0, start, None, [peer_share(0, [two_ahead_world(ex)])])
+        assert goal_is(ex, d, TARGET) and ex._final_leg
+        end = ex.path[-1].astype(float)
+        if not fly_through:
+            assert np.array_equal(d.path, ex.path)  # it brakes to a stop at the viewpoint
+            continue
+        assert len(d.path) == len(ex.path) + 1 and np.array_equal(d.path[:-1], ex.path)
+        run_on = d.path[-1] - end
+        assert np.isclose(np.linalg.norm(run_on), ex.params.runout, atol=1e-4)
+        assert run_on[0] > 0.9 * ex.params.runout  # on toward the next target, along +x
+        again = ex.tick(1, 0.1, start, None, [peer_share(1, [])])
+        assert np.array_equal(again.path, d.path)  # the same array: the world keeps progress
+
+
+def test_a_uav_that_must_dwell_comes_back_to_its_viewpoint():
+    ex = explorer()
+    d = ex.tick(0, 0.0, np.array([0.5, 3.0, Z]), None, [peer_share(0, [two_ahead_world(ex)])])
+    viewpoint = ex.path[-1].copy()
+    assert len(d.path) == len(ex.path) + 1  # running on past the viewpoint
+    beyond = np.asarray(d.path[-1], float)  # where the UAV got to, the target still open
+    ex._hold(beyond)
+    flown = ex._commanded()
+    assert len(flown) == 2 and np.allclose(flown[0], beyond) and np.allclose(flown[1], viewpoint)
+    ex._hold(beyond)
+    assert ex._commanded() is flown  # held once: no run-on again, no new path
