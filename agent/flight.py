@@ -176,7 +176,12 @@ class TargetFlight:
             if path is None:  # no viewpoint sees the rest: into the GES, as its HF edge goes
                 path = self.updater.path_to_ges(start, self.target_ges, radius)
         else:
-            path = self.free.path(start, self.graph.position(nodes[i]), radius)
+            via = self.graph.position(nodes[i])
+            # the route's first edge may be the M node's lower-bound link to an H node out
+            # of sight (agent.update): the way there may be longer than the search allows
+            path = self.free.path(start, via, radius)
+            if path is None:
+                path = self.free.path(start, via)
         if path is None:
             return False
         self.path = _from(position, start, path)
