@@ -67,6 +67,17 @@ def test_target_is_taken_from_the_own_part_only() -> None:
     assert target(g, alloc, 0) == n["near"]
 
 
+def test_the_target_after_the_current_one_is_the_best_seen_from_it() -> None:
+    # UAV 0 flies to "near" (x 2); seen from there "mid" (x 6) is next, "near" excluded
+    g, n = corridor()
+    own = {v: 0 for v in g.nodes()} | {n["m1"]: 1}
+    alloc = with_parts(allocate(g, "voronoi", "geodesic"), own, {0: n["m0"], 1: n["m1"]})
+    assert target(g, alloc, 0) == n["near"]
+    assert target(g, alloc, 0, origin=n["near"], exclude={n["near"]}) == n["mid"]
+    # from "far": far 0 + 0.5 * 16 = 8 beats mid 8 + 0.5 * 8 = 12 (the medoid at x 0)
+    assert target(g, alloc, 0, origin=n["far"], exclude={n["near"]}) == n["far"]
+
+
 def test_euclidean_allocation_plans_with_euclidean_distances() -> None:
     g, n = corridor()
     # a shortcut edge makes "far" geodesically close to UAV 0, not in straight line
