@@ -71,13 +71,19 @@ def bench_speed(
     world: str = typer.Option("maze", "--world", help="maze | subt | small."),
     json_out: bool = _JSON,
     max_time: float = typer.Option(None, "--max-time", help="Stop after this sim time."),
+    agents: int = typer.Option(3, "--agents", help="UAVs (one agent process each)."),
+    cold_cache: bool = typer.Option(False, "--cold-cache", help="Start from an empty kernel "
+                                    "cache (the warm-up compiles every kernel first)."),
 ) -> None:
-    """Run the whole stack (3 agents, voronoi, loc, ext) and report its speed-up."""
+    """Run the whole stack (voronoi, loc, ext) and report its speed-up, CPU per process and
+    the start-up apart."""
     from launch.benchmarks.speed import speed_bench
 
     if shipped_scenario(world) is None:
         fail(f"--world: {world!r} is not one of {', '.join(shipped_names())}")
-    speed_bench(world, json_out, max_time)
+    if agents < 1:
+        fail("--agents: must be >= 1")
+    speed_bench(world, json_out, max_time, agents=agents, cold_cache=cold_cache)
 
 
 def bench_view(
