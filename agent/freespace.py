@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import convolve
 
-from agent.kernels import segments_clear, window_dijkstra, window_nodes
+from agent.kernels import grid_update, segments_clear, window_dijkstra, window_nodes
 from agent.mapping import FREE, OCCUPIED, ScanDelta, VoxelMap
 
 _OFFSETS = np.array(
@@ -227,14 +227,7 @@ class FreeSpace:
         self.bad_near = self._bad_p[tuple(slice(r, r + n) for n in self.shape)]  # a view
         self._inner_p = np.pad(self.inner, r).reshape(-1)
         self._kernel_p = self.kernel @ self._pstrides
-        vm = self.vmap
-        cv = self.cv
-        # per voxel coordinate, its cell's share of the flat cell index
-        self._vox_to_cell = [(np.arange(n) // cv) * s for n, s in zip(vm.shape, self.strides,
-                                                                     strict=True)]
-        self._vstrides = np.array([vm.shape[1] * vm.shape[2], vm.shape[2], 1], np.int64)
-        self._cell_voxel_off = self._cell_voxels @ self._vstrides
-        self._full_cells = all(n % cv == 0 for n in vm.shape)  # no cell sticks out of the box
+        self._mark = np.zeros(self._bad_p_flat.size, np.uint8)  # grid_update's scratch
 
     def flat_of(self, ijk: np.ndarray) -> np.ndarray:
         return np.asarray(ijk, np.int64) @ self.strides
@@ -279,64 +272,19 @@ class FreeSpace:
         """Refresh the cells holding changed voxels and the neighbourhoods whose count moved.
 
         Only a cell whose non-clear count crosses zero can change traversability, so only the
-        kernel neighbourhoods of cells that became clear or non-clear are looked at."""
-        none = np.zeros(0, np.int64)
+        kernel neighbourhoods of cells that became clear or non-clear are looked at (compiled:
+        ``agent.kernels.grid_update``)."""
         if len(delta) == 0:
+            none = np.zeros(0, np.int64)
             return FreeChange(none, none)
-        cells = _unique(self._cells_of_voxels(delta.indices))
-        was_clear = self._clear(cells)
-        self._recount(cells)
-        now_clear = self._clear(cells)
-        gone, came = cells[now_clear & ~was_clear], cells[was_clear & ~now_clear]
-        if gone.size == 0 and came.size == 0:
-            return FreeChange(none, none)
-        minus = (self._padded(gone)[:, None] + self._kernel_p[None, :]).reshape(-1)
-        plus = (self._padded(came)[:, None] + self._kernel_p[None, :]).reshape(-1)
-        counts = self._bad_p_flat
-        targets = np.concatenate([minus, plus])
-        was_zero = counts[targets] == 0
-        np.subtract.at(counts, minus, np.uint16(1))
-        np.add.at(counts, plus, np.uint16(1))
-        flip = (was_zero != (counts[targets] == 0)) & self._inner_p[targets]
-        moved = _unique(targets[flip])
-        now_zero = counts[moved] == 0
-        flat = self._unpadded(moved)  # order-preserving: both layouts are row-major
-        self.trav.reshape(-1)[flat] = now_zero
-        self.version += 1
-        return FreeChange(flat[now_zero], flat[~now_zero])
-
-    def _cells_of_voxels(self, voxels: np.ndarray) -> np.ndarray:
-        """Flat planning cell of each flat voxel index."""
-        _, ny, nz = self.vmap.shape
-        ix, rest = np.divmod(voxels, ny * nz)
-        iy, iz = np.divmod(rest, nz)
-        tx, ty, tz = self._vox_to_cell
-        return tx[ix] + ty[iy] + tz[iz]
-
-    def _padded(self, cells: np.ndarray) -> np.ndarray:
-        """Flat index in the padded layout of global flat cells."""
-        ijk = np.stack(np.unravel_index(cells, self.shape), axis=1) + self._reach
-        return ijk @ self._pstrides
-
-    def _unpadded(self, padded: np.ndarray) -> np.ndarray:
-        """Global flat cell of padded flat indices (inside the grid)."""
-        ijk = np.stack(np.unravel_index(padded, self._pshape), axis=1) - self._reach
-        return ijk @ self.strides
-
-    def _recount(self, cells: np.ndarray) -> None:
-        """Recount FREE / OCCUPIED voxels of the given cells from the voxel map."""
-        vm = self.vmap
-        ijk = np.stack(np.unravel_index(cells, self.shape), axis=1) * self.cv
-        if self._full_cells:
-            flat = (ijk @ self._vstrides)[:, None] + self._cell_voxel_off[None, :]
-            states = vm.grid.reshape(-1)[flat]
-        else:  # cells at the far faces may hold voxels outside the box: those count as unknown
-            vox = ijk[:, None, :] + self._cell_voxels[None, :, :]
-            ok = np.all(vox < np.asarray(vm.shape), axis=2)
-            flat = np.where(ok, np.where(ok[..., None], vox, 0) @ self._vstrides, 0)
-            states = np.where(ok, vm.grid.reshape(-1)[flat], 0)
-        self.n_free.reshape(-1)[cells] = np.count_nonzero(states == FREE, axis=1)
-        self.n_occ.reshape(-1)[cells] = np.count_nonzero(states == OCCUPIED, axis=1)
+        opened, closed, touched = grid_update(
+            np.ascontiguousarray(delta.indices, np.int64), self.vmap.shape, self.cv,
+            self.min_free, self.vmap.grid.reshape(-1), self.n_free.reshape(-1),
+            self.n_occ.reshape(-1), self.shape, self._reach, self._bad_p_flat, self._kernel_p,
+            self._inner_p, self._mark, self.trav.reshape(-1))
+        if touched:
+            self.version += 1
+        return FreeChange(opened, closed)
 
     # ---------------------------------------------------------------- dijkstra
     def _snap(self, point: np.ndarray) -> int:
@@ -476,14 +424,6 @@ class FreeSpace:
             i = i + 1 + int(seen[-1]) if seen.size else i + 1
             keep.append(i)
         return pts[np.array(keep)]
-
-
-def _unique(values: np.ndarray) -> np.ndarray:
-    """Sorted unique values: ``np.unique`` by one sort (several times faster on these sizes)."""
-    s = np.sort(values)
-    keep = np.ones(s.size, bool)
-    keep[1:] = s[1:] != s[:-1]
-    return s[keep]
 
 
 def path_length(path: np.ndarray | None) -> float:

@@ -267,6 +267,86 @@ def frontier_cells(grid, lo, hi, unknown, free):
     return out[:, :n].copy()
 
 
+@njit(cache=True, nogil=True)
+def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reach, bad_p,
+                kernel_p, inner_p, mark, trav):
+    """``FreeSpace.update`` on flat views of its arrays: recount the planning cells holding the
+    changed ``voxels``, move the non-clear counts ``bad_p`` (padded layout) of the kernel
+    neighbourhoods of cells that became clear or non-clear, and set ``trav`` where a count's
+    zero-ness flipped in an inner cell. Returns (opened, closed, touched): the global cells that
+    became traversable and not, ascending, and whether any cell's clearness changed. ``mark``
+    (one byte per padded cell, all zero) is left all zero."""
+    nx, ny, nz = vshape
+    cx, cy, cz = cshape
+    py, pz = cy + 2 * reach, cz + 2 * reach
+    cells = np.empty(voxels.size, np.int64)
+    for i in range(voxels.size):
+        v = voxels[i]
+        ix, rest = v // (ny * nz), v % (ny * nz)
+        cells[i] = ((ix // cv) * cy + (rest // nz) // cv) * cz + (rest % nz) // cv
+    cells = np.unique(cells)
+    gone = np.empty(cells.size, np.int64)  # padded index of cells that became clear
+    came = np.empty(cells.size, np.int64)  # ... and of those that became non-clear
+    n_gone = n_came = 0
+    for c in cells:
+        was = n_free[c] >= min_free and n_occ[c] == 0
+        ci, cj, ck = c // (cy * cz), (c // cz) % cy, c % cz
+        free = occ = 0
+        for i in range(ci * cv, min(ci * cv + cv, nx)):
+            for j in range(cj * cv, min(cj * cv + cv, ny)):
+                base = (i * ny + j) * nz
+                for k in range(ck * cv, min(ck * cv + cv, nz)):
+                    state = vgrid[base + k]
+                    free += state == 1
+                    occ += state == 2
+        n_free[c] = free
+        n_occ[c] = occ
+        now = free >= min_free and occ == 0
+        if now != was:
+            p = ((ci + reach) * py + cj + reach) * pz + ck + reach
+            if now:
+                gone[n_gone] = p
+                n_gone += 1
+            else:
+                came[n_came] = p
+                n_came += 1
+    if n_gone == 0 and n_came == 0:
+        empty = np.zeros(0, np.int64)
+        return empty, empty, False
+    # each target's count is read before the first change to it ("mark" 1: it was zero, 2: not)
+    targets = np.empty((n_gone + n_came) * kernel_p.size, np.int64)
+    n_t = 0
+    for src, n_src, step in ((gone, n_gone, -1), (came, n_came, 1)):
+        for a in range(n_src):
+            for o in kernel_p:
+                t = src[a] + o
+                if mark[t] == 0:
+                    mark[t] = 1 if bad_p[t] == 0 else 2
+                    targets[n_t] = t
+                    n_t += 1
+                bad_p[t] += step
+    opened = np.empty(n_t, np.int64)
+    closed = np.empty(n_t, np.int64)
+    n_open = n_close = 0
+    for a in range(n_t):
+        t = targets[a]
+        was_zero = mark[t] == 1
+        mark[t] = 0
+        zero = bad_p[t] == 0
+        if zero == was_zero or not inner_p[t]:
+            continue
+        i, j, k = t // (py * pz) - reach, (t // pz) % py - reach, t % pz - reach
+        flat = (i * cy + j) * cz + k
+        trav[flat] = zero
+        if zero:
+            opened[n_open] = flat
+            n_open += 1
+        else:
+            closed[n_close] = flat
+            n_close += 1
+    return np.sort(opened[:n_open]), np.sort(closed[:n_close]), True
+
+
 def warm_kernels() -> None:
     """Compile (or load from the cache) every kernel for the argument types the mapping core
     passes (launch/kernel_cache.py runs this once per install)."""
@@ -280,3 +360,6 @@ def warm_kernels() -> None:
     segments_clear.compile((f8[::1], f8[:, ::1], f8[::1], f8, f8[::1], f8, grid))
     frontier_cells.compile((t.Array(t.uint8, 3, "C"), i8[::1], i8[::1], i8, i8))
     lines_free.compile((f8[:, ::1], f8[::1], t.Array(t.uint8, 3, "C"), i8))
+    u1, u2 = t.uint8[::1], t.uint16[::1]
+    grid_update.compile((i8[::1], t.UniTuple(i8, 3), i8, i8, u1, u1, u1, t.UniTuple(i8, 3), i8,
+                         u2, i8[::1], b1[::1], u1, b1[::1]))

@@ -21,8 +21,11 @@ RUN_AFTER_WARM = textwrap.dedent("""
     from worldsim.sim import Simulation
     from worldsim.worlds import load_world
 
-    KERNELS = [kernels.window_dijkstra, kernels.window_nodes, kernels.traverse,
-               kernels.segments_clear, coverage._mark_rays]
+    from numba.core.registry import CPUDispatcher
+
+    KERNELS = [f for m in (kernels, coverage) for f in vars(m).values()
+               if isinstance(f, CPUDispatcher) and f.py_func.__module__ == m.__name__
+               and f.targetoptions.get("inline") != "always"]
     kernels.warm_kernels()
     coverage.warm_kernels()
     warmed = [set(f.signatures) for f in KERNELS]
