@@ -277,7 +277,7 @@ def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reac
     became traversable and not, ascending, and whether any cell's clearness changed. ``mark``
     (one byte per padded cell, all zero) is left all zero."""
     nx, ny, nz = vshape
-    cx, cy, cz = cshape
+    _, cy, cz = cshape
     py, pz = cy + 2 * reach, cz + 2 * reach
     cells = np.empty(voxels.size, np.int64)
     for i in range(voxels.size):
@@ -285,9 +285,9 @@ def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reac
         ix, rest = v // (ny * nz), v % (ny * nz)
         cells[i] = ((ix // cv) * cy + (rest // nz) // cv) * cz + (rest % nz) // cv
     cells = np.unique(cells)
-    gone = np.empty(cells.size, np.int64)  # padded index of cells that became clear
-    came = np.empty(cells.size, np.int64)  # ... and of those that became non-clear
-    n_gone = n_came = 0
+    changed = np.empty(cells.size, np.int64)  # padded index of cells whose clearness changed
+    now_clear = np.empty(cells.size, np.bool_)
+    n_changed = 0
     for c in cells:
         was = n_free[c] >= min_free and n_occ[c] == 0
         ci, cj, ck = c // (cy * cz), (c // cz) % cy, c % cz
@@ -303,31 +303,27 @@ def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reac
         n_occ[c] = occ
         now = free >= min_free and occ == 0
         if now != was:
-            p = ((ci + reach) * py + cj + reach) * pz + ck + reach
-            if now:
-                gone[n_gone] = p
-                n_gone += 1
-            else:
-                came[n_came] = p
-                n_came += 1
-    if n_gone == 0 and n_came == 0:
+            changed[n_changed] = ((ci + reach) * py + cj + reach) * pz + ck + reach
+            now_clear[n_changed] = now
+            n_changed += 1
+    if n_changed == 0:
         empty = np.zeros(0, np.int64)
         return empty, empty, False
     # each target's count is read before the first change to it ("mark" 1: it was zero, 2: not)
-    targets = np.empty((n_gone + n_came) * kernel_p.size, np.int64)
+    targets = np.empty(n_changed * kernel_p.size, np.int64)
     n_t = 0
-    for src, n_src, step in ((gone, n_gone, -1), (came, n_came, 1)):
-        for a in range(n_src):
-            for o in kernel_p:
-                t = src[a] + o
-                if mark[t] == 0:
-                    mark[t] = 1 if bad_p[t] == 0 else 2
-                    targets[n_t] = t
-                    n_t += 1
-                bad_p[t] += step
-    opened = np.empty(n_t, np.int64)
-    closed = np.empty(n_t, np.int64)
-    n_open = n_close = 0
+    for a in range(n_changed):
+        step = -1 if now_clear[a] else 1
+        for o in kernel_p:
+            t = changed[a] + o
+            if mark[t] == 0:
+                mark[t] = 1 if bad_p[t] == 0 else 2
+                targets[n_t] = t
+                n_t += 1
+            bad_p[t] += step
+    flips = np.empty(n_t, np.int64)
+    opens = np.empty(n_t, np.bool_)
+    n_flips = 0
     for a in range(n_t):
         t = targets[a]
         was_zero = mark[t] == 1
@@ -336,15 +332,12 @@ def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reac
         if zero == was_zero or not inner_p[t]:
             continue
         i, j, k = t // (py * pz) - reach, (t // pz) % py - reach, t % pz - reach
-        flat = (i * cy + j) * cz + k
-        trav[flat] = zero
-        if zero:
-            opened[n_open] = flat
-            n_open += 1
-        else:
-            closed[n_close] = flat
-            n_close += 1
-    return np.sort(opened[:n_open]), np.sort(closed[:n_close]), True
+        flips[n_flips] = (i * cy + j) * cz + k
+        opens[n_flips] = zero
+        n_flips += 1
+    flips, opens = flips[:n_flips], opens[:n_flips]
+    trav[flips] = opens
+    return np.sort(flips[opens]), np.sort(flips[~opens]), True
 
 
 def warm_kernels() -> None:
