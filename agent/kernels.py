@@ -120,10 +120,11 @@ def window_nodes(trav, lo, hi, strides):
 
 
 @njit(cache=True, nogil=True)
-def traverse(p0, p1, shape):
+def traverse(p0, p1, shape, grid, below):
     """Flat indices of the in-box voxels crossed by segments p0 -> p1[i] (voxel units), with
     repeats: the origin voxel, then per axis every boundary crossing of every ray (the voxel it
-    enters: exact on the crossing axis, the floor of the crossing point on the two others)."""
+    enters: exact on the crossing axis, the floor of the crossing point on the two others);
+    only those whose state in ``grid`` (flat) is below ``below`` (above every state: all)."""
     m = p1.shape[0]
     v0 = np.floor(p0).astype(np.int64)
     strides = (shape[1] * shape[2], shape[2], 1)
@@ -138,7 +139,7 @@ def traverse(p0, p1, shape):
     n = 0
     if 0 <= v0[0] < shape[0] and 0 <= v0[1] < shape[1] and 0 <= v0[2] < shape[2]:
         out[0] = v0[0] * strides[0] + v0[1] * strides[1] + v0[2]
-        n = 1
+        n = 1 if grid[out[0]] < below else 0
     for a in range(3):
         for r in range(m):
             da = p1[r, a] - p0[a]
@@ -158,7 +159,7 @@ def traverse(p0, p1, shape):
                         inside = False
                         break
                     flat += ib * strides[b]
-                if inside:
+                if inside and grid[flat] < below:
                     out[n] = flat
                     n += 1
     return out[:n]
@@ -340,6 +341,43 @@ def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reac
     return np.sort(flips[opens]), np.sort(flips[~opens]), True
 
 
+@njit(cache=True, nogil=True)
+def frontier_update(changed, grid, shape, vpg, ges_shape, is_frontier, n_frontier):
+    """Keep ``is_frontier`` (per flat voxel: UNKNOWN with a FREE face neighbour in the grid)
+    and its count per GES, ``n_frontier``, after the flat voxels ``changed`` took new states in
+    ``grid`` (flat): only they and their face neighbours can have changed."""
+    nx, ny, nz = shape
+    _, gy, gz = ges_shape
+    sx, sy = ny * nz, nz
+    for v in changed:
+        i, j, k = v // sx, (v // sy) % ny, v % nz
+        for a in range(7):  # the voxel itself, then its six face neighbours
+            ci, cj, ck = i, j, k
+            if a == 1:
+                ci -= 1
+            elif a == 2:
+                ci += 1
+            elif a == 3:
+                cj -= 1
+            elif a == 4:
+                cj += 1
+            elif a == 5:
+                ck -= 1
+            elif a == 6:
+                ck += 1
+            if not (0 <= ci < nx and 0 <= cj < ny and 0 <= ck < nz):
+                continue
+            c = ci * sx + cj * sy + ck
+            now = grid[c] == 0 and (
+                (ci > 0 and grid[c - sx] == 1) or (ci + 1 < nx and grid[c + sx] == 1)
+                or (cj > 0 and grid[c - sy] == 1) or (cj + 1 < ny and grid[c + sy] == 1)
+                or (ck > 0 and grid[c - 1] == 1) or (ck + 1 < nz and grid[c + 1] == 1))
+            if now != is_frontier[c]:
+                is_frontier[c] = now
+                g = ((ci // vpg) * gy + cj // vpg) * gz + ck // vpg
+                n_frontier[g] += 1 if now else -1
+
+
 def warm_kernels() -> None:
     """Compile (or load from the cache) every kernel for the argument types the mapping core
     passes (launch/kernel_cache.py runs this once per install)."""
@@ -349,10 +387,12 @@ def warm_kernels() -> None:
     grid = t.Array(b1, 3, "C")
     window_dijkstra.compile((i8[::1], i4[::1], i8[::1], f8[::1], i8, f8))
     window_nodes.compile((grid, i8[::1], i8[::1], i8[::1]))
-    traverse.compile((f8[::1], f8[:, ::1], t.UniTuple(i8, 3)))
+    traverse.compile((f8[::1], f8[:, ::1], t.UniTuple(i8, 3), t.uint8[::1], i8))
     segments_clear.compile((f8[::1], f8[:, ::1], f8[::1], f8, f8[::1], f8, grid))
     frontier_cells.compile((t.Array(t.uint8, 3, "C"), i8[::1], i8[::1], i8, i8))
     lines_free.compile((f8[:, ::1], f8[::1], t.Array(t.uint8, 3, "C"), i8))
     u1, u2 = t.uint8[::1], t.uint16[::1]
+    frontier_update.compile((i8[::1], u1, t.UniTuple(i8, 3), i8, t.UniTuple(i8, 3), b1[::1],
+                             i8[::1]))
     grid_update.compile((i8[::1], t.UniTuple(i8, 3), i8, i8, u1, u1, u1, t.UniTuple(i8, 3), i8,
                          u2, i8[::1], b1[::1], u1, b1[::1]))

@@ -19,8 +19,8 @@ from typing import Final
 
 import numpy as np
 
-from agent.graph import as_ges, ges_center
-from agent.kernels import frontier_cells, traverse
+from agent.graph import ges_center
+from agent.kernels import frontier_cells, frontier_update, traverse
 
 UNKNOWN: Final = 0
 FREE: Final = 1
@@ -32,8 +32,6 @@ EXPLORED: Final = 2
 INFEASIBLE: Final = 3
 
 Ges = tuple[int, int, int]
-WITNESSES: Final = 4
-"""Open voxels a GES keeps as proof that it is not sealed (4 of them survive ~94% of scans)."""
 _HIT_NUDGE: Final = 1e-3  # voxels: how far past a hit point its occupied voxel is looked up
 
 
@@ -109,8 +107,10 @@ class VoxelMap:
         self._n_occ = np.zeros(self.n_ges, np.int64)
         self._stages = np.zeros(self.ges_shape, np.int8)
         self._stages_flat = self._stages.reshape(-1)
-        self._open_witness: dict[int, list[int]] = {}
-        """Per GES, an unknown voxel with a FREE 6-neighbour last seen by ``_sealed``."""
+        self._is_frontier = np.zeros(self.size, bool)
+        """Per flat voxel: UNKNOWN with a FREE face neighbour (a frontier voxel of its GES)."""
+        self._n_frontier = np.zeros(self.n_ges, np.int64)
+        """Frontier voxels per GES, kept by ``_commit``."""
 
     # ----------------------------------------------------------------- geometry
     def _in_box_counts(self) -> np.ndarray:
@@ -179,7 +179,7 @@ class VoxelMap:
             return ScanDelta.empty()
         p0 = (o - self.origin) / self.voxel
         p1 = (e - self.origin) / self.voxel
-        free_flat = _traverse(p0, p1, self.shape)
+        free_flat = _traverse(p0, p1, self.shape, self._flat, FREE)  # what is not free yet
         hit_pts = e[h]
         if hit_pts.size:  # a hit on a face lying on a voxel boundary: take the voxel behind it
             d = hit_pts - o
@@ -220,6 +220,8 @@ class VoxelMap:
         old = self._flat[idx]
         self._flat[idx] = st
         self.version += 1
+        frontier_update(idx, self._flat, self.shape, self.vpg, self.ges_shape,
+                        self._is_frontier, self._n_frontier)
         ges = self.ges_of_flat(idx)
         n = self.n_ges
         self._n_free += np.bincount(ges[st == FREE], minlength=n)
@@ -254,35 +256,15 @@ class VoxelMap:
 
     def _sealed(self, g: int) -> bool:
         """True when no unknown voxel of GES ``g`` has a FREE 6-neighbour (possibly in another
-        GES): what is left unknown cannot be seen or reached from known free space now.
+        GES) while some of its voxels are still unknown: what is left unknown cannot be seen or
+        reached from known free space now.
 
         Reading of the paper's "deemed infeasible": this is only asked of a FRONTIER GES that
         already holds FREE voxels, so a GES first seen as a bare wall surface (all its observed
         voxels occupied) is not condemned before anyone has looked into it.
-
-        States only grow, so an unknown voxel next to a FREE one stays a proof of "not sealed"
-        until it is seen itself or that neighbour turns occupied: a few such witnesses from the
-        last full scan of the block usually answer without scanning it again.
         """
-        witnesses = self._open_witness.get(g, ())
-        if any(self._open_voxel(w) for w in witnesses):
-            return False
-        ges = as_ges(np.unravel_index(g, self.ges_shape))
-        if not (self.grid[self.ges_voxel_slices(ges)] == UNKNOWN).any():
-            return False
-        first, opened = self._frontier_cells(ges)  # row-major, as the block's flat order
-        if opened.shape[1] == 0:
-            self._open_witness.pop(g, None)
-            return True
-        pick = np.linspace(0, opened.shape[1] - 1, min(WITNESSES, opened.shape[1])).astype(int)
-        at = first[:, None] + opened[:, pick]
-        self._open_witness[g] = np.ravel_multi_index(tuple(at), self.shape).tolist()
-        return False
-
-    def _open_voxel(self, v: int) -> bool:
-        """Whether voxel ``v`` is UNKNOWN with a FREE 6-neighbour inside the box."""
-        at = np.array(np.unravel_index(v, self.shape), np.int64)
-        return frontier_cells(self.grid, at, at + 1, UNKNOWN, FREE).shape[1] > 0
+        known = self._n_free[g] + self._n_occ[g]
+        return bool(known < self._ges_total[g] and self._n_frontier[g] == 0)
 
     def frontier_voxels(self, ges: Ges) -> np.ndarray:
         """Centres (m, 3) of the unknown voxels of the GES that can still be observed: those
@@ -301,8 +283,9 @@ class VoxelMap:
         return self.origin + (local.T + (first - 1) + 1.5) * self.voxel
 
     def frontier_count(self, ges: Ges) -> int:
-        """``len(frontier_voxels(ges))``, without computing the centres."""
-        return int(self._frontier_cells(ges)[1].shape[1])
+        """``len(frontier_voxels(ges))``, kept up to date by every change (no block scan)."""
+        _, gy, gz = self.ges_shape
+        return int(self._n_frontier[(int(ges[0]) * gy + int(ges[1])) * gz + int(ges[2])])
 
     def _frontier_cells(self, ges: Ges) -> tuple[np.ndarray, np.ndarray]:
         """The GES's first voxel and its frontier voxels relative to it, (3, m)."""
@@ -376,17 +359,20 @@ class _Undiscovered:
         return self._map.undiscovered_many(cells)
 
 
-def _traverse(p0: np.ndarray, p1: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
+def _traverse(p0: np.ndarray, p1: np.ndarray, shape: tuple[int, int, int],
+              grid: np.ndarray | None = None, below: int = OCCUPIED + 1) -> np.ndarray:
     """Flat indices of the in-box voxels crossed by segments p0 -> p1[i] (voxel units), with
-    repeats.
+    repeats; with ``grid`` (flat states), only those in a state below ``below``.
 
     Each boundary crossing enters exactly one voxel: on the crossing axis its index is known
     exactly and on the two others it is the floor of the crossing point. With the origin voxel
     this lists every traversed voxel without sorting the crossings along each ray (compiled:
     ``agent.kernels.traverse``).
     """
+    if grid is None:
+        grid = np.zeros(int(np.prod(shape)), np.uint8)
     return traverse(np.ascontiguousarray(p0, np.float64), np.ascontiguousarray(p1, np.float64),
-                    (int(shape[0]), int(shape[1]), int(shape[2])))
+                    (int(shape[0]), int(shape[1]), int(shape[2])), grid, int(below))
 
 
 # ------------------------------------------------------------------ delta wire format

@@ -102,8 +102,9 @@ def test_rebuild_gives_the_grid_the_updates_built() -> None:
 
 
 def test_sealed_matches_the_full_block_scan_while_the_map_grows() -> None:
-    """The witnesses ``_sealed`` keeps never change its answer: every GES with free voxels is
-    asked after every scan, including scans that close it up with hits."""
+    """The frontier counts ``_sealed`` reads (kept by every change) give the full scan's
+    answer: every GES with free voxels is asked after every scan, including scans that close
+    it up with hits."""
     vm = VoxelMap(MAZE.map)
     rng = np.random.default_rng(11)
     answers = []
@@ -181,6 +182,11 @@ def test_traversal_lists_the_voxels_the_numpy_traversal_listed() -> None:
         np.testing.assert_array_equal(_traverse(p0, p1, shape), reference_traverse(p0, p1, shape))
     none = p1[:0]
     np.testing.assert_array_equal(_traverse(p0, none, shape), reference_traverse(p0, none, shape))
+    states = rng.integers(0, 3, vm.size).astype(np.uint8)  # only what is below a state is kept
+    every = reference_traverse(p0, p1, shape)
+    for below in (FREE, OCCUPIED):
+        np.testing.assert_array_equal(_traverse(p0, p1, shape, states, below),
+                                      every[states[every] < below])
 
 
 def test_lines_of_sight_match_the_vectorized_samples() -> None:
