@@ -33,10 +33,15 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import convolve
 
-from agent.kernels import grid_update, segments_clear, window_dijkstra, window_nodes
-from agent.mapping import FREE, OCCUPIED, ScanDelta, VoxelMap
+from agent.kernels import (
+    grid_rebuild,
+    grid_update,
+    segments_clear,
+    window_dijkstra,
+    window_nodes,
+)
+from agent.mapping import OCCUPIED, ScanDelta, VoxelMap
 
 _OFFSETS = np.array(
     [o for o in itertools.product((-1, 0, 1), repeat=3) if o != (0, 0, 0)], np.int64
@@ -248,25 +253,12 @@ class FreeSpace:
 
     # ------------------------------------------------------------------ update
     def rebuild(self) -> None:
-        """Recompute the whole grid from the voxel map (start-up, or after a bulk merge)."""
-        cv = self.cv
-        padded = np.zeros(tuple(int(s) * cv for s in self.shape), np.uint8)
-        g = self.vmap.grid
-        padded[: g.shape[0], : g.shape[1], : g.shape[2]] = g
-        blocks = padded.reshape(self.shape[0], cv, self.shape[1], cv, self.shape[2], cv)
-        self.n_free[...] = (blocks == FREE).sum(axis=(1, 3, 5))
-        self.n_occ[...] = (blocks == OCCUPIED).sum(axis=(1, 3, 5))
-        bad = ~self._clear(np.arange(self.trav.size)).reshape(self.shape)
-        weights = np.zeros((2 * self._reach + 1,) * 3, np.uint16)
-        weights[tuple((self.kernel + self._reach).T)] = 1
-        bad_p = np.pad(bad, self._reach).astype(np.uint16)  # the padding counts too
-        self._bad_p[...] = convolve(bad_p, weights, mode="constant", cval=0)
-        self.trav[...] = (self.bad_near == 0) & self.inner
+        """Recompute the whole grid from the voxel map (start-up, or after a bulk merge;
+        compiled: ``agent.kernels.grid_rebuild``)."""
+        grid_rebuild(self.vmap.grid.reshape(-1), self.vmap.shape, self.cv, self.min_free,
+                     self.n_free.reshape(-1), self.n_occ.reshape(-1), self.shape, self._reach,
+                     self._bad_p_flat, self._kernel_p, self._inner_p, self.trav.reshape(-1))
         self.version += 1
-
-    def _clear(self, cells: np.ndarray) -> np.ndarray:
-        return (self.n_free.reshape(-1)[cells] >= self.min_free) & (
-            self.n_occ.reshape(-1)[cells] == 0)
 
     def update(self, delta: ScanDelta) -> FreeChange:
         """Refresh the cells holding changed voxels and the neighbourhoods whose count moved.

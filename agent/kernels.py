@@ -378,6 +378,41 @@ def frontier_update(changed, grid, shape, vpg, ges_shape, is_frontier, n_frontie
                 n_frontier[g] += 1 if now else -1
 
 
+@njit(cache=True, nogil=True)
+def grid_rebuild(vgrid, vshape, cv, min_free, n_free, n_occ, cshape, reach, bad_p, kernel_p,
+                 inner_p, trav):
+    """``FreeSpace.rebuild`` on flat views of its arrays: every cell's FREE / OCCUPIED voxel
+    counts (voxels outside the box count as unknown), then per padded cell the non-clear cells
+    within the kernel (``bad_p``, the padding never non-clear), then ``trav``."""
+    nx, ny, nz = vshape
+    cx, cy, cz = cshape
+    py, pz = cy + 2 * reach, cz + 2 * reach
+    bad_p[:] = 0
+    for ci in range(cx):
+        for cj in range(cy):
+            for ck in range(cz):
+                free = occ = 0
+                for i in range(ci * cv, min(ci * cv + cv, nx)):
+                    for j in range(cj * cv, min(cj * cv + cv, ny)):
+                        base = (i * ny + j) * nz
+                        for k in range(ck * cv, min(ck * cv + cv, nz)):
+                            state = vgrid[base + k]
+                            free += state == 1
+                            occ += state == 2
+                c = (ci * cy + cj) * cz + ck
+                n_free[c] = free
+                n_occ[c] = occ
+                if not (free >= min_free and occ == 0):
+                    p = ((ci + reach) * py + cj + reach) * pz + ck + reach
+                    for o in kernel_p:
+                        bad_p[p + o] += 1
+    for ci in range(cx):
+        for cj in range(cy):
+            for ck in range(cz):
+                p = ((ci + reach) * py + cj + reach) * pz + ck + reach
+                trav[(ci * cy + cj) * cz + ck] = bad_p[p] == 0 and inner_p[p]
+
+
 def warm_kernels() -> None:
     """Compile (or load from the cache) every kernel for the argument types the mapping core
     passes (launch/kernel_cache.py runs this once per install)."""
@@ -394,5 +429,7 @@ def warm_kernels() -> None:
     u1, u2 = t.uint8[::1], t.uint16[::1]
     frontier_update.compile((i8[::1], u1, t.UniTuple(i8, 3), i8, t.UniTuple(i8, 3), b1[::1],
                              i8[::1]))
+    grid_rebuild.compile((u1, t.UniTuple(i8, 3), i8, i8, u1, u1, t.UniTuple(i8, 3), i8, u2,
+                          i8[::1], b1[::1], b1[::1]))
     grid_update.compile((i8[::1], t.UniTuple(i8, 3), i8, i8, u1, u1, u1, t.UniTuple(i8, 3), i8,
                          u2, i8[::1], b1[::1], u1, b1[::1]))
