@@ -342,40 +342,50 @@ def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reac
 
 
 @njit(cache=True, nogil=True)
-def frontier_update(changed, grid, shape, vpg, ges_shape, is_frontier, n_frontier):
+def frontier_update(changed, old, grid, shape, vpg, ges_shape, is_frontier, n_frontier):
     """Keep ``is_frontier`` (per flat voxel: UNKNOWN with a FREE face neighbour in the grid)
-    and its count per GES, ``n_frontier``, after the flat voxels ``changed`` took new states in
-    ``grid`` (flat): only they and their face neighbours can have changed."""
+    and its count per GES, ``n_frontier``, after the flat voxels ``changed`` went from the
+    states ``old`` to theirs in ``grid`` (flat; states only grow). A changed voxel is no longer
+    unknown; an unknown face neighbour of one that turned FREE is a frontier voxel now; one
+    beside a FREE voxel that turned OCCUPIED is tested again."""
     nx, ny, nz = shape
     _, gy, gz = ges_shape
     sx, sy = ny * nz, nz
-    for v in changed:
+    for a in range(changed.size):
+        v = changed[a]
         i, j, k = v // sx, (v // sy) % ny, v % nz
-        for a in range(7):  # the voxel itself, then its six face neighbours
+        if is_frontier[v]:
+            is_frontier[v] = False
+            n_frontier[((i // vpg) * gy + j // vpg) * gz + k // vpg] -= 1
+        now_free = grid[v] == 1
+        if not now_free and old[a] != 1:
+            continue  # unknown -> occupied: no neighbour gained or lost a FREE neighbour
+        for b in range(6):
             ci, cj, ck = i, j, k
-            if a == 1:
+            if b == 0:
                 ci -= 1
-            elif a == 2:
+            elif b == 1:
                 ci += 1
-            elif a == 3:
+            elif b == 2:
                 cj -= 1
-            elif a == 4:
+            elif b == 3:
                 cj += 1
-            elif a == 5:
+            elif b == 4:
                 ck -= 1
-            elif a == 6:
+            else:
                 ck += 1
             if not (0 <= ci < nx and 0 <= cj < ny and 0 <= ck < nz):
                 continue
             c = ci * sx + cj * sy + ck
-            now = grid[c] == 0 and (
+            if grid[c] != 0:
+                continue
+            now = now_free or (
                 (ci > 0 and grid[c - sx] == 1) or (ci + 1 < nx and grid[c + sx] == 1)
                 or (cj > 0 and grid[c - sy] == 1) or (cj + 1 < ny and grid[c + sy] == 1)
                 or (ck > 0 and grid[c - 1] == 1) or (ck + 1 < nz and grid[c + 1] == 1))
             if now != is_frontier[c]:
                 is_frontier[c] = now
-                g = ((ci // vpg) * gy + cj // vpg) * gz + ck // vpg
-                n_frontier[g] += 1 if now else -1
+                n_frontier[((ci // vpg) * gy + cj // vpg) * gz + ck // vpg] += 1 if now else -1
 
 
 @njit(cache=True, nogil=True)
@@ -427,7 +437,7 @@ def warm_kernels() -> None:
     frontier_cells.compile((t.Array(t.uint8, 3, "C"), i8[::1], i8[::1], i8, i8))
     lines_free.compile((f8[:, ::1], f8[::1], t.Array(t.uint8, 3, "C"), i8))
     u1, u2 = t.uint8[::1], t.uint16[::1]
-    frontier_update.compile((i8[::1], u1, t.UniTuple(i8, 3), i8, t.UniTuple(i8, 3), b1[::1],
+    frontier_update.compile((i8[::1], u1, u1, t.UniTuple(i8, 3), i8, t.UniTuple(i8, 3), b1[::1],
                              i8[::1]))
     grid_rebuild.compile((u1, t.UniTuple(i8, 3), i8, i8, u1, u1, t.UniTuple(i8, 3), i8, u2,
                           i8[::1], b1[::1], b1[::1]))

@@ -220,7 +220,7 @@ class VoxelMap:
         old = self._flat[idx]
         self._flat[idx] = st
         self.version += 1
-        frontier_update(idx, self._flat, self.shape, self.vpg, self.ges_shape,
+        frontier_update(idx, old, self._flat, self.shape, self.vpg, self.ges_shape,
                         self._is_frontier, self._n_frontier)
         ges = self.ges_of_flat(idx)
         n = self.n_ges
