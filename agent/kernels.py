@@ -310,18 +310,20 @@ def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reac
     if n_changed == 0:
         empty = np.zeros(0, np.int64)
         return empty, empty, False
-    # each target's count is read before the first change to it ("mark" 1: it was zero, 2: not)
+    # a count's zero-ness only changes where it steps to or from zero: those targets are noted
+    # at their first such step with the zero-ness they had until then ("mark" 1: zero, 2: not)
     targets = np.empty(n_changed * kernel_p.size, np.int64)
     n_t = 0
     for a in range(n_changed):
         step = -1 if now_clear[a] else 1
         for o in kernel_p:
             t = changed[a] + o
-            if mark[t] == 0:
-                mark[t] = 1 if bad_p[t] == 0 else 2
+            before = bad_p[t]
+            bad_p[t] = before + step
+            if (before == 0 or before + step == 0) and mark[t] == 0:
+                mark[t] = 1 if before == 0 else 2
                 targets[n_t] = t
                 n_t += 1
-            bad_p[t] += step
     flips = np.empty(n_t, np.int64)
     opens = np.empty(n_t, np.bool_)
     n_flips = 0
