@@ -284,8 +284,15 @@ class VoxelMap:
 
     def frontier_count(self, ges: Ges) -> int:
         """``len(frontier_voxels(ges))``, kept up to date by every change (no block scan)."""
-        _, gy, gz = self.ges_shape
-        return int(self._n_frontier[(int(ges[0]) * gy + int(ges[1])) * gz + int(ges[2])])
+        return int(self._n_frontier[self._ges_flat(ges)])
+
+    def _ges_flat(self, ges: Ges) -> int:
+        """Flat index of a GES of the grid (``np.ravel_multi_index`` without its overhead)."""
+        a, b, c = int(ges[0]), int(ges[1]), int(ges[2])
+        gx, gy, gz = self.ges_shape
+        if not (0 <= a < gx and 0 <= b < gy and 0 <= c < gz):
+            raise ValueError(f"GES {ges} is outside the grid")
+        return (a * gy + b) * gz + c
 
     def _frontier_cells(self, ges: Ges) -> tuple[np.ndarray, np.ndarray]:
         """The GES's first voxel and its frontier voxels relative to it, (3, m)."""
@@ -334,12 +341,12 @@ class VoxelMap:
         return [(int(a), int(b), int(c)) for a, b, c in np.argwhere(self._stages == FRONTIER)]
 
     def known_fraction(self, ges: Ges) -> float:
-        g = int(np.ravel_multi_index(tuple(ges), self.ges_shape))
+        g = self._ges_flat(ges)
         return float(self._n_free[g] + self._n_occ[g]) / float(self._ges_total[g])
 
     def ges_counts(self, ges: Ges) -> tuple[int, int, int]:
         """(free, occupied, in-box total) voxel counts of a GES."""
-        g = int(np.ravel_multi_index(tuple(ges), self.ges_shape))
+        g = self._ges_flat(ges)
         return int(self._n_free[g]), int(self._n_occ[g]), int(self._ges_total[g])
 
 
