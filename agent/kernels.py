@@ -391,6 +391,50 @@ def frontier_update(changed, old, grid, shape, vpg, ges_shape, is_frontier, n_fr
 
 
 @njit(cache=True, nogil=True)
+def commit_states(flat, obs, grid, shape, vpg, ges_shape, is_frontier, n_frontier, n_free,
+                  n_occ):
+    """``VoxelMap._commit``'s voxel part on flat arrays: of the candidate (voxel, state) pairs
+    those above the voxel's state now, the highest per voxel, written to ``grid``; the GES
+    counters (free, occupied, frontier voxels) follow. Returns the changed voxels (ascending),
+    their states and the GES holding them (ascending)."""
+    key = np.empty(flat.size, np.int64)
+    n = 0
+    for a in range(flat.size):
+        if obs[a] > grid[flat[a]]:
+            key[n] = flat[a] * 4 + obs[a]
+            n += 1
+    key = np.sort(key[:n])
+    idx = np.empty(n, np.int64)
+    st = np.empty(n, np.uint8)
+    m = 0
+    for a in range(n):
+        if a + 1 < n and key[a + 1] >> 2 == key[a] >> 2:
+            continue  # the last of a voxel's keys holds its highest state
+        idx[m] = key[a] >> 2
+        st[m] = key[a] & 3
+        m += 1
+    idx, st = idx[:m], st[:m]
+    old = np.empty(m, np.uint8)
+    nx, ny, nz = shape
+    _, gy, gz = ges_shape
+    hit = np.zeros(n_free.size, np.bool_)
+    for a in range(m):
+        v = idx[a]
+        old[a] = grid[v]
+        grid[v] = st[a]
+        g = (((v // (ny * nz)) // vpg) * gy + ((v // nz) % ny) // vpg) * gz + (v % nz) // vpg
+        if st[a] == 1:
+            n_free[g] += 1
+        elif st[a] == 2:
+            n_occ[g] += 1
+        if old[a] == 1:
+            n_free[g] -= 1
+        hit[g] = True
+    frontier_update(idx, old, grid, shape, vpg, ges_shape, is_frontier, n_frontier)
+    return idx, st, np.flatnonzero(hit)
+
+
+@njit(cache=True, nogil=True)
 def grid_rebuild(vgrid, vshape, cv, min_free, n_free, n_occ, cshape, reach, bad_p, kernel_p,
                  inner_p, trav):
     """``FreeSpace.rebuild`` on flat views of its arrays: every cell's FREE / OCCUPIED voxel
@@ -441,6 +485,8 @@ def warm_kernels() -> None:
     u1, u2 = t.uint8[::1], t.uint16[::1]
     frontier_update.compile((i8[::1], u1, u1, t.UniTuple(i8, 3), i8, t.UniTuple(i8, 3), b1[::1],
                              i8[::1]))
+    commit_states.compile((i8[::1], u1, u1, t.UniTuple(i8, 3), i8, t.UniTuple(i8, 3), b1[::1],
+                           i8[::1], i8[::1], i8[::1]))
     grid_rebuild.compile((u1, t.UniTuple(i8, 3), i8, i8, u1, u1, t.UniTuple(i8, 3), i8, u2,
                           i8[::1], b1[::1], b1[::1]))
     grid_update.compile((i8[::1], t.UniTuple(i8, 3), i8, i8, u1, u1, u1, t.UniTuple(i8, 3), i8,

@@ -20,7 +20,7 @@ from typing import Final
 import numpy as np
 
 from agent.graph import ges_center
-from agent.kernels import frontier_cells, frontier_update, traverse
+from agent.kernels import commit_states, frontier_cells, traverse
 
 UNKNOWN: Final = 0
 FREE: Final = 1
@@ -208,26 +208,13 @@ class VoxelMap:
 
     def _commit(self, flat: np.ndarray, obs: np.ndarray) -> ScanDelta:
         """Apply candidate (index, state) pairs with duplicates, max rule, and update GES."""
-        keep = obs > self._flat[flat]
-        idx, st = flat[keep], obs[keep]
+        idx, st, touched = commit_states(
+            np.ascontiguousarray(flat, np.int64), np.ascontiguousarray(obs, np.uint8),
+            self._flat, self.shape, self.vpg, self.ges_shape, self._is_frontier,
+            self._n_frontier, self._n_free, self._n_occ)
         if idx.size == 0:
             return ScanDelta.empty()
-        key = np.sort(idx * 4 + st)  # one int64 sort, ~10x cheaper than a lexsort
-        idx, st = key >> 2, (key & 3).astype(np.uint8)
-        last = np.ones(idx.size, bool)
-        last[:-1] = idx[1:] != idx[:-1]
-        idx, st = idx[last], st[last]
-        old = self._flat[idx]
-        self._flat[idx] = st
         self.version += 1
-        frontier_update(idx, old, self._flat, self.shape, self.vpg, self.ges_shape,
-                        self._is_frontier, self._n_frontier)
-        ges = self.ges_of_flat(idx)
-        n = self.n_ges
-        self._n_free += np.bincount(ges[st == FREE], minlength=n)
-        self._n_free -= np.bincount(ges[old == FREE], minlength=n)
-        self._n_occ += np.bincount(ges[st == OCCUPIED], minlength=n)
-        touched = np.flatnonzero(np.bincount(ges, minlength=n))  # sorted, unlike np.unique cheap
         changes = self._update_stages(touched)
         return ScanDelta(idx, st, frozenset(self._ges_tuples(touched)), changes)
 
