@@ -120,10 +120,11 @@ def window_nodes(trav, lo, hi, strides):
 
 
 @njit(cache=True, nogil=True)
-def traverse(p0, p1, shape):
+def traverse(p0, p1, shape, grid, below):
     """Flat indices of the in-box voxels crossed by segments p0 -> p1[i] (voxel units), with
     repeats: the origin voxel, then per axis every boundary crossing of every ray (the voxel it
-    enters: exact on the crossing axis, the floor of the crossing point on the two others)."""
+    enters: exact on the crossing axis, the floor of the crossing point on the two others);
+    only those whose state in ``grid`` (flat) is below ``below`` (above every state: all)."""
     m = p1.shape[0]
     v0 = np.floor(p0).astype(np.int64)
     strides = (shape[1] * shape[2], shape[2], 1)
@@ -138,7 +139,7 @@ def traverse(p0, p1, shape):
     n = 0
     if 0 <= v0[0] < shape[0] and 0 <= v0[1] < shape[1] and 0 <= v0[2] < shape[2]:
         out[0] = v0[0] * strides[0] + v0[1] * strides[1] + v0[2]
-        n = 1
+        n = 1 if grid[out[0]] < below else 0
     for a in range(3):
         for r in range(m):
             da = p1[r, a] - p0[a]
@@ -158,7 +159,7 @@ def traverse(p0, p1, shape):
                         inside = False
                         break
                     flat += ib * strides[b]
-                if inside:
+                if inside and grid[flat] < below:
                     out[n] = flat
                     n += 1
     return out[:n]
@@ -267,6 +268,207 @@ def frontier_cells(grid, lo, hi, unknown, free):
     return out[:, :n].copy()
 
 
+@njit(cache=True, nogil=True)
+def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reach, bad_p,
+                kernel_p, inner_p, mark, trav):
+    """``FreeSpace.update`` on flat views of its arrays: recount the planning cells holding the
+    changed ``voxels``, move the non-clear counts ``bad_p`` (padded layout) of the kernel
+    neighbourhoods of cells that became clear or non-clear, and set ``trav`` where a count's
+    zero-ness flipped in an inner cell. Returns (opened, closed, touched): the global cells that
+    became traversable and not, ascending, and whether any cell's clearness changed. ``mark``
+    (one byte per padded cell, all zero) is left all zero."""
+    nx, ny, nz = vshape
+    _, cy, cz = cshape
+    py, pz = cy + 2 * reach, cz + 2 * reach
+    cells = np.empty(voxels.size, np.int64)
+    for i in range(voxels.size):
+        v = voxels[i]
+        ix, rest = v // (ny * nz), v % (ny * nz)
+        cells[i] = ((ix // cv) * cy + (rest // nz) // cv) * cz + (rest % nz) // cv
+    cells = np.unique(cells)
+    changed = np.empty(cells.size, np.int64)  # padded index of cells whose clearness changed
+    now_clear = np.empty(cells.size, np.bool_)
+    n_changed = 0
+    for c in cells:
+        was = n_free[c] >= min_free and n_occ[c] == 0
+        ci, cj, ck = c // (cy * cz), (c // cz) % cy, c % cz
+        free = occ = 0
+        for i in range(ci * cv, min(ci * cv + cv, nx)):
+            for j in range(cj * cv, min(cj * cv + cv, ny)):
+                base = (i * ny + j) * nz
+                for k in range(ck * cv, min(ck * cv + cv, nz)):
+                    state = vgrid[base + k]
+                    free += state == 1
+                    occ += state == 2
+        n_free[c] = free
+        n_occ[c] = occ
+        now = free >= min_free and occ == 0
+        if now != was:
+            changed[n_changed] = ((ci + reach) * py + cj + reach) * pz + ck + reach
+            now_clear[n_changed] = now
+            n_changed += 1
+    if n_changed == 0:
+        empty = np.zeros(0, np.int64)
+        return empty, empty, False
+    # a count's zero-ness only changes where it steps to or from zero: those targets are noted
+    # at their first such step with the zero-ness they had until then ("mark" 1: zero, 2: not)
+    targets = np.empty(n_changed * kernel_p.size, np.int64)
+    n_t = 0
+    for a in range(n_changed):
+        step = -1 if now_clear[a] else 1
+        for o in kernel_p:
+            t = changed[a] + o
+            before = bad_p[t]
+            bad_p[t] = before + step
+            if (before == 0 or before + step == 0) and mark[t] == 0:
+                mark[t] = 1 if before == 0 else 2
+                targets[n_t] = t
+                n_t += 1
+    flips = np.empty(n_t, np.int64)
+    opens = np.empty(n_t, np.bool_)
+    n_flips = 0
+    for a in range(n_t):
+        t = targets[a]
+        was_zero = mark[t] == 1
+        mark[t] = 0
+        zero = bad_p[t] == 0
+        if zero == was_zero or not inner_p[t]:
+            continue
+        i, j, k = t // (py * pz) - reach, (t // pz) % py - reach, t % pz - reach
+        flips[n_flips] = (i * cy + j) * cz + k
+        opens[n_flips] = zero
+        n_flips += 1
+    flips, opens = flips[:n_flips], opens[:n_flips]
+    trav[flips] = opens
+    return np.sort(flips[opens]), np.sort(flips[~opens]), True
+
+
+@njit(cache=True, nogil=True)
+def frontier_update(changed, old, grid, shape, vpg, ges_shape, is_frontier, n_frontier):
+    """Keep ``is_frontier`` (per flat voxel: UNKNOWN with a FREE face neighbour in the grid)
+    and its count per GES, ``n_frontier``, after the flat voxels ``changed`` went from the
+    states ``old`` to theirs in ``grid`` (flat; states only grow). A changed voxel is no longer
+    unknown; an unknown face neighbour of one that turned FREE is a frontier voxel now; one
+    beside a FREE voxel that turned OCCUPIED is tested again."""
+    nx, ny, nz = shape
+    _, gy, gz = ges_shape
+    sx, sy = ny * nz, nz
+    for a in range(changed.size):
+        v = changed[a]
+        i, j, k = v // sx, (v // sy) % ny, v % nz
+        if is_frontier[v]:
+            is_frontier[v] = False
+            n_frontier[((i // vpg) * gy + j // vpg) * gz + k // vpg] -= 1
+        now_free = grid[v] == 1
+        if not now_free and old[a] != 1:
+            continue  # unknown -> occupied: no neighbour gained or lost a FREE neighbour
+        for b in range(6):
+            ci, cj, ck = i, j, k
+            if b == 0:
+                ci -= 1
+            elif b == 1:
+                ci += 1
+            elif b == 2:
+                cj -= 1
+            elif b == 3:
+                cj += 1
+            elif b == 4:
+                ck -= 1
+            else:
+                ck += 1
+            if not (0 <= ci < nx and 0 <= cj < ny and 0 <= ck < nz):
+                continue
+            c = ci * sx + cj * sy + ck
+            if grid[c] != 0:
+                continue
+            now = now_free or (
+                (ci > 0 and grid[c - sx] == 1) or (ci + 1 < nx and grid[c + sx] == 1)
+                or (cj > 0 and grid[c - sy] == 1) or (cj + 1 < ny and grid[c + sy] == 1)
+                or (ck > 0 and grid[c - 1] == 1) or (ck + 1 < nz and grid[c + 1] == 1))
+            if now != is_frontier[c]:
+                is_frontier[c] = now
+                n_frontier[((ci // vpg) * gy + cj // vpg) * gz + ck // vpg] += 1 if now else -1
+
+
+@njit(cache=True, nogil=True)
+def commit_states(flat, obs, grid, shape, vpg, ges_shape, is_frontier, n_frontier, n_free,
+                  n_occ):
+    """``VoxelMap._commit``'s voxel part on flat arrays: of the candidate (voxel, state) pairs
+    those above the voxel's state now, the highest per voxel, written to ``grid``; the GES
+    counters (free, occupied, frontier voxels) follow. Returns the changed voxels (ascending),
+    their states and the GES holding them (ascending)."""
+    key = np.empty(flat.size, np.int64)
+    n = 0
+    for a in range(flat.size):
+        if obs[a] > grid[flat[a]]:
+            key[n] = flat[a] * 4 + obs[a]
+            n += 1
+    key = np.sort(key[:n])
+    idx = np.empty(n, np.int64)
+    st = np.empty(n, np.uint8)
+    m = 0
+    for a in range(n):
+        if a + 1 < n and key[a + 1] >> 2 == key[a] >> 2:
+            continue  # the last of a voxel's keys holds its highest state
+        idx[m] = key[a] >> 2
+        st[m] = key[a] & 3
+        m += 1
+    idx, st = idx[:m], st[:m]
+    old = np.empty(m, np.uint8)
+    nx, ny, nz = shape
+    _, gy, gz = ges_shape
+    hit = np.zeros(n_free.size, np.bool_)
+    for a in range(m):
+        v = idx[a]
+        old[a] = grid[v]
+        grid[v] = st[a]
+        g = (((v // (ny * nz)) // vpg) * gy + ((v // nz) % ny) // vpg) * gz + (v % nz) // vpg
+        if st[a] == 1:
+            n_free[g] += 1
+        elif st[a] == 2:
+            n_occ[g] += 1
+        if old[a] == 1:
+            n_free[g] -= 1
+        hit[g] = True
+    frontier_update(idx, old, grid, shape, vpg, ges_shape, is_frontier, n_frontier)
+    return idx, st, np.flatnonzero(hit)
+
+
+@njit(cache=True, nogil=True)
+def grid_rebuild(vgrid, vshape, cv, min_free, n_free, n_occ, cshape, reach, bad_p, kernel_p,
+                 inner_p, trav):
+    """``FreeSpace.rebuild`` on flat views of its arrays: every cell's FREE / OCCUPIED voxel
+    counts (voxels outside the box count as unknown), then per padded cell the non-clear cells
+    within the kernel (``bad_p``, the padding never non-clear), then ``trav``."""
+    nx, ny, nz = vshape
+    cx, cy, cz = cshape
+    py, pz = cy + 2 * reach, cz + 2 * reach
+    bad_p[:] = 0
+    for ci in range(cx):
+        for cj in range(cy):
+            for ck in range(cz):
+                free = occ = 0
+                for i in range(ci * cv, min(ci * cv + cv, nx)):
+                    for j in range(cj * cv, min(cj * cv + cv, ny)):
+                        base = (i * ny + j) * nz
+                        for k in range(ck * cv, min(ck * cv + cv, nz)):
+                            state = vgrid[base + k]
+                            free += state == 1
+                            occ += state == 2
+                c = (ci * cy + cj) * cz + ck
+                n_free[c] = free
+                n_occ[c] = occ
+                if not (free >= min_free and occ == 0):
+                    p = ((ci + reach) * py + cj + reach) * pz + ck + reach
+                    for o in kernel_p:
+                        bad_p[p + o] += 1
+    for ci in range(cx):
+        for cj in range(cy):
+            for ck in range(cz):
+                p = ((ci + reach) * py + cj + reach) * pz + ck + reach
+                trav[(ci * cy + cj) * cz + ck] = bad_p[p] == 0 and inner_p[p]
+
+
 def warm_kernels() -> None:
     """Compile (or load from the cache) every kernel for the argument types the mapping core
     passes (launch/kernel_cache.py runs this once per install)."""
@@ -276,7 +478,16 @@ def warm_kernels() -> None:
     grid = t.Array(b1, 3, "C")
     window_dijkstra.compile((i8[::1], i4[::1], i8[::1], f8[::1], i8, f8))
     window_nodes.compile((grid, i8[::1], i8[::1], i8[::1]))
-    traverse.compile((f8[::1], f8[:, ::1], t.UniTuple(i8, 3)))
+    traverse.compile((f8[::1], f8[:, ::1], t.UniTuple(i8, 3), t.uint8[::1], i8))
     segments_clear.compile((f8[::1], f8[:, ::1], f8[::1], f8, f8[::1], f8, grid))
     frontier_cells.compile((t.Array(t.uint8, 3, "C"), i8[::1], i8[::1], i8, i8))
     lines_free.compile((f8[:, ::1], f8[::1], t.Array(t.uint8, 3, "C"), i8))
+    u1, u2 = t.uint8[::1], t.uint16[::1]
+    frontier_update.compile((i8[::1], u1, u1, t.UniTuple(i8, 3), i8, t.UniTuple(i8, 3), b1[::1],
+                             i8[::1]))
+    commit_states.compile((i8[::1], u1, u1, t.UniTuple(i8, 3), i8, t.UniTuple(i8, 3), b1[::1],
+                           i8[::1], i8[::1], i8[::1]))
+    grid_rebuild.compile((u1, t.UniTuple(i8, 3), i8, i8, u1, u1, t.UniTuple(i8, 3), i8, u2,
+                          i8[::1], b1[::1], b1[::1]))
+    grid_update.compile((i8[::1], t.UniTuple(i8, 3), i8, i8, u1, u1, u1, t.UniTuple(i8, 3), i8,
+                         u2, i8[::1], b1[::1], u1, b1[::1]))
