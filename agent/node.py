@@ -99,12 +99,9 @@ class AgentNode:
     # ------------------------------------------------------------------ main loop
     def run(self) -> str:
         k, inbox, filed = self.keys, self.inbox, self._filed
-        self.bus.subscribe(k.clock, lambda _k, m: filed(lambda: inbox.file_tick(m)),
-                           expect=wire.Tick)
-        self.bus.subscribe(k.scan(self.uav), lambda _k, m: filed(lambda: inbox.file_scan(m)),
-                           expect=wire.Scan)
-        self.bus.subscribe(k.pose(self.uav), lambda _k, m: filed(lambda: inbox.file_poses(m)),
-                           expect=wire.Poses)
+        self.bus.subscribe(k.tick(self.uav),
+                           lambda _k, m: filed(lambda: inbox.file_agent_tick(m)),
+                           expect=wire.AgentTick)
         self.bus.subscribe(k.rx(self.uav), lambda _k, m: filed(lambda: inbox.file_rx(m)),
                            expect=wire.Rx)
         self.bus.subscribe(k.world_info, lambda _k, m: filed(lambda: inbox.file_info(m)),
@@ -181,18 +178,16 @@ class AgentNode:
         decision = self.explorer.tick(tick.k, tick.t, np.asarray(pose.position), sensed, shares,
                                       velocity=np.asarray(pose.velocity))
         with self.cv:
-            self.inbox.answered(wire.Tx(k=tick.k, src=self.uav, packets=decision.packets),
-                                wire.Cmd(k=tick.k, uav=self.uav, path=decision.path))
+            self.inbox.answered(wire.Answer(k=tick.k, src=self.uav, path=decision.path,
+                                            packets=decision.packets))
         self._publish_answer()
         if decision.allocated:
             self._report(tick, decision)
 
     def _publish_answer(self) -> None:
-        """Tick ``done``'s Tx, then its Cmd (netem must have the Tx before the world moves on)."""
+        """Tick ``done``'s Answer, to the world (its command) and netem (its packets) at once."""
         assert self.inbox.answer is not None
-        tx, cmd = self.inbox.answer
-        self.bus.publish(self.keys.tx(self.uav), tx)
-        self.bus.publish(self.keys.cmd(self.uav), cmd)
+        self.bus.publish(self.keys.answer(self.uav), self.inbox.answer)
 
     # ------------------------------------------------------------------ status and logs
     def _report(self, tick: wire.Tick, d: Decision) -> None:

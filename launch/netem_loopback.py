@@ -2,7 +2,7 @@
 
 :class:`NetemLoopback` is a Zenoh router (in this process), a ``swarm netem`` subprocess, one
 scripted world session and one session per agent, speaking the lockstep protocol: the world
-publishes Poses and Tick k, every agent its Tx k, and the world waits for NetDone k. Agents
+publishes Poses and Tick k, every agent its Answer k, and the world waits for NetDone k. Agents
 count the Rx deliveries they get, undecoded. Two users: ``swarm bench netem``
 (launch/benchmarks/netem.py) measures the relay rate with it, and the e2e tests' harness
 (tests/e2e/netem_harness.py) extends it to decode and keep the deliveries.
@@ -91,7 +91,7 @@ class NetemLoopback:
     def tick(self, k: int, positions: Mapping[int, Vec3],
              packets: Mapping[int, list[wire.Packet]], *, wait_rx: bool = True,
              agents: Sequence[int] | None = None) -> wire.NetDone:
-        """World publishes Poses/Tick k, every agent its Tx k; waits for NetDone k (and the Rx).
+        """World publishes Poses/Tick k, every agent its Answer k; waits for NetDone k (and the Rx).
 
         ``agents`` overrides Tick.agents (e.g. to keep a dead agent listed, as a world that has
         not noticed yet would).
@@ -104,8 +104,8 @@ class NetemLoopback:
             run=self.run, k=k, t=t, agents=list(self.agents if agents is None else agents),
             sensed=[], expect=self.expect))
         for a in self.agents:
-            self.buses[a].publish(self.keys.tx(a), wire.Tx(k=k, src=a,
-                                                            packets=packets.get(a, [])))
+            self.buses[a].publish(self.keys.answer(a), wire.Answer(
+                k=k, src=a, path=wire.empty("float32", 3), packets=packets.get(a, [])))
         if not self._wait(lambda: k in self.done, self.timeout):
             raise TimeoutError(f"no NetDone for tick {k}")
         done = self.done[k]

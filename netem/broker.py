@@ -73,7 +73,7 @@ class Broker:
         put = self._inbox.put
         keys = self.keys
         for key, expect in ((keys.clock, wire.Tick), (keys.poses, wire.Poses),
-                            (keys.tx("*"), wire.Tx), (keys.stop, wire.Stop)):
+                            (keys.answer("*"), wire.Answer), (keys.stop, wire.Stop)):
             bus.subscribe(key, lambda k, m: put(Arrived(k, m)), expect=expect)
         bus.watch_alive(lambda role, inst, alive: put(Token(role, inst, alive)))
 
@@ -97,7 +97,7 @@ class Broker:
                 if self.links is not None:
                     self.links.on_poses(poses)
                 relay.on_poses(poses)
-            case Arrived(key, wire.Tx() as tx):
+            case Arrived(key, wire.Answer() as tx):  # its packets (the path is the world's)
                 try:
                     relay.on_tx(self.keys.uav_of(key), tx)
                 except ValueError:

@@ -1,9 +1,10 @@
-"""netem's lockstep relay: every agent's Tx to the agents in range, tick by tick, logging all.
+"""netem's lockstep relay: every agent's packets (its Answer's) to the agents in range, tick by
+tick, logging all.
 
 :class:`Relay` has no Zenoh in it (it is handed a publisher and a log), so one tick's decisions
-depend only on that tick's inputs, whatever order Zenoh delivered them in: Tx are processed in
-sorted ``src`` order, packets in order, destinations in sorted order. :class:`netem.broker.Broker`
-wires it to a Zenoh :class:`~swarm.transport.Bus` and an MCAP file.
+depend only on that tick's inputs, whatever order Zenoh delivered them in: Answers are
+processed in sorted ``src`` order, packets in order, destinations in sorted order.
+:class:`netem.broker.Broker` wires it to a Zenoh :class:`~swarm.transport.Bus` and an MCAP file.
 
 netem.mcap (JSON + JSON-schema channels; log time = simulated time):
 - ``/netem/sent``: one record per packet an agent handed to its radio
@@ -110,7 +111,7 @@ class Relay:
         self.dead: set[int] = set()
         self.poses: dict[int, wire.Poses] = {}
         self.last_poses: wire.Poses | None = None
-        self.txs: dict[int, dict[int, wire.Tx]] = {}
+        self.txs: dict[int, dict[int, wire.Answer]] = {}
         self.pending: dict[int, list[Pending]] = {}
         self.logged_payloads: set[tuple[int, int, int]] = set()
         self.counts: Counter[str] = Counter()
@@ -149,7 +150,7 @@ class Relay:
             self.poses[poses.k] = poses
             self.try_finish()
 
-    def on_tx(self, key_uav: int, tx: wire.Tx) -> None:
+    def on_tx(self, key_uav: int, tx: wire.Answer) -> None:
         if tx.src != key_uav:
             self.ignored["tx_wrong_src"] += 1
         elif tx.k <= self.done_k:
@@ -182,7 +183,8 @@ class Relay:
             self.finish_tick()
 
     def finish_tick(self) -> None:
-        """Apply the link model to tick k's Tx, publish every Rx due at k+1, then NetDone{k}."""
+        """Apply the link model to tick k's packets, publish every Rx due at k+1, then
+        NetDone{k}."""
         tick = self.tick
         assert tick is not None
         k, t = tick.k, tick.t

@@ -47,23 +47,18 @@ class Keys:
         return f"{self.root}/world/info"
 
     # per UAV
-    def scan(self, uav: int | str) -> str:
-        return f"{self.root}/uav/{uav}/scan"
+    def tick(self, uav: int | str) -> str:
+        """Agent i's AgentTick: the tick, its own pose and scan (no read access to others')."""
+        return f"{self.root}/uav/{uav}/tick"
 
-    def pose(self, uav: int | str) -> str:
-        """UAV i's own entry of the poses, so an agent needs no read access to the others'."""
-        return f"{self.root}/uav/{uav}/pose"
-
-    def cmd(self, uav: int | str) -> str:
-        return f"{self.root}/uav/{uav}/cmd"
+    def answer(self, uav: int | str) -> str:
+        """Agent i's Answer of a tick: its command (for the world) and packets (for netem)."""
+        return f"{self.root}/uav/{uav}/answer"
 
     def status(self, uav: int | str) -> str:
         return f"{self.root}/uav/{uav}/status"
 
     # network emulation
-    def tx(self, uav: int | str) -> str:
-        return f"{self.root}/net/tx/{uav}"
-
     def rx(self, uav: int | str) -> str:
         return f"{self.root}/net/rx/{uav}"
 
@@ -103,12 +98,12 @@ class Keys:
 
     # parsing
     def uav_of(self, key: str) -> int:
-        """The UAV id in a per-UAV key (``.../uav/3/scan``, ``.../net/tx/3``)."""
+        """The UAV id in a per-UAV key (``.../uav/3/answer``, ``.../net/rx/3``)."""
         tail = key[len(self.root) + 1:] if key.startswith(self.root + "/") else ""
         parts = tail.split("/")
         if len(parts) == 3 and parts[0] == "uav":
             return int(parts[1])
-        if len(parts) == 3 and parts[0] == "net" and parts[1] in ("tx", "rx"):
+        if len(parts) == 3 and parts[0] == "net" and parts[1] == "rx":
             return int(parts[2])
         raise ValueError(f"not a per-UAV key of run {self.run}: {key!r}")
 

@@ -121,7 +121,7 @@ class AgentInbox:
         """Deliveries by the tick that takes them, keyed by (k_due, seq)."""
         self.done = -1
         """The last tick run or skipped."""
-        self.answer: tuple[wire.Tx, wire.Cmd] | None = None
+        self.answer: wire.Answer | None = None
         """What this agent published for the last tick it ran, kept to publish again."""
         self.resend_due = False
         self.resent = 0
@@ -134,6 +134,14 @@ class AgentInbox:
         """The world's box: no tick is run before it is here."""
 
     # filing (the shell calls these from Zenoh's threads, under its lock)
+    def file_agent_tick(self, msg: wire.AgentTick) -> None:
+        """The world's one message of a tick: the tick, this UAV's pose, its scan."""
+        self.file_tick(msg.tick)
+        if msg.pose is not None:
+            self.file_pose(msg.tick.k, msg.pose)
+        if msg.scan is not None:
+            self.file_scan(msg.scan)
+
     def file_tick(self, tick: wire.Tick) -> None:
         if tick.run != self.run:
             return
@@ -141,17 +149,16 @@ class AgentInbox:
             return
         if tick.k > self.done:
             self.ticks[tick.k] = tick
-        elif self.answer is not None and tick.k == self.answer[0].k:
+        elif self.answer is not None and tick.k == self.answer.k:
             self.resend_due = True  # the world re-sent a tick we answered: ours may be lost
 
     def file_scan(self, scan: wire.Scan) -> None:
         if scan.uav == self.uav and scan.k > self.done:
             self.scans[scan.k] = scan
 
-    def file_poses(self, poses: wire.Poses) -> None:
-        mine = next((u for u in poses.uavs if u.uav == self.uav), None)
-        if mine is not None and poses.k > self.done:
-            self.poses[poses.k] = mine
+    def file_pose(self, k: int, pose: wire.UavState) -> None:
+        if pose.uav == self.uav and k > self.done:
+            self.poses[k] = pose
 
     def file_rx(self, rx: wire.Rx) -> None:
         if rx.dst != self.uav:
@@ -195,9 +202,9 @@ class AgentInbox:
             return RESEND
         return None
 
-    def answered(self, tx: wire.Tx, cmd: wire.Cmd) -> None:
-        """Keep tick ``tx.k``'s answer, to publish again if the world re-sends that tick."""
-        self.answer = (tx, cmd)
+    def answered(self, answer: wire.Answer) -> None:
+        """Keep tick ``answer.k``'s answer, to publish again if the world re-sends that tick."""
+        self.answer = answer
 
     def _ready(self) -> wire.Tick | None:
         """The oldest tick after ``done`` whose inputs are all here."""

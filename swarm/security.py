@@ -60,14 +60,16 @@ def grants(keys: Keys, agents: int, *, replay: bool = False) -> dict[str, Grant]
     """Every key each process of the run publishes, subscribes to or announces on."""
     k = keys
     out = {
+        # The world reads the agents' Answers whole (one message a tick for it and netem);
+        # it uses their commands only, the packets are netem's.
         "world": Grant(
-            publish=(k.poses, k.pose("*"), k.scan("*"), k.coverage, k.clock, k.world_info,
-                     k.stop, k.view_world),
-            subscribe=(k.cmd("*"), k.net_done, k.stop),
+            publish=(k.poses, k.tick("*"), k.coverage, k.clock, k.world_info, k.stop,
+                     k.view_world),
+            subscribe=(k.answer("*"), k.net_done, k.stop),
             tokens=(k.alive("world", 0),), watch=(k.alive_all(),)),
         "netem": Grant(
             publish=(k.rx("*"), k.net_done, k.view_netem),
-            subscribe=(k.clock, k.poses, k.tx("*"), k.stop),
+            subscribe=(k.clock, k.poses, k.answer("*"), k.stop),
             tokens=(k.alive("netem", 0),), watch=(k.alive_all(),)),
         # The launcher only watches progress and may end the run.
         "launch": Grant(publish=(k.stop,), subscribe=(k.coverage, k.poses, k.stop)),
@@ -77,10 +79,10 @@ def grants(keys: Keys, agents: int, *, replay: bool = False) -> dict[str, Grant]
                       watch=(k.alive_all(),)),
     }
     for i in range(agents):
-        # Its own pose and scan only: what it learns of the others comes through netem.
+        # Its own tick (pose and scan) only: what it learns of the others comes through netem.
         out[agent_user(i)] = Grant(
-            publish=(k.tx(i), k.cmd(i), k.status(i), k.view_uav(i)),
-            subscribe=(k.clock, k.world_info, k.scan(i), k.pose(i), k.rx(i), k.stop),
+            publish=(k.answer(i), k.status(i), k.view_uav(i)),
+            subscribe=(k.tick(i), k.world_info, k.rx(i), k.stop),
             tokens=(k.alive("agent", i),), watch=(k.alive_all(),))
     if replay:  # `swarm netem replay` stands in for netem: it publishes deliveries only
         out["replay"] = Grant(publish=(k.rx("*"),), tokens=(k.alive("replay", 0),))

@@ -22,8 +22,9 @@ import numpy as np
 
 from swarm import wire_fast
 
-SCHEMA_VERSION = 2
-"""2: Rx carries ``seq``."""
+SCHEMA_VERSION = 3
+"""2: Rx carries ``seq``. 3: one AgentTick per agent (tick, pose, scan) and one Answer per
+agent (command and packets) per tick, instead of Tick + Poses + Scan and Cmd + Tx."""
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
 """Frames above this are refused on both sides (a large share is chunked by its sender)."""
 
@@ -164,7 +165,7 @@ class Poses:
     uavs: list[UavState]
 
 
-@message("scan")
+@_struct
 class Scan:
     """One UAV's depth rays at tick ``k``: end points (n, 3) float32 and hit flags (n,) bool."""
 
@@ -189,6 +190,17 @@ class WorldInfo:
     box_max: Vec3
 
 
+@message("agenttick")
+class AgentTick:
+    """Tick ``k`` for agent i (on ``uav/<i>/tick``), all in one message: the Tick, UAV i's
+    state (None when the tick does not list i) and its scan (None unless ``tick.sensed`` has
+    i)."""
+
+    tick: Tick
+    pose: UavState | None
+    scan: Scan | None
+
+
 @message("coverage")
 class Coverage:
     k: int
@@ -198,16 +210,7 @@ class Coverage:
     free_m3: float
 
 
-# Agent -> world.
-
-
-@message("cmd")
-class Cmd:
-    """The command of tick ``k``: a path (m, 3) float32 to follow; empty means hold position."""
-
-    k: int
-    uav: int
-    path: np.ndarray
+# Agent -> world and netem.
 
 
 @_struct
@@ -248,12 +251,15 @@ class Packet:
     payload: bytes
 
 
-@message("tx")
-class Tx:
-    """Exactly one per agent per tick (possibly with no packets), so netem knows it is done."""
+@message("answer")
+class Answer:
+    """Exactly one per agent per tick, read by the world and netem: the command (a path (m, 3)
+    float32 to follow; empty means hold position) and the packets for the radio (possibly
+    none, so netem knows the agent is done)."""
 
     k: int
     src: int
+    path: np.ndarray
     packets: list[Packet]
 
 
@@ -547,9 +553,9 @@ def _check(tp: Any, v: Any, where: str) -> Any:
 
 
 __all__ = [
-    "ALL_MESSAGES", "BROADCAST", "Batch", "FieldError", "MAX_MESSAGE_BYTES", "OversizeError",
-    "VersionError", "WrongTypeError", "SCHEMA_VERSION", "Cmd", "Coverage",
-    "GraphSummary", "NetDone", "Packet", "Poses", "Rx", "Scan", "Share", "Status", "Stop",
-    "Tick", "Tx", "UavRecord", "UavState", "WireError", "WorldInfo", "decode", "empty",
+    "ALL_MESSAGES", "AgentTick", "Answer", "BROADCAST", "Batch", "FieldError",
+    "MAX_MESSAGE_BYTES", "OversizeError", "VersionError", "WrongTypeError", "SCHEMA_VERSION",
+    "Coverage", "GraphSummary", "NetDone", "Packet", "Poses", "Rx", "Scan", "Share", "Status",
+    "Stop", "Tick", "UavRecord", "UavState", "WireError", "WorldInfo", "decode", "empty",
     "encode",
 ]

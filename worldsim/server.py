@@ -72,8 +72,8 @@ class WorldServer:
     def open(self) -> None:
         bus = self.bus = Bus(self.sc.zenoh, self.keys, "world")
         put = self.events.put
-        for key, expect in ((self.keys.cmd("*"), wire.Cmd), (self.keys.net_done, wire.NetDone),
-                            (self.keys.stop, wire.Stop)):
+        for key, expect in ((self.keys.answer("*"), wire.Answer),
+                            (self.keys.net_done, wire.NetDone), (self.keys.stop, wire.Stop)):
             bus.subscribe(key, lambda k, m: put(lockstep.Arrived(k, m)), expect=expect)
         bus.watch_alive(lambda role, inst, up: put(lockstep.Token(role, inst, up)))
         self.view.feed = ViewFeed.on_bus(bus, self.keys.view_world)
@@ -126,8 +126,8 @@ class WorldServer:
             sensed = self.agents if self.sim.senses_now() else []
             scans = self.sim.scan(sensed)
             agents = list(self.agents)
-            head = self._sensing(scans, agents)
-            self._send(head)  # poses and scans go out while the world marks coverage
+            head = [(self.keys.poses, self.sim.poses())]
+            self._send(head)  # netem's poses go out while the world marks coverage
             self.sim.cover()
             reason = self._end_reason()
             self._publish_tick(scans, expect, agents, stop=bool(reason), head=head)
@@ -224,40 +224,34 @@ class WorldServer:
                 self.stop_event.set()
             case lockstep.Arrived(_, wire.NetDone() as done):
                 self.gate.on_done(done)
-            case lockstep.Arrived(key, wire.Cmd() as cmd):
-                self._on_cmd(key, cmd)
+            case lockstep.Arrived(key, wire.Answer() as answer):
+                self._on_answer(key, answer)
         self._act()
         return True
 
-    def _on_cmd(self, key: str, cmd: wire.Cmd) -> None:
+    def _on_answer(self, key: str, answer: wire.Answer) -> None:
+        """An agent's command (its packets are netem's)."""
         try:
             uav = self.keys.uav_of(key)
         except ValueError:
             uav = -1
-        path = cmd.path if cmd.path.size else np.zeros((0, 3), dtype=np.float32)  # hold
-        if (uav != cmd.uav or not 0 <= uav < self.run.agents or path.ndim != 2
+        path = answer.path if answer.path.size else np.zeros((0, 3), dtype=np.float32)  # hold
+        if (uav != answer.src or not 0 <= uav < self.run.agents or path.ndim != 2
                 or path.shape[1] != 3 or path.dtype.kind != "f" or not np.isfinite(path).all()):
             self.drops["bad_cmd"] += 1
             return
-        self.gate.on_cmd(uav, cmd.k, path.astype(float), time.monotonic())
+        self.gate.on_cmd(uav, answer.k, path.astype(float), time.monotonic())
 
     # ------------------------------------------------------------------ publishing
-    def _sensing(self, scans: list[wire.Scan], agents: list[int]) -> list[tuple[str, Any]]:
-        """The first messages of a tick: the poses, each agent's own pose, the scans."""
-        poses = self.sim.poses()
-        out: list[tuple[str, Any]] = [(self.keys.poses, poses)]
-        out += [(self.keys.pose(u.uav), wire.Poses(k=poses.k, t=poses.t, uavs=[u]))
-                for u in poses.uavs if u.uav in agents]
-        return out + [(self.keys.scan(s.uav), s) for s in scans]
-
     def _publish_tick(self, scans: list[wire.Scan], expect: dict[int, int], agents: list[int],
                       stop: bool, head: list[tuple[str, Any]] | None = None) -> None:
-        """Publish the tick's messages; ``head``: its ``_sensing`` messages, already sent."""
+        """Publish the tick's messages; ``head``: its Poses, already sent."""
         sim = self.sim
         tick = wire.Tick(run=self.run.id, k=sim.k, t=sim.t, agents=agents,
                          sensed=[s.uav for s in scans], expect=dict(expect), stop=stop)
         sent = head if head is not None else []
-        rest = [] if head is not None else self._sensing(scans, agents)
+        rest = [] if head is not None else [(self.keys.poses, sim.poses())]
+        rest += [(self.keys.tick(i), msg) for i, msg in enumerate(sim.agent_ticks(tick, scans))]
         rest += [(self.keys.coverage, sim.coverage_msg()), (self.keys.clock, tick)]
         self.outbox = sent + rest
         self.published = (scans, expect, agents, stop)

@@ -49,15 +49,22 @@ def bench_map(json_out: bool = _JSON) -> None:
 
 
 def bench_world(json_out: bool = _JSON,
+                world: str = typer.Option("subt", "--world", help="maze | subt | small."),
+                agents: int = typer.Option(3, "--agents", help="UAVs (scripted, no agents)."),
                 sim_seconds: float = typer.Option(30.0, "--sim-seconds",
-                                                  help="Simulated seconds timed per case."),
+                                                  help="Simulated seconds timed."),
                 ) -> None:
-    """World-side wall ms per simulated s (sensing, motion, coverage, publishing), rays/s."""
+    """World-side wall ms per simulated s, by part (sensing, publishing, coverage, logging,
+    decoding, motion), and rays/s."""
     if sim_seconds <= 0:
         fail("--sim-seconds: must be > 0")
+    if agents < 1:
+        fail("--agents: must be >= 1")
+    if shipped_scenario(world) is None:
+        fail(f"--world: {world!r} is not one of {', '.join(shipped_names())}")
     from launch.benchmarks.world import world_bench
 
-    world_bench(json_out=json_out, sim_seconds=sim_seconds)
+    world_bench(json_out=json_out, world=world, uavs=agents, sim_seconds=sim_seconds)
 
 
 def bench_netem(json_out: bool = _JSON) -> None:

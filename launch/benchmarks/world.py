@@ -1,8 +1,10 @@
-"""``swarm bench world``: world-side wall time per simulated second, and ray throughput.
+"""``swarm bench world``: world-side wall time per simulated second, by part, and ray throughput.
 
-Everything the world process does per tick is timed (sensing, coverage, motion, publishing
-over a Zenoh session, logging to MCAP); only the agents are replaced by a deterministic
-script that sends each UAV to random free spots nearby.
+Everything the world process does per tick is timed, part by part, in the server's order:
+sensing (ray casting), publishing (Poses, every agent's AgentTick, Coverage and Tick over a
+Zenoh session, encoding included), coverage marking, logging to MCAP, decoding the agents'
+Answers, and motion. Only the agents are replaced by a deterministic script that sends each
+UAV to random free spots nearby (its Answers are encoded outside the timing).
 """
 
 from __future__ import annotations
@@ -19,10 +21,9 @@ from swarm import logs, topics, wire
 from swarm.config import WorldSettings, ZenohSettings
 from swarm.keys import Keys
 from swarm.transport import Bus
+from worldsim import records
 from worldsim.sim import Simulation
 from worldsim.worlds import load_world
-
-CASES = (("maze", 3), ("maze", 10), ("subt", 3), ("subt", 10))
 
 
 @dataclass(frozen=True)
@@ -31,6 +32,8 @@ class BenchResult:
     uavs: int
     wall_ms_per_sim_s: float
     rays_per_s: float
+    parts: dict[str, float]
+    """Wall ms per simulated s of each of PARTS."""
 
 
 class Wanderer:
@@ -47,15 +50,23 @@ class Wanderer:
         self.goal = [np.zeros(3)] * len(sim.uavs)
         self.since = [-1e9] * len(sim.uavs)
 
-    def command(self) -> None:
+    def command(self) -> list[np.ndarray]:
+        """Each UAV's path for this tick (float32, as an agent sends it; empty: keep going)."""
+        paths = []
         for m in self.sim.uavs:
             near = np.linalg.norm(m.position - self.goal[m.uav]) < 0.3
+            path = wire.empty("float32", 3)
             if near or self.sim.t - self.since[m.uav] > 15.0:
                 d = np.linalg.norm(self.spots - m.position[:2], axis=1)
                 pick = self.spots[self.rng.choice(np.flatnonzero(d < 8.0))]
                 self.goal[m.uav] = np.array([pick[0], pick[1], 1.25])
                 self.since[m.uav] = self.sim.t
-                self.sim.command(m.uav, self.goal[m.uav][None, :])
+                path = self.goal[m.uav][None, :].astype(np.float32)
+            paths.append(path)
+        return paths
+
+
+PARTS = ("sensing", "publishing", "coverage", "logging", "decoding", "motion")
 
 
 def bench_case(world_name: str, uavs: int, sim_seconds: float = 30.0) -> BenchResult:
@@ -69,13 +80,15 @@ def bench_case(world_name: str, uavs: int, sim_seconds: float = 30.0) -> BenchRe
     with tempfile.TemporaryDirectory() as tmp:
         log = logs.McapLog(Path(tmp) / "world.mcap")
         try:
+            clock = Parts()
             for _ in range(10):
-                _tick(sim, script, bus, keys, log)
+                _tick(sim, script, bus, keys, log, clock)
             ticks = int(round(sim_seconds / settings.dt))
             rays0, cast0 = sim.rays_cast, sim.cast_seconds
+            clock = Parts()
             t0 = time.perf_counter()
             for _ in range(ticks):
-                _tick(sim, script, bus, keys, log)
+                _tick(sim, script, bus, keys, log, clock)
             wall = time.perf_counter() - t0
             rays = sim.rays_cast - rays0
             cast_s = sim.cast_seconds - cast0
@@ -83,47 +96,81 @@ def bench_case(world_name: str, uavs: int, sim_seconds: float = 30.0) -> BenchRe
             log.close()
             bus.close()
             sim.close()
-    return BenchResult(world_name, uavs, 1000 * wall / (ticks * settings.dt),
-                       rays / cast_s if cast_s > 0 else 0.0)
+    per_sim_s = 1000 / (ticks * settings.dt)
+    return BenchResult(world_name, uavs, wall * per_sim_s,
+                       rays / cast_s if cast_s > 0 else 0.0,
+                       {p: clock.seconds[p] * per_sim_s for p in PARTS})
 
 
-def _tick(sim: Simulation, script: Wanderer, bus: Bus, keys: Keys, log: logs.McapLog) -> None:
+class Parts:
+    """Wall seconds per part: ``lap(part)`` charges the time since the last lap to it."""
+
+    def __init__(self) -> None:
+        self.seconds = dict.fromkeys(PARTS, 0.0)
+        self._last = time.perf_counter()
+
+    def start(self) -> None:
+        self._last = time.perf_counter()
+
+    def lap(self, part: str) -> None:
+        now = time.perf_counter()
+        self.seconds[part] += now - self._last
+        self._last = now
+
+
+def _tick(sim: Simulation, script: Wanderer, bus: Bus, keys: Keys, log: logs.McapLog,
+          clock: Parts) -> None:
     live = list(range(len(sim.uavs)))
-    scans = sim.sense(live if sim.senses_now() else [])
-    poses, cov = sim.poses(), sim.coverage_msg()
-    bus.publish(keys.poses, poses)
-    for s in scans:
-        bus.publish(keys.scan(s.uav), s)
-    bus.publish(keys.coverage, cov)
-    bus.publish(keys.clock, wire.Tick(run="bench", k=sim.k, t=sim.t, agents=live,
-                                      sensed=[s.uav for s in scans],
-                                      expect={i: 0 for i in live}))
-    log.write(topics.WORLD_POSES, sim.t, {"k": sim.k, "t": sim.t, "uavs": [
-        {"uav": u.uav, "position": list(u.position), "velocity": list(u.velocity),
-         "distance": u.distance, "collisions": u.collisions, "lost": u.lost}
-        for u in poses.uavs]})
-    log.write(topics.WORLD_COVERAGE, sim.t, {"k": cov.k, "t": cov.t, "fraction": cov.fraction,
-                                         "seen_m3": cov.seen_m3, "free_m3": cov.free_m3})
-    script.command()
+    clock.start()
+    scans = sim.scan(live if sim.senses_now() else [])
+    clock.lap("sensing")
+    bus.publish(keys.poses, sim.poses())
+    clock.lap("publishing")
+    sim.cover()
+    clock.lap("coverage")
+    tick = wire.Tick(run="bench", k=sim.k, t=sim.t, agents=live,
+                     sensed=[s.uav for s in scans], expect=dict.fromkeys(live, 0))
+    for i, msg in enumerate(sim.agent_ticks(tick, scans)):
+        bus.publish(keys.tick(i), msg)
+    bus.publish(keys.coverage, sim.coverage_msg())
+    bus.publish(keys.clock, tick)
+    clock.lap("publishing")
+    log.write(topics.WORLD_POSES, sim.t, records.poses(sim))
+    log.write(topics.WORLD_COVERAGE, sim.t, records.coverage(sim))
+    clock.lap("logging")
+    paths = script.command()
+    frames = [wire.encode(wire.Answer(k=sim.k, src=u, path=p, packets=[]))
+              for u, p in enumerate(paths)]  # the agents' side: not the world's time
+    clock.start()
+    for frame in frames:
+        answer = wire.decode(frame, wire.Answer)
+        if answer.path.size:
+            sim.command(answer.src, answer.path.astype(float))
+    clock.lap("decoding")
     sim.step()
+    clock.lap("motion")
 
 
-def world_bench(json_out: bool = False, cases: tuple[tuple[str, int], ...] = CASES,
-                sim_seconds: float = 30.0) -> list[BenchResult]:
-    results = [bench_case(w, n, sim_seconds) for w, n in cases]
+def world_bench(json_out: bool = False, world: str = "subt", uavs: int = 3,
+                sim_seconds: float = 30.0) -> BenchResult:
+    """One case (the issue's goal: <= 30 ms per simulated s, subt, 3 UAVs), printed."""
+    r = bench_case(world, uavs, sim_seconds)
     if json_out:
-        print(json.dumps({"results": [r.__dict__ for r in results]}))
-    else:
-        from rich.console import Console
-        from rich.table import Table
+        print(json.dumps(r.__dict__))
+        return r
+    from rich.console import Console
+    from rich.table import Table
 
-        s = WorldSettings()
-        table = Table(title=f"world side per simulated second ({s.rays_h * s.rays_v} rays "
-                            f"every {s.sense_every} ticks of {s.dt} s; goal <= 30 ms, subt x3)")
-        for col in ("world", "uavs", "wall ms / sim s", "x real time", "rays / s"):
-            table.add_column(col, justify="right")
-        for r in results:
-            table.add_row(r.world, str(r.uavs), f"{r.wall_ms_per_sim_s:.1f}",
-                          f"{1000 / r.wall_ms_per_sim_s:.0f}", f"{r.rays_per_s:,.0f}")
-        Console().print(table)
-    return results
+    s = WorldSettings()
+    console = Console()
+    console.print(f"{r.world}, {r.uavs} UAVs ({s.rays_h * s.rays_v} rays each every "
+                  f"{s.sense_every} ticks of {s.dt} s): {r.wall_ms_per_sim_s:.1f} ms of wall "
+                  f"per simulated s (goal <= 30, subt x3), x{1000 / r.wall_ms_per_sim_s:.0f} "
+                  f"real time, {r.rays_per_s:,.0f} rays/s")
+    table = Table()
+    for col in ("part", "wall ms / sim s"):
+        table.add_column(col, justify="right")
+    for part, ms in r.parts.items():
+        table.add_row(part, f"{ms:.1f}")
+    console.print(table)
+    return r

@@ -3,9 +3,9 @@ as a copy, over real Zenoh on loopback: the wiring of swarm.lockstep.AgentInbox,
 are tests/unit/swarm/test_lockstep.py's.
 
 A lockstep world that hears nothing for a while re-sends its tick. The agent had answered it,
-but its Tx may have been lost on the way to netem (seen once in a 120-run grid on an
+but its Answer may have been lost on the way to netem (seen once in a 120-run grid on an
 overloaded machine: netem waited for that Tx, the world for netem, for good). So the agent
-publishes the same Tx and Cmd again; here the test plays the world.
+publishes the same Answer again; here the test plays the world.
 """
 
 from __future__ import annotations
@@ -16,8 +16,6 @@ import threading
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from swarm import config, wire
 from swarm.keys import Keys
@@ -48,8 +46,7 @@ def test_an_answered_tick_sent_again_gets_the_same_answer_again(tmp_path: Path) 
     world = Bus(sc.zenoh, keys, "world")
     got: dict[str, list[Any]] = defaultdict(list)
     alive: set[tuple[str, str]] = set()
-    world.subscribe(keys.tx(0), lambda _k, m: got["tx"].append(m), expect=wire.Tx)
-    world.subscribe(keys.cmd(0), lambda _k, m: got["cmd"].append(m), expect=wire.Cmd)
+    world.subscribe(keys.answer(0), lambda _k, m: got["answer"].append(m), expect=wire.Answer)
     world.watch_alive(lambda role, inst, up: (alive.add if up else alive.discard)((role, inst)))
     cfg = tmp_path / "config.toml"
     cfg.write_text(config.to_toml(sc))
@@ -61,24 +58,23 @@ def test_an_answered_tick_sent_again_gets_the_same_answer_again(tmp_path: Path) 
         state = wire.UavState(uav=0, position=(1.0, 1.0, 1.0), velocity=(0.0, 0.0, 0.0),
                               yaw=0.0, distance=0.0, collisions=0)
         tick = wire.Tick(run=sc.run.id, k=0, t=0.0, agents=[0], sensed=[], expect={})
-        world.publish(keys.pose(0), wire.Poses(k=0, t=0.0, uavs=[state]))
-        world.publish(keys.clock, tick)
+        world.publish(keys.tick(0), wire.AgentTick(tick=tick, pose=state, scan=None))
         # the agent runs no tick before the world's box is here (test_lockstep.py's rule)
         world.publish(keys.world_info, wire.WorldInfo(name="small", box_min=(0.0, 0.0, 0.0),
                                                       box_max=(10.0, 10.0, 3.2)))
-        assert wait_for(lambda: len(got["cmd"]) == 1, 30), "no answer to tick 0"
-        world.publish(keys.clock, tick)  # as if its answer had been lost
-        assert wait_for(lambda: len(got["cmd"]) == 2, 10), "a re-sent tick got no answer"
+        assert wait_for(lambda: len(got["answer"]) == 1, 30), "no answer to tick 0"
+        # as if its answer had been lost
+        world.publish(keys.tick(0), wire.AgentTick(tick=tick, pose=state, scan=None))
+        assert wait_for(lambda: len(got["answer"]) == 2, 10), "a re-sent tick got no answer"
         # Tick 1 is due two deliveries, the first one sent twice (that a copy is not counted
         # as a delivery is tests/unit/swarm/test_lockstep.py's; here: the summary counts it)
         rx = [wire.Rx(k_sent=0, k_due=1, src=1, dst=0, seq=i, payload=b"not a share")
               for i in (0, 0, 1)]
-        world.publish(keys.pose(0), wire.Poses(k=1, t=0.1, uavs=[state]))
-        world.publish(keys.clock, wire.Tick(run=sc.run.id, k=1, t=0.1, agents=[0], sensed=[],
-                                            expect={0: 2}))
+        tick1 = wire.Tick(run=sc.run.id, k=1, t=0.1, agents=[0], sensed=[], expect={0: 2})
+        world.publish(keys.tick(0), wire.AgentTick(tick=tick1, pose=state, scan=None))
         for m in rx:
             world.publish(keys.rx(0), m)
-        assert wait_for(lambda: len(got["cmd"]) == 3, 10), "no answer to tick 1"
+        assert wait_for(lambda: len(got["answer"]) == 3, 10), "no answer to tick 1"
         world.publish(keys.stop, wire.Stop(reason="done"))
         _, err = agent.communicate(timeout=30)
     finally:
@@ -87,9 +83,8 @@ def test_an_answered_tick_sent_again_gets_the_same_answer_again(tmp_path: Path) 
         world.close()
         stop_router.set()
     assert agent.returncode == 0, err
-    assert [t.k for t in got["tx"]] == [0, 0, 1] and [c.k for c in got["cmd"]] == [0, 0, 1]
-    assert got["tx"][0].packets == got["tx"][1].packets
-    assert np.array_equal(got["cmd"][0].path, got["cmd"][1].path)
+    assert [a.k for a in got["answer"]] == [0, 0, 1]
+    assert got["answer"][0] == got["answer"][1]
     summary = [r.data for r in LogReader(tmp_path / "agent-0.mcap").records(["/agent/summary"])]
     assert summary[-1]["resent_answers"] == 1 and summary[-1]["ticks"] == 2
     assert summary[-1]["rx_copies"] == 1 and summary[-1]["drops"] == {"bad_share": 2}

@@ -60,6 +60,8 @@ CASES = [  # (argv, what the one line must name)
     (["replay", "{d}/none.mcap"], "PATH"),
     (["plot", "{d}"], "--png"),
     (["bench", "speed", "--world", "nosuch"], "--world"),
+    (["bench", "world", "--world", "nosuch"], "--world"),
+    (["bench", "world", "--agents", "0"], "--agents"),
 ]
 
 

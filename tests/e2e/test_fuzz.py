@@ -54,8 +54,8 @@ def key_types(keys: Keys) -> dict[str, type]:
                             keys.coverage: wire.Coverage, keys.net_done: wire.NetDone,
                             keys.stop: wire.Stop, keys.world_info: wire.WorldInfo}
     for i in range(AGENTS):
-        out |= {keys.scan(i): wire.Scan, keys.pose(i): wire.Poses, keys.cmd(i): wire.Cmd,
-                keys.status(i): wire.Status, keys.tx(i): wire.Tx, keys.rx(i): wire.Rx}
+        out |= {keys.tick(i): wire.AgentTick, keys.answer(i): wire.Answer,
+                keys.status(i): wire.Status, keys.rx(i): wire.Rx}
     return out
 
 
@@ -63,34 +63,35 @@ def subscribers(keys: Keys) -> dict[str, list[str]]:
     """Who subscribes to each key (from worldsim/server.py, netem/broker.py, agent/node.py
     and launch/run.py); the status keys have no subscriber in a run."""
     agents = [f"agent-{i}" for i in range(AGENTS)]
-    out = {keys.clock: ["netem", *agents], keys.poses: ["netem", "launch"],
+    out = {keys.clock: ["netem"], keys.poses: ["netem", "launch"],
            keys.coverage: ["launch"], keys.net_done: ["world"],
            keys.stop: ["world", "netem", *agents, "launch"], keys.world_info: agents}
     for i in range(AGENTS):
-        out |= {keys.scan(i): [f"agent-{i}"], keys.pose(i): [f"agent-{i}"],
-                keys.cmd(i): ["world"], keys.status(i): [],
-                keys.tx(i): ["netem"], keys.rx(i): [f"agent-{i}"]}
+        out |= {keys.tick(i): [f"agent-{i}"], keys.answer(i): ["world", "netem"],
+                keys.status(i): [], keys.rx(i): [f"agent-{i}"]}
     return out
 
 
 def sample(cls: type, run: str) -> object:
     """A valid message of each type (its frames are then broken)."""
     arr = np.ones((4, 3), np.float32)
+    tick = wire.Tick(run=run, k=7, t=0.7, agents=[0, 1], sensed=[0], expect={0: 1})
+    state = wire.UavState(0, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0)
+    scan = wire.Scan(k=7, t=0.7, uav=0, origin=(1.0, 1.0, 1.0), yaw=0.0, ends=arr,
+                     hits=np.ones(4, bool))
     return {
-        wire.Tick: wire.Tick(run=run, k=7, t=0.7, agents=[0, 1], sensed=[0], expect={0: 1}),
-        wire.Poses: wire.Poses(k=7, t=0.7, uavs=[wire.UavState(0, (1.0, 1.0, 1.0),
-                                                               (0.0, 0.0, 0.0), 0.0, 0.0, 0)]),
+        wire.Tick: tick,
+        wire.Poses: wire.Poses(k=7, t=0.7, uavs=[state]),
         wire.Coverage: wire.Coverage(k=7, t=0.7, fraction=0.5, seen_m3=1.0, free_m3=2.0),
         wire.NetDone: wire.NetDone(k=7, due={0: 1, 1: 0}),
         wire.Stop: wire.Stop(reason="fuzz"),
         wire.WorldInfo: wire.WorldInfo(name="fuzz", box_min=(0.0, 0.0, 0.0),
                                        box_max=(1.0, 1.0, 1.0)),
-        wire.Scan: wire.Scan(k=7, t=0.7, uav=0, origin=(1.0, 1.0, 1.0), yaw=0.0, ends=arr,
-                             hits=np.ones(4, bool)),
-        wire.Cmd: wire.Cmd(k=7, uav=0, path=arr),
+        wire.AgentTick: wire.AgentTick(tick=tick, pose=state, scan=scan),
         wire.Status: wire.Status(k=7, t=0.7, uav=0, goal=None, medoids={}, part_sizes={},
                                  tau_ms=1.0, graph=wire.GraphSummary(1, 0, 0, 0), drops={}),
-        wire.Tx: wire.Tx(k=7, src=0, packets=[wire.Packet(dst=-1, payload=b"x" * 50)]),
+        wire.Answer: wire.Answer(k=7, src=0, path=arr,
+                                 packets=[wire.Packet(dst=-1, payload=b"x" * 50)]),
         wire.Rx: wire.Rx(k_sent=6, k_due=7, src=1, dst=0, seq=0, payload=b"x" * 50),
     }[cls]
 

@@ -98,13 +98,14 @@ def test_only_the_owner_may_publish_each_key() -> None:
     assert {s["id"] for s in acl["subjects"]} == set(users)
     for i in range(n):
         me = security.agent_user(i)
-        for key in (K.cmd(i), K.status(i), K.tx(i)):
+        for key in (K.answer(i), K.status(i)):
             assert [u for u in users if _may_put(acl, u, key)] == [me], key
-        for key in (K.rx(i), K.scan(i)):
+        for key in (K.rx(i), K.tick(i)):
             assert not _may_put(acl, me, key)
         assert [u for u in users if _may_put(acl, u, K.rx(i))] == ["netem", "replay"]
-        assert [u for u in users if _may_put(acl, u, K.scan(i))] == ["world"]
-        assert [u for u in users if _may_put(acl, u, K.pose(i))] == ["world"]
+        assert [u for u in users if _may_put(acl, u, K.tick(i))] == ["world"]
+        assert [u for u in users if _may_subscribe(acl, u, K.tick(i))] == [me]
+        assert [u for u in users if _may_subscribe(acl, u, K.answer(i))] == ["world", "netem"]
     for key in (K.poses, K.clock, K.coverage, K.world_info):
         assert [u for u in users if _may_put(acl, u, key)] == ["world"]
     agents = [security.agent_user(i) for i in range(n)]
@@ -117,9 +118,9 @@ def test_only_the_owner_may_publish_each_key() -> None:
     for key, owner in owners.items():
         assert [u for u in users if _may_put(acl, u, key)] == [owner], key
         assert [u for u in users if _may_subscribe(acl, u, key)] == ["view"], key
-    assert not any(_may_put(acl, "view", key) for key in (*owners, K.stop, K.clock, K.cmd(0)))
+    assert not any(_may_put(acl, "view", key) for key in (*owners, K.stop, K.clock, K.answer(0)))
     assert not any(_may_subscribe(acl, "view", key)
-                   for key in (K.clock, K.poses, K.scan(0), K.rx(0), K.tx(0), K.status(0)))
+                   for key in (K.clock, K.poses, K.tick(0), K.rx(0), K.answer(0), K.status(0)))
 
 
 def test_bundle_files_are_private_and_consistent(tmp_path: Path) -> None:
@@ -167,26 +168,26 @@ def test_rogue_puts_are_dropped_and_legitimate_ones_delivered(router: Router) ->
     a0, a1 = Bus(s, K, "agent-0"), Bus(s, K, "agent-1")
     buses = [world, netem, a0, a1]
     try:
-        at_a1 = Inbox(a1, K.rx(1), K.scan(1))
-        at_world = Inbox(world, K.cmd("*"))
+        at_a1 = Inbox(a1, K.rx(1), K.tick(1))
+        at_world = Inbox(world, K.answer("*"))
         time.sleep(0.3)
         # agent-0 (authenticated, but not the owner) forges agent-1's inputs and command
-        for key in (K.rx(1), K.scan(1), K.cmd(1)):
+        for key in (K.rx(1), K.tick(1), K.answer(1)):
             a0.publish_raw(key, b"rogue")
         netem.publish_raw(K.rx(1), b"netem")
-        world.publish_raw(K.scan(1), b"world")
-        a1.publish_raw(K.cmd(1), b"agent-1")
-        assert wait_for(lambda: at_a1.has(K.rx(1), b"netem") and at_a1.has(K.scan(1), b"world")
-                        and at_world.has(K.cmd(1), b"agent-1"))
+        world.publish_raw(K.tick(1), b"world")
+        a1.publish_raw(K.answer(1), b"agent-1")
+        assert wait_for(lambda: at_a1.has(K.rx(1), b"netem") and at_a1.has(K.tick(1), b"world")
+                        and at_world.has(K.answer(1), b"agent-1"))
         time.sleep(0.3)  # the rogue frames went first; give them every chance to arrive
         assert not any(d == b"rogue" for _k, d in at_a1.frames + at_world.frames)
         # and agent-0 may not even subscribe to another UAV's inputs
-        spy = Inbox(a0, K.rx(1), K.scan("*"))
+        spy = Inbox(a0, K.rx(1), K.tick("*"))
         time.sleep(0.3)
         netem.publish_raw(K.rx(1), b"netem-2")
-        world.publish_raw(K.scan(1), b"world-2")
+        world.publish_raw(K.tick(1), b"world-2")
         assert wait_for(lambda: at_a1.has(K.rx(1), b"netem-2")
-                        and at_a1.has(K.scan(1), b"world-2"))
+                        and at_a1.has(K.tick(1), b"world-2"))
         time.sleep(0.2)
         assert spy.frames == []
     finally:
@@ -236,10 +237,10 @@ def _tls_router(tmp: Path, certs: dict[str, Path], *, mtls: bool) -> Router:
 def _exchange(r: Router, tls: TlsSettings) -> None:
     world, a0 = Bus(r.settings(tls=tls), K, "world"), Bus(r.settings(tls=tls), K, "agent-0")
     try:
-        inbox = Inbox(a0, K.scan(0))
+        inbox = Inbox(a0, K.tick(0))
         time.sleep(0.3)
-        world.publish_raw(K.scan(0), b"over tls")
-        assert wait_for(lambda: inbox.has(K.scan(0), b"over tls"))
+        world.publish_raw(K.tick(0), b"over tls")
+        assert wait_for(lambda: inbox.has(K.tick(0), b"over tls"))
     finally:
         world.close()
         a0.close()
@@ -280,7 +281,7 @@ def test_secure_init_writes_the_bundle_and_rejects_bad_flags(tmp_path: Path) -> 
         "world.txt"]
     cfg = json.loads((out / "router.json5").read_text())
     assert cfg["listen"]["endpoints"] == ["tcp/0.0.0.0:7447"]
-    assert "swarm/demo/uav/2/cmd" in json.dumps(cfg["access_control"])
+    assert "swarm/demo/uav/2/answer" in json.dumps(cfg["access_control"])
     for args, field in ((["--run", "bad id"], "--run"),
                         (["--listen", "tls/0.0.0.0:7447"], "--listen"),
                         (["--tls-cert", str(out / "router.json5")], "--tls-key"),

@@ -35,16 +35,19 @@ def client(endpoint: str, run: str = "t") -> Bus:
 def test_messages_arrive_typed_and_bad_frames_are_counted(router: str) -> None:
     a, b = client(router), client(router)
     got: list[tuple[str, object]] = []
-    b.subscribe(b.keys.scan("*"), lambda key, msg: got.append((key, msg)), expect=wire.Scan)
+    b.subscribe(b.keys.tick("*"), lambda key, msg: got.append((key, msg)),
+                expect=wire.AgentTick)
     time.sleep(0.3)
     scan = wire.Scan(k=1, t=0.1, uav=2, origin=(0.0, 0.0, 1.0), yaw=0.0,
                      ends=np.ones((3, 3), np.float32), hits=np.zeros(3, bool))
-    a.publish(a.keys.scan(2), scan)
-    a.publish_raw(a.keys.scan(2), b"\x93garbage")
-    a.publish(a.keys.scan(2), wire.Stop(reason="not a scan"))
-    a.publish_raw(a.keys.scan(2), b"\0" * (wire.MAX_MESSAGE_BYTES + 10))
+    tick = wire.Tick(run="t", k=1, t=0.1, agents=[2], sensed=[2], expect={})
+    msg = wire.AgentTick(tick=tick, pose=None, scan=scan)
+    a.publish(a.keys.tick(2), msg)
+    a.publish_raw(a.keys.tick(2), b"\x93garbage")
+    a.publish(a.keys.tick(2), wire.Stop(reason="not a tick"))
+    a.publish_raw(a.keys.tick(2), b"\0" * (wire.MAX_MESSAGE_BYTES + 10))
     assert wait_for(lambda: sum(b.drops.values()) == 3 and len(got) == 1)
-    assert got[0] == (b.keys.scan(2), scan)
+    assert got[0] == (b.keys.tick(2), msg)
     assert b.drops == {"malformed": 1, "wrong_type": 1, "oversize": 1}
     a.close()
     b.close()

@@ -44,11 +44,16 @@ class Agent:
         self.ticks: queue.Queue[wire.Tick] = queue.Queue()
         self.stops: list[wire.Stop] = []
         self.poses: dict[int, wire.Poses] = {}
-        self.bus.subscribe(self.keys.clock, lambda k, m: self.ticks.put(m), expect=wire.Tick)
+        self.mine: list[wire.AgentTick] = []
+        self.bus.subscribe(self.keys.tick(uav), self._on_tick, expect=wire.AgentTick)
         self.bus.subscribe(self.keys.poses, lambda k, m: self.poses.setdefault(m.k, m),
                            expect=wire.Poses)
         self.bus.subscribe(self.keys.stop, lambda k, m: self.stops.append(m), expect=wire.Stop)
         self.bus.announce("agent", uav)
+
+    def _on_tick(self, _key: str, msg: wire.AgentTick) -> None:
+        self.mine.append(msg)
+        self.ticks.put(msg.tick)
 
     def next_tick(self, timeout: float = 20.0) -> wire.Tick:
         return self.ticks.get(timeout=timeout)
@@ -62,8 +67,9 @@ class Agent:
                 return t
 
     def command(self, k: int, path: list[list[float]]) -> None:
-        self.bus.publish(self.keys.cmd(self.uav),
-                         wire.Cmd(k=k, uav=self.uav, path=np.array(path, dtype=np.float32)))
+        self.bus.publish(self.keys.answer(self.uav),
+                         wire.Answer(k=k, src=self.uav, path=np.array(path, dtype=np.float32),
+                                     packets=[]))
 
     def close(self) -> None:
         self.bus.close()
@@ -102,6 +108,9 @@ def test_lockstep_waits_for_the_command_then_runs_to_max_time(router, tmp_path) 
     try:
         t0 = agent.next_tick()
         assert t0.k == 0 and t0.expect == {0: 0} and t0.sensed == [0]
+        first = agent.mine[0]  # its pose and scan came with the tick
+        assert first.pose is not None and first.pose.uav == 0
+        assert first.scan is not None and first.scan.uav == 0 and len(first.scan.ends) > 0
         time.sleep(1.0)  # no command yet: the world must not advance
         while not agent.ticks.empty():
             assert agent.ticks.get().k == 0

@@ -40,6 +40,10 @@ def poses(k: int, positions: dict[int, tuple[float, float, float]]) -> wire.Pose
                       collisions=0) for u, p in positions.items()])
 
 
+def answer(k: int, src: int, packets: list[wire.Packet]) -> wire.Answer:
+    return wire.Answer(k=k, src=src, path=wire.empty("float32", 3), packets=packets)
+
+
 def tick_inputs(k: int, agents: list[int]) -> list[tuple[str, Any]]:
     pos = {a: (float(a) * 2.5 + 0.3 * k, 0.0, 1.0) for a in agents}
     events: list[tuple[str, Any]] = [
@@ -49,7 +53,7 @@ def tick_inputs(k: int, agents: list[int]) -> list[tuple[str, Any]]:
     for a in agents:
         pkts = [wire.Packet(dst=wire.BROADCAST, payload=bytes([a, k % 256]) * (k + 1)),
                 wire.Packet(dst=(a + 1) % len(agents), payload=b"u" * (a + 3))]
-        events.append(("tx", wire.Tx(k=k, src=a, packets=pkts)))
+        events.append(("tx", answer(k, a, pkts)))
     return events
 
 
@@ -125,8 +129,8 @@ def test_a_newer_tick_closes_an_incomplete_one() -> None:
     feed(relay, [e for e in tick_inputs(0, [0, 1]) if not (e[0] == "tx" and e[1].src == 1)])
     feed(relay, tick_inputs(1, [0, 1]))
     assert relay.done_k == 1 and relay.ignored["tick_forced"] == 1
-    relay.on_tx(1, wire.Tx(k=0, src=1, packets=[]))
-    relay.on_tx(0, wire.Tx(k=5, src=1, packets=[]))  # published on another agent's key
+    relay.on_tx(1, answer(0, 1, []))
+    relay.on_tx(0, answer(5, 1, []))  # published on another agent's key
     assert relay.ignored["tx_late"] == 1 and relay.ignored["tx_wrong_src"] == 1
 
 

@@ -43,8 +43,6 @@ def tick(k: int, agents: tuple[int, ...] = (0,), sensed: tuple[int, ...] = (),
                      expect=expect or {})
 
 
-def poses(k: int, uavs: tuple[int, ...] = (0, 1)) -> wire.Poses:
-    return wire.Poses(k=k, t=k * 0.1, uavs=[state(u) for u in uavs])
 
 
 def scan(k: int, uav: int = 0) -> wire.Scan:
@@ -68,14 +66,14 @@ def inbox_of(uav: int = 0, **kw: bool) -> AgentInbox:
 
 
 def answer(inbox: AgentInbox, k: int) -> None:
-    inbox.answered(wire.Tx(k=k, src=inbox.uav, packets=[]),
-                   wire.Cmd(k=k, uav=inbox.uav, path=np.zeros((0, 3), np.float32)))
+    inbox.answered(wire.Answer(k=k, src=inbox.uav, path=np.zeros((0, 3), np.float32),
+                               packets=[]))
 
 
 def run_tick(inbox: AgentInbox, k: int, expect: dict[int, int] | None = None
              ) -> lockstep.TickInputs:
     """File tick k and this UAV's pose, take the tick, answer it."""
-    inbox.file_poses(poses(k))
+    inbox.file_pose(k, state(0))
     inbox.file_tick(tick(k, expect=expect))
     step = inbox.next(0.0)
     assert isinstance(step, lockstep.TickInputs) and step.tick.k == k, step
@@ -87,7 +85,7 @@ def test_a_tick_runs_once_its_tick_pose_scan_and_expected_rx_are_all_here() -> N
     inbox = inbox_of()
     inbox.file_tick(tick(0, sensed=(0,), expect={0: 2}))
     assert inbox.next(0.0) is None  # no pose yet
-    inbox.file_poses(poses(0))
+    inbox.file_pose(0, state(0))
     assert inbox.next(0.0) is None  # sensed: waits for its scan
     inbox.file_scan(scan(0, uav=1))  # another UAV's scan is not ours
     assert inbox.next(0.0) is None
@@ -99,6 +97,18 @@ def test_a_tick_runs_once_its_tick_pose_scan_and_expected_rx_are_all_here() -> N
     assert isinstance(step, lockstep.TickInputs)
     assert step.pose.uav == 0 and step.scan is not None and len(step.rx) == 2
     assert inbox.done == 0 and inbox.next(0.0) is None
+
+
+def test_one_agent_tick_files_the_tick_the_pose_and_the_scan() -> None:
+    inbox = inbox_of()
+    inbox.file_agent_tick(wire.AgentTick(tick=tick(0, sensed=(0,)), pose=state(0),
+                                         scan=scan(0)))
+    step = inbox.next(0.0)
+    assert isinstance(step, lockstep.TickInputs) and step.scan is not None
+    assert step.pose == state(0)
+    # a tick that does not list this UAV comes without its pose: it is skipped, not awaited
+    inbox.file_agent_tick(wire.AgentTick(tick=tick(1, agents=(1,)), pose=None, scan=None))
+    assert inbox.next(0.0) is None and inbox.done == 1
 
 
 def test_deliveries_come_in_an_order_that_does_not_depend_on_arrival() -> None:
@@ -115,7 +125,7 @@ def test_deliveries_come_in_an_order_that_does_not_depend_on_arrival() -> None:
 def test_a_duplicate_rx_copy_is_counted_and_dropped() -> None:
     inbox = inbox_of()
     run_tick(inbox, 0)
-    inbox.file_poses(poses(1))
+    inbox.file_pose(1, state(0))
     inbox.file_tick(tick(1, expect={0: 2}))
     inbox.file_rx(rx(1, 0))
     inbox.file_rx(rx(1, 0))  # netem re-sent it: one copy is not two deliveries
@@ -158,7 +168,7 @@ def test_a_resend_arriving_before_the_answer_is_kept_is_not_answered() -> None:
     # the tick is being computed: its answer is not there yet, the first copy will do
     inbox = inbox_of()
     run_tick(inbox, 0)
-    inbox.file_poses(poses(1))
+    inbox.file_pose(1, state(0))
     inbox.file_tick(tick(1))
     assert isinstance(inbox.next(0.0), lockstep.TickInputs)
     inbox.file_tick(tick(1))
@@ -170,7 +180,7 @@ def test_a_newer_tick_goes_before_a_resend_and_cancels_it() -> None:
     inbox = inbox_of()
     run_tick(inbox, 0)
     inbox.file_tick(tick(0))
-    inbox.file_poses(poses(1))
+    inbox.file_pose(1, state(0))
     inbox.file_tick(tick(1))
     step = inbox.next(0.0)
     assert isinstance(step, lockstep.TickInputs) and step.tick.k == 1
@@ -180,7 +190,7 @@ def test_a_newer_tick_goes_before_a_resend_and_cancels_it() -> None:
 def test_a_tick_the_uav_is_not_part_of_is_skipped() -> None:
     inbox = inbox_of()
     inbox.file_tick(tick(0, agents=(1,)))  # not yet joined (or lost)
-    inbox.file_poses(poses(1))
+    inbox.file_pose(1, state(0))
     inbox.file_tick(tick(1, agents=(0, 1)))
     step = inbox.next(0.0)
     assert isinstance(step, lockstep.TickInputs) and step.tick.k == 1
@@ -194,8 +204,8 @@ def test_old_and_foreign_messages_are_not_filed() -> None:
     inbox = inbox_of()
     run_tick(inbox, 0)
     inbox.file_tick(tick(1, run="other"))
-    inbox.file_poses(poses(1, uavs=(1,)))
-    inbox.file_poses(poses(0))  # a tick already run
+    inbox.file_pose(1, state(1))
+    inbox.file_pose(0, state(0))  # a tick already run
     inbox.file_scan(scan(0))
     inbox.file_rx(rx(1, 0, dst=1))
     assert inbox.ticks == {} and inbox.poses == {} and inbox.scans == {}
@@ -204,8 +214,8 @@ def test_old_and_foreign_messages_are_not_filed() -> None:
 
 def test_what_a_tick_took_is_forgotten_with_everything_older() -> None:
     inbox = inbox_of()
-    inbox.file_poses(poses(0))
-    inbox.file_poses(poses(1))
+    inbox.file_pose(0, state(0))
+    inbox.file_pose(1, state(0))
     inbox.file_tick(tick(1))
     inbox.file_rx(rx(1, 0))
     run_tick(inbox, 1, expect={0: 1})
@@ -217,7 +227,7 @@ def test_the_tick_that_ends_the_run_is_not_run() -> None:
     # Stop arrived was a race; its log now ends at the last tick run, whatever comes first
     inbox = inbox_of()
     run_tick(inbox, 0)
-    inbox.file_poses(poses(1))
+    inbox.file_pose(1, state(0))
     inbox.file_tick(wire.Tick(run=RUN, k=1, t=0.1, agents=[0], sensed=[], expect={},
                               stop=True))
     assert inbox.next(0.0) is None and inbox.done == 0
@@ -240,7 +250,7 @@ def test_stop_signal_and_a_lost_world_stop_the_agent() -> None:
 
 def test_no_tick_runs_before_the_worlds_box_is_here_and_the_first_box_stays() -> None:
     inbox = AgentInbox(0, RUN)
-    inbox.file_poses(poses(0))
+    inbox.file_pose(0, state(0))
     inbox.file_tick(tick(0))
     assert inbox.next(0.0) is None
     inbox.file_info(INFO)

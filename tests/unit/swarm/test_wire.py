@@ -173,7 +173,10 @@ def test_scan_arrays_keep_dtype_and_shape() -> None:
     ends = np.arange(12, dtype=np.float32).reshape(4, 3)
     hits = np.array([True, False, True, True])
     scan = wire.Scan(k=3, t=0.3, uav=1, origin=(1.0, 2.0, 1.25), yaw=0.0, ends=ends, hits=hits)
-    back = wire.decode(wire.encode(scan), wire.Scan)
+    tick = wire.Tick(run="r", k=3, t=0.3, agents=[1], sensed=[1], expect={})
+    back = wire.decode(wire.encode(wire.AgentTick(tick=tick, pose=None, scan=scan)),
+                       wire.AgentTick).scan
+    assert back is not None
     assert back.ends.dtype == np.float32 and back.ends.shape == (4, 3)
     assert back.hits.dtype == np.bool_
     np.testing.assert_array_equal(back.ends, ends)
