@@ -96,6 +96,16 @@ class Pending:
         return (self.k_sent, self.src, self.packet, self.dst, self.dup)
 
 
+class _Held:
+    """A log that keeps its writes, to be written later."""
+
+    def __init__(self) -> None:
+        self.writes: list[tuple[tuple[Any, ...], dict[str, Any]]] = []
+
+    def write(self, *args: Any, **kwargs: Any) -> None:
+        self.writes.append((args, kwargs))
+
+
 class Relay:
     """Lockstep relay: collects tick k's inputs, then decides, publishes and logs once."""
 
@@ -184,7 +194,18 @@ class Relay:
 
     def finish_tick(self) -> None:
         """Apply the link model to tick k's packets, publish every Rx due at k+1, then
-        NetDone{k}."""
+        NetDone{k}; only then log the tick (the world and the agents wait for NetDone and the
+        Rx, nobody for the log), the same records in the same order."""
+        log, held = self._log, _Held()
+        self._log = held
+        try:
+            self._finish_tick()
+        finally:
+            self._log = log
+            for args, kwargs in held.writes:
+                log.write(*args, **kwargs)
+
+    def _finish_tick(self) -> None:
         tick = self.tick
         assert tick is not None
         k, t = tick.k, tick.t

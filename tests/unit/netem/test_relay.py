@@ -87,6 +87,18 @@ def test_decisions_do_not_depend_on_arrival_order() -> None:
     assert {lm.LOSS, lm.OUT_OF_RANGE, lm.QUEUE_FULL} <= set(reasons)  # every path exercised
 
 
+def test_a_tick_is_logged_after_its_rx_and_netdone_are_out() -> None:
+    order: list[str] = []
+    sink = Sink()
+    sink.write = lambda topic, *_: order.append("log")  # type: ignore[method-assign]
+    relay = Relay(IMPAIRED, lm.LinkModel(IMPAIRED.netem, 11, 0.1),
+                  lambda dst, rx: order.append("rx"), lambda msg: order.append("done"), sink)
+    for k in range(10):
+        feed(relay, tick_inputs(k, [0, 1, 2, 3]))
+        assert order[-1] == "log" and "log" not in order[:order.index("done")], order
+        order.clear()
+
+
 def test_netdone_counts_exactly_the_rx_published_for_the_next_tick() -> None:
     relay, sink = relay_for(IMPAIRED)
     for k in range(40):
