@@ -86,6 +86,17 @@ class CoverageGrid:
         self.multi_count += multi
         return new
 
+    def most_new(self, origins: np.ndarray, ends: np.ndarray) -> int:
+        """A cheap upper bound on what ``mark(origins, ends)`` would newly see: a ray is
+        sampled every half voxel up to its end, each sample new at most once (the count is
+        padded against float32 rounding), and never more than the voxels still unseen."""
+        if len(ends) == 0:
+            return 0
+        vec = np.asarray(ends, dtype=np.float64) - np.asarray(origins, dtype=np.float64)
+        halves = np.sqrt(np.einsum("ij,ij->i", vec, vec)) / (self.voxel / 2)
+        samples = np.minimum(np.floor(halves) + 3, self._t.size)
+        return int(min(samples.sum(), self.free_count - self.seen_count))
+
     def seen_grid(self) -> np.ndarray:
         """Bool (nx, ny, nz) of free voxels seen so far (for tests and pictures)."""
         unseen = self._unseen.reshape(self.shape)[1:-1, 1:-1, 1:-1]

@@ -62,6 +62,8 @@ class WorldServer:
         """The current tick's messages, as published (and re-sent)."""
         self.published: tuple[list[wire.Scan], dict[int, int], list[int], bool] | None = None
         """What the current tick's messages were built from."""
+        self.ahead: tuple[list[wire.Scan], list[tuple[str, Any]]] | None = None
+        """The next tick's scans and sent Poses when they were made while netem was at work."""
         self.traj: list[list[tuple[float, float, float]]] = [[] for _ in range(self.run.agents)]
         self.reason = ""
         self.bus: Bus | None = None
@@ -123,14 +125,12 @@ class WorldServer:
             tick_start = wall0 + t / rate if rate > 0 else time.monotonic()
             if rate > 0:
                 self._sleep_until(tick_start)
-            sensed = self.agents if self.sim.senses_now() else []
-            scans = self.sim.scan(sensed)
-            agents = list(self.agents)
-            head = [(self.keys.poses, self.sim.poses())]
-            self._send(head)  # netem's poses go out while the world marks coverage
-            self.sim.cover()
+            sensed, self.ahead = self.ahead or self._sense(), None
+            scans, head = sensed
             reason = self._end_reason()
-            self._publish_tick(scans, expect, agents, stop=bool(reason), head=head)
+            self._publish_tick(scans, expect, list(self.agents), stop=bool(reason), head=head)
+            self.sim.cover()  # if _sense left it: the agents are at work meanwhile
+            self._publish_coverage()
             self._log_tick()
             if reason:
                 return reason
@@ -138,14 +138,38 @@ class WorldServer:
             wait = self._wait_tick(k, deadline)
             if wait is None:
                 return self.reason or "signal"
-            for uav, path in sorted(wait.cmds.items()):
-                self.sim.command(uav, path)
-            for uav in self.sim.step():
-                self._event("collision", uav, f"collision {self.sim.uavs[uav].collisions}")
+            if self.sim.k == k:  # not moved ahead while netem was still at work
+                self._move(wait)
             due = wait.done.due if wait.done is not None else {}
             expect = {i: int(due.get(i, 0)) for i in self.agents}
             if rate > 0 and time.monotonic() - wall0 > self.sim.t / rate + 1.0:
                 wall0 = time.monotonic() - self.sim.t / rate  # behind: do not burst to catch up
+
+    def _sense(self) -> tuple[list[wire.Scan], list[tuple[str, Any]]]:
+        """Cast the rays of the live UAVs (on a sensing tick), publish the Poses (netem's),
+        and mark coverage if these rays could make it reach the goal (then the Tick must say
+        stop); else that waits until the tick is out. Returns the scans and the messages
+        sent."""
+        scans = self.sim.scan(self.agents if self.sim.senses_now() else [])
+        head = [(self.keys.poses, self.sim.poses())]
+        self._send(head)
+        if self.sim.coverage_bound() >= self.run.goal:
+            self.sim.cover()
+        return scans, head
+
+    def _move(self, wait: lockstep.TickWait) -> None:
+        """Every UAV along its command for dt: the tick's end."""
+        for uav, path in sorted(wait.cmds.items()):
+            self.sim.command(uav, path)
+        for uav in self.sim.step():
+            self._event("collision", uav, f"collision {self.sim.uavs[uav].collisions}")
+
+    def _ahead(self, wait: lockstep.TickWait) -> None:
+        """Lockstep, every command of tick k in and netem's NetDone not yet: move and sense
+        for tick k+1 now, while netem is at work (NetDone only gives tick k+1's ``expect``).
+        Nothing here waits on netem, and what the world does after it does not change."""
+        self._move(wait)
+        self.ahead = self._sense()
 
     def _end_reason(self) -> str:
         if self.stop_event.is_set():
@@ -165,6 +189,9 @@ class WorldServer:
             self._act()
             if not waiting:
                 return wait
+            if deadline is None and not wait.pending and self.sim.k == k:
+                self._ahead(wait)
+                continue
             if self.stop_event.is_set():
                 return None
             now = time.monotonic()
@@ -252,16 +279,23 @@ class WorldServer:
         sent = head if head is not None else []
         rest = [] if head is not None else [(self.keys.poses, sim.poses())]
         rest += [(self.keys.tick(i), msg) for i, msg in enumerate(sim.agent_ticks(tick, scans))]
-        rest += [(self.keys.coverage, sim.coverage_msg()), (self.keys.clock, tick)]
+        rest += [(self.keys.clock, tick)]
         self.outbox = sent + rest
         self.published = (scans, expect, agents, stop)
         self._send(rest)
+
+    def _publish_coverage(self) -> None:
+        """The tick's Coverage (the launcher's), once its rays are marked."""
+        msg = [(self.keys.coverage, self.sim.coverage_msg())]
+        self.outbox += msg
+        self._send(msg)
 
     def _republish(self) -> None:
         """The current tick anew, without the UAVs lost since it was published."""
         assert self.published is not None
         scans, expect, agents, stop = self.published
         self._publish_tick(scans, expect, [a for a in agents if a in self.agents], stop)
+        self._publish_coverage()
 
     def _publish_info(self) -> None:
         assert self.bus is not None

@@ -81,6 +81,14 @@ class Simulation:
             self.coverage.mark(origins, ends, owners)
         self._uncovered.clear()
 
+    def coverage_bound(self) -> float:
+        """The most the coverage fraction can be once ``cover`` has marked the rays cast
+        since its last call (a bound, so that what depends on the fraction reaching a goal
+        can be decided before the marking is done)."""
+        c = self.coverage
+        most = sum(c.most_new(origins, ends) for origins, ends, _ in self._uncovered)
+        return (c.seen_count + most) / c.free_count if c.free_count else 1.0
+
     def command(self, uav: int, path: np.ndarray) -> None:
         self.uavs[uav].command(path)
 

@@ -1,7 +1,7 @@
 """``swarm bench world``: world-side wall time per simulated second, by part, and ray throughput.
 
 Everything the world process does per tick is timed, part by part, in the server's order:
-sensing (ray casting), publishing (Poses, every agent's AgentTick, Coverage and Tick over a
+sensing (ray casting), publishing (Poses, every agent's AgentTick, Tick and Coverage over a
 Zenoh session, encoding included), coverage marking, logging to MCAP, decoding the agents'
 Answers, and motion. Only the agents are replaced by a deterministic script that sends each
 UAV to random free spots nearby (its Answers are encoded outside the timing).
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from swarm import logs, topics, wire
-from swarm.config import WorldSettings, ZenohSettings
+from swarm.config import RunSettings, WorldSettings, ZenohSettings
 from swarm.keys import Keys
 from swarm.transport import Bus
 from worldsim import records
@@ -126,14 +126,18 @@ def _tick(sim: Simulation, script: Wanderer, bus: Bus, keys: Keys, log: logs.Mca
     clock.lap("sensing")
     bus.publish(keys.poses, sim.poses())
     clock.lap("publishing")
-    sim.cover()
+    if sim.coverage_bound() >= RunSettings().goal:  # as the server does
+        sim.cover()
     clock.lap("coverage")
     tick = wire.Tick(run="bench", k=sim.k, t=sim.t, agents=live,
                      sensed=[s.uav for s in scans], expect=dict.fromkeys(live, 0))
     for i, msg in enumerate(sim.agent_ticks(tick, scans)):
         bus.publish(keys.tick(i), msg)
-    bus.publish(keys.coverage, sim.coverage_msg())
     bus.publish(keys.clock, tick)
+    clock.lap("publishing")
+    sim.cover()
+    clock.lap("coverage")
+    bus.publish(keys.coverage, sim.coverage_msg())
     clock.lap("publishing")
     log.write(topics.WORLD_POSES, sim.t, records.poses(sim))
     log.write(topics.WORLD_COVERAGE, sim.t, records.coverage(sim))

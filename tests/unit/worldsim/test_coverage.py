@@ -46,6 +46,44 @@ def test_rays_leaving_the_box_mark_only_inside() -> None:
     assert seen.sum() == 4 and seen[95:99, 50, 10].all()  # 9.55..9.85; 9.9..10 is wall
 
 
+def test_most_new_bounds_what_a_marking_newly_sees() -> None:
+    """Fresh grids: every sample of a ray is new, so the bound is nearly met; it always holds
+    (rays of any length, along axes and diagonals, leaving the box, of length zero)."""
+    world = load_world("small")
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        grid = CoverageGrid(world, 0.1, 4.0)
+        n = int(rng.integers(1, 60))
+        origins = rng.uniform([0.2, 0.2, 0.2], [9.8, 9.8, 3.0], (n, 3))
+        dirs = rng.normal(size=(n, 3))
+        dirs[: n // 3] = np.eye(3)[rng.integers(0, 3, n // 3)]  # along the axes
+        dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+        ends = origins + dirs * rng.uniform(0.0, 5.0, (n, 1))  # past the 4 m range, too
+        ends[0] = origins[0]
+        bound = grid.most_new(origins, ends)
+        assert grid.mark(origins, ends) <= bound
+    grid = CoverageGrid(world, 0.1, 4.0)
+    one = (np.array([[1.05, 1.05, 1.05]]), np.array([[2.05, 1.05, 1.05]]))
+    bound = grid.most_new(*one)
+    assert 11 <= bound <= 23  # 21 samples of 11 voxels (+2 of slack)
+    grid.mark(*one)
+    assert grid.most_new(*one) == bound  # a bound on samples, not on what is still unseen
+    assert grid.most_new(one[0][:0], one[1][:0]) == 0
+
+
+def test_the_coverage_bound_holds_for_a_flying_uav() -> None:
+    sim = Simulation(load_world("small"), S, 2)
+    sim.command(0, np.array(sweep_path(1.25)))
+    for _ in range(200):
+        if sim.senses_now():
+            sim.scan([0, 1])
+            bound = sim.coverage_bound()
+            sim.cover()
+            assert sim.coverage.fraction <= bound
+        sim.step()
+    assert sim.coverage.fraction > 0.2
+
+
 def test_sweep_covers_the_small_world_monotonically_to_100_percent() -> None:
     sim = Simulation(load_world("small"), S, 1)
     m = sim.uavs[0]
