@@ -377,7 +377,7 @@ def encode(msg: Any) -> bytes:
     if tag is None or _REGISTRY.get(tag) is not type(msg):
         raise WireError(f"not a wire message: {type(msg).__name__}")
     try:
-        body = [SCHEMA_VERSION, tag, *_fields_out(msg)]
+        body = [SCHEMA_VERSION, tag, *_fields_out(msg)]  # msgpack asks _pack_default the rest
         data = msgpack.packb(body, default=_pack_default, use_bin_type=True)
     except WireError:
         raise
@@ -422,8 +422,6 @@ def decode(data: bytes | bytearray | memoryview, expect: type[M] | None = None) 
 
 _BUILDERS: dict[type, Callable[[list[Any]], Any]] = {}
 _NAMES: dict[type, tuple[str, ...]] = {}
-_PLAIN = frozenset({int, float, str, bytes, bool, type(None), np.ndarray})
-"""Values that go out as they are (exact types: a numpy scalar subclasses float)."""
 
 
 def _fast_builder(cls: type) -> Callable[[list[Any]], Any]:
@@ -437,30 +435,23 @@ def _fields_out(obj: Any) -> list[Any]:
     names = _NAMES.get(type(obj))
     if names is None:
         names = _NAMES[type(obj)] = wire_fast.field_names(type(obj))
-    return [_value_out(getattr(obj, n)) for n in names]
-
-
-def _value_out(v: Any) -> Any:
-    if type(v) in _PLAIN:
-        return v
-    if dataclasses.is_dataclass(v):
-        return _fields_out(v)
-    if isinstance(v, (list, tuple)):
-        return [_value_out(x) for x in v]
-    if isinstance(v, dict):
-        return {k: _value_out(x) for k, x in v.items()}
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
+    return [getattr(obj, n) for n in names]
 
 
 def _pack_default(obj: Any) -> Any:
+    """What msgpack cannot pack itself: a record (its fields, in order), an array (ext type
+    1), a numpy scalar (its Python value). Lists, tuples, dicts and Python scalars (their
+    subclasses too) msgpack packs in C, as arrays, maps and scalars."""
     if isinstance(obj, np.ndarray):
         if obj.dtype.name not in _ALLOWED_DTYPES:
             raise WireError(f"dtype {obj.dtype} is not allowed on the wire")
         arr = np.ascontiguousarray(obj)
         inner = msgpack.packb([arr.dtype.str, list(arr.shape), arr.tobytes()], use_bin_type=True)
         return msgpack.ExtType(_ND_EXT, inner)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return _fields_out(obj)
     raise WireError(f"cannot encode a {type(obj).__name__}")
 
 

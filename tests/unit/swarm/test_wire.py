@@ -182,6 +182,51 @@ def test_scan_arrays_keep_dtype_and_shape() -> None:
     np.testing.assert_array_equal(back.ends, ends)
 
 
+def _reference_encode(msg: Any) -> bytes:
+    """Schema 2's encoder: every value converted in Python before msgpack saw it. The encoder
+    that lets msgpack's C packer walk lists, tuples and dicts must write the same bytes (B_tot
+    sums the bytes of encoded Shares)."""
+
+    def out(v: Any) -> Any:
+        if type(v) in (int, float, str, bytes, bool, type(None), np.ndarray):
+            return v
+        if dataclasses.is_dataclass(v):
+            return [out(getattr(v, f.name)) for f in dataclasses.fields(v)]
+        if isinstance(v, (list, tuple)):
+            return [out(x) for x in v]
+        if isinstance(v, dict):
+            return {k: out(x) for k, x in v.items()}
+        if isinstance(v, np.generic):
+            return v.item()
+        return v
+
+    body = [wire.SCHEMA_VERSION, type(msg).TAG, *out(msg)]
+    return msgpack.packb(body, default=wire._pack_default, use_bin_type=True)
+
+
+@settings(max_examples=300, deadline=None)
+@given(ANY_MESSAGE)
+def test_the_encoder_writes_the_bytes_the_python_walk_wrote(msg: Any) -> None:
+    assert wire.encode(msg) == _reference_encode(msg)
+
+
+def test_numpy_scalars_subclasses_and_tuples_encode_as_before() -> None:
+    from collections import Counter
+
+    share = wire.Share(
+        src=np.int64(1), k=np.int32(7), t=np.float64(0.1) * 3, epoch=np.uint8(0),
+        uavs=[wire.UavRecord(uav=np.int16(2), t=np.float32(0.7),
+                             position=(np.float32(1.5), 2.25, np.float64(-3.0)),
+                             goal=[np.float32(1.0), 2.0, 3.0])],  # type: ignore[arg-type]
+        have=Counter({0: np.int64(4), 2: 9}),
+        batches=[wire.Batch(origin=2, seq=1, t=np.float64(0.2), map_delta=b"\x00\x01",
+                            ges_index=np.zeros((2, 3), np.int16),
+                            ges_stage=np.ones(2, np.uint8),
+                            history=np.asfortranarray(np.ones((3, 3), np.float32)))])
+    assert wire.encode(share) == _reference_encode(share)
+    assert wire.decode(wire.encode(share), wire.Share).uavs[0].goal == (1.0, 2.0, 3.0)
+
+
 def _outcome(data: bytes, cls: type | None = None) -> Any:
     """What decode gives: the message, or the error's type and text."""
     try:
