@@ -268,6 +268,13 @@ class WorldServer:
             self.drops["bad_cmd"] += 1
             return
         self.gate.on_cmd(uav, answer.k, path.astype(float), time.monotonic())
+        wait = self.gate.wait
+        if (self.run.realtime <= 0 and wait is not None and uav in wait.cmds
+                and wait.k == self.sim.k):
+            # lockstep: this UAV's tick is decided, so it moves (and casts its next rays)
+            # while the world waits for the others
+            self.sim.command(uav, wait.cmds[uav])
+            self.sim.advance(uav, sense=uav in self.agents)
 
     # ------------------------------------------------------------------ publishing
     def _publish_tick(self, scans: list[wire.Scan], expect: dict[int, int], agents: list[int],

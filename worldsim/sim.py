@@ -8,6 +8,7 @@ commands give the same trajectory.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -38,6 +39,10 @@ class Simulation:
         self.rays_cast = 0
         self.cast_seconds = 0.0
         self._uncovered: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._moved: dict[int, bool] = {}
+        """UAVs moved ahead in this tick (``advance``), and whether a collision began."""
+        self._ahead: dict[int, _Cast] = {}
+        """Rays of the next tick, cast at ``advance`` (their coverage counts once scanned)."""
 
     @property
     def t(self) -> float:
@@ -53,27 +58,36 @@ class Simulation:
         return scans
 
     def scan(self, uavs: list[int]) -> list[wire.Scan]:
-        """Cast the rays of ``uavs`` now and return their Scan messages; the coverage they add
-        is marked by ``cover`` (so the scans can leave before that work is done)."""
+        """Cast the rays of ``uavs`` now (those cast at ``advance`` are taken as they are)
+        and return their Scan messages; the coverage they add is marked by ``cover`` (so the
+        scans can leave before that work is done)."""
+        ahead, self._ahead = self._ahead, {}
         if not uavs:
             return []
-        scan_no = self.k // self.s.sense_every
+        rays = ahead | self._cast([i for i in uavs if i not in ahead], self.k)
+        mine = [rays[i] for i in uavs]
+        self._uncovered.append((np.concatenate([r.origins for r in mine]),
+                                np.concatenate([r.ends for r in mine]),
+                                np.repeat(np.asarray(uavs), [len(r.ends) for r in mine])))
+        return [wire.Scan(k=self.k, t=self.t, uav=i, origin=_vec(self.uavs[i].position),
+                          yaw=float(self.uavs[i].yaw), ends=r.ends, hits=r.hits)
+                for i, r in zip(uavs, mine, strict=True)]
+
+    def _cast(self, uavs: list[int], k: int) -> dict[int, _Cast]:
+        """The rays of tick ``k`` of ``uavs`` from where they are, in one batch."""
+        if not uavs:
+            return {}
+        scan_no = k // self.s.sense_every
         dirs = [self.pattern.directions(scan_no, self.uavs[i].yaw) for i in uavs]
         origins = np.concatenate([np.broadcast_to(self.uavs[i].position, d.shape)
                                   for i, d in zip(uavs, dirs, strict=True)])
         t0 = time.perf_counter()
         ends, hits = cast(self.bullet, origins, np.concatenate(dirs), self.s.sense_range)
         self.cast_seconds += time.perf_counter() - t0
-        owners = np.repeat(np.asarray(uavs), [len(d) for d in dirs])
-        self._uncovered.append((origins, ends, owners))
         self.rays_cast += len(ends)
         n = self.pattern.count
-        return [
-            wire.Scan(k=self.k, t=self.t, uav=i, origin=_vec(self.uavs[i].position),
-                      yaw=float(self.uavs[i].yaw), ends=ends[j * n:(j + 1) * n],
-                      hits=hits[j * n:(j + 1) * n])
-            for j, i in enumerate(uavs)
-        ]
+        return {i: _Cast(origins[j * n:(j + 1) * n], ends[j * n:(j + 1) * n],
+                         hits[j * n:(j + 1) * n]) for j, i in enumerate(uavs)}
 
     def cover(self) -> None:
         """Mark the coverage of the rays cast since the last call."""
@@ -92,9 +106,22 @@ class Simulation:
     def command(self, uav: int, path: np.ndarray) -> None:
         self.uavs[uav].command(path)
 
+    def advance(self, uav: int, sense: bool) -> None:
+        """Move ``uav`` for dt now, ahead of the others (UAVs move independently: they do not
+        collide with each other, nor do rays see them), and with ``sense``, on the way to a
+        sensing tick, cast its rays of that tick; ``step`` ends the tick."""
+        if uav in self._moved:
+            return
+        self._moved[uav] = self.motion.step(self.uavs[uav])
+        if sense and (self.k + 1) % self.s.sense_every == 0:
+            self._ahead |= self._cast([uav], self.k + 1)
+
     def step(self) -> list[int]:
-        """Move every UAV for dt; returns the UAVs whose collision began in this step."""
-        onsets = [m.uav for m in self.uavs if self.motion.step(m)]
+        """Move every UAV not moved ahead for dt; returns the UAVs whose collision began in
+        this step."""
+        moved, self._moved = self._moved, {}
+        onsets = [m.uav for m in self.uavs
+                  if (moved[m.uav] if m.uav in moved else self.motion.step(m))]
         self.k += 1
         return onsets
 
@@ -123,6 +150,15 @@ class Simulation:
 
     def close(self) -> None:
         self.bullet.close()
+
+
+@dataclass(frozen=True)
+class _Cast:
+    """One UAV's rays of one tick: origins (n, 3), end points (n, 3) float32, hits (n,)."""
+
+    origins: np.ndarray
+    ends: np.ndarray
+    hits: np.ndarray
 
 
 def _vec(v: np.ndarray) -> tuple[float, float, float]:
