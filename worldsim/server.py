@@ -9,6 +9,7 @@ publishes, logs and moves the UAVs accordingly.
 
 from __future__ import annotations
 
+import dataclasses
 import queue
 import sys
 import threading
@@ -60,9 +61,10 @@ class WorldServer:
         self.drops: Counter[str] = Counter()
         self.outbox: list[tuple[str, Any]] = []
         """The current tick's messages, as published (and re-sent)."""
-        self.published: tuple[list[wire.Scan], dict[int, int], list[int], bool] | None = None
+        self.published: tuple[list[wire.Scan], dict[int, int], list[int], bool,
+                              wire.Poses] | None = None
         """What the current tick's messages were built from."""
-        self.ahead: tuple[list[wire.Scan], list[tuple[str, Any]]] | None = None
+        self.ahead: tuple[list[wire.Scan], wire.Poses] | None = None
         """The next tick's scans and sent Poses when they were made while netem was at work."""
         self.traj: list[list[tuple[float, float, float]]] = [[] for _ in range(self.run.agents)]
         self.reason = ""
@@ -126,9 +128,9 @@ class WorldServer:
             if rate > 0:
                 self._sleep_until(tick_start)
             sensed, self.ahead = self.ahead or self._sense(), None
-            scans, head = sensed
+            scans, poses = sensed
             reason = self._end_reason()
-            self._publish_tick(scans, expect, list(self.agents), stop=bool(reason), head=head)
+            self._publish_tick(scans, expect, list(self.agents), bool(reason), poses)
             self.sim.cover()  # if _sense left it: the agents are at work meanwhile
             self._publish_coverage()
             self._log_tick()
@@ -145,17 +147,16 @@ class WorldServer:
             if rate > 0 and time.monotonic() - wall0 > self.sim.t / rate + 1.0:
                 wall0 = time.monotonic() - self.sim.t / rate  # behind: do not burst to catch up
 
-    def _sense(self) -> tuple[list[wire.Scan], list[tuple[str, Any]]]:
+    def _sense(self) -> tuple[list[wire.Scan], wire.Poses]:
         """Cast the rays of the live UAVs (on a sensing tick), publish the Poses (netem's),
         and mark coverage if these rays could make it reach the goal (then the Tick must say
-        stop); else that waits until the tick is out. Returns the scans and the messages
-        sent."""
+        stop); else that waits until the tick is out. Returns the scans and the Poses sent."""
         scans = self.sim.scan(self.agents if self.sim.senses_now() else [])
-        head = [(self.keys.poses, self.sim.poses())]
-        self._send(head)
+        poses = self.sim.poses()
+        self._send([(self.keys.poses, poses)])
         if self.sim.coverage_bound() >= self.run.goal:
             self.sim.cover()
-        return scans, head
+        return scans, poses
 
     def _move(self, wait: lockstep.TickWait) -> None:
         """Every UAV along its command for dt: the tick's end."""
@@ -278,17 +279,18 @@ class WorldServer:
 
     # ------------------------------------------------------------------ publishing
     def _publish_tick(self, scans: list[wire.Scan], expect: dict[int, int], agents: list[int],
-                      stop: bool, head: list[tuple[str, Any]] | None = None) -> None:
-        """Publish the tick's messages; ``head``: its Poses, already sent."""
-        sim = self.sim
-        tick = wire.Tick(run=self.run.id, k=sim.k, t=sim.t, agents=agents,
+                      stop: bool, poses: wire.Poses, poses_sent: bool = True) -> None:
+        """Publish the tick's messages, the UAVs' states taken from ``poses`` (the tick's, as
+        sent, unless not ``poses_sent``: UAVs may have moved ahead since)."""
+        tick = wire.Tick(run=self.run.id, k=poses.k, t=poses.t, agents=agents,
                          sensed=[s.uav for s in scans], expect=dict(expect), stop=stop)
-        sent = head if head is not None else []
-        rest = [] if head is not None else [(self.keys.poses, sim.poses())]
-        rest += [(self.keys.tick(i), msg) for i, msg in enumerate(sim.agent_ticks(tick, scans))]
+        head = [(self.keys.poses, poses)]
+        rest = [] if poses_sent else head
+        rest = rest + [(self.keys.tick(i), msg) for i, msg in
+                       enumerate(self.sim.agent_ticks(tick, scans, poses.uavs))]
         rest += [(self.keys.clock, tick)]
-        self.outbox = sent + rest
-        self.published = (scans, expect, agents, stop)
+        self.outbox = head + rest if poses_sent else rest
+        self.published = (scans, expect, agents, stop, poses)
         self._send(rest)
 
     def _publish_coverage(self) -> None:
@@ -300,8 +302,11 @@ class WorldServer:
     def _republish(self) -> None:
         """The current tick anew, without the UAVs lost since it was published."""
         assert self.published is not None
-        scans, expect, agents, stop = self.published
-        self._publish_tick(scans, expect, [a for a in agents if a in self.agents], stop)
+        scans, expect, agents, stop, poses = self.published
+        marked = wire.Poses(k=poses.k, t=poses.t, uavs=[
+            dataclasses.replace(u, lost=self.sim.uavs[u.uav].lost) for u in poses.uavs])
+        self._publish_tick(scans, expect, [a for a in agents if a in self.agents], stop,
+                           marked, poses_sent=False)
         self._publish_coverage()
 
     def _publish_info(self) -> None:

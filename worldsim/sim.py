@@ -133,15 +133,18 @@ class Simulation:
     def poses(self) -> wire.Poses:
         return wire.Poses(k=self.k, t=self.t, uavs=self.states())
 
-    def agent_ticks(self, tick: wire.Tick, scans: list[wire.Scan]) -> list[wire.AgentTick]:
-        """Every UAV's one message of ``tick``, by UAV id (docs/PROTOCOL.md, Tick k): the
-        tick, its state when the tick lists it, its scan when it has one. UAVs the tick does
-        not list get it too, so that a lost agent sees it is not part of it."""
+    @staticmethod
+    def agent_ticks(tick: wire.Tick, scans: list[wire.Scan],
+                    states: list[wire.UavState]) -> list[wire.AgentTick]:
+        """Every UAV's one message of ``tick``, in the order of ``states`` (every UAV's, by
+        id; docs/PROTOCOL.md, Tick k): the tick, its state when the tick lists it, its scan
+        when it has one. UAVs the tick does not list get it too, so that a lost agent sees it
+        is not part of it."""
         scan_of = {s.uav: s for s in scans}
         listed = set(tick.agents)
         return [wire.AgentTick(tick=tick, pose=state if state.uav in listed else None,
                                scan=scan_of.get(state.uav))
-                for state in self.states()]
+                for state in states]
 
     def coverage_msg(self) -> wire.Coverage:
         c = self.coverage

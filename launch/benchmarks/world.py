@@ -124,14 +124,15 @@ def _tick(sim: Simulation, script: Wanderer, bus: Bus, keys: Keys, log: logs.Mca
     clock.start()
     scans = sim.scan(live if sim.senses_now() else [])
     clock.lap("sensing")
-    bus.publish(keys.poses, sim.poses())
+    poses = sim.poses()
+    bus.publish(keys.poses, poses)
     clock.lap("publishing")
     if sim.coverage_bound() >= RunSettings().goal:  # as the server does
         sim.cover()
     clock.lap("coverage")
     tick = wire.Tick(run="bench", k=sim.k, t=sim.t, agents=live,
                      sensed=[s.uav for s in scans], expect=dict.fromkeys(live, 0))
-    for i, msg in enumerate(sim.agent_ticks(tick, scans)):
+    for i, msg in enumerate(sim.agent_ticks(tick, scans, poses.uavs)):
         bus.publish(keys.tick(i), msg)
     bus.publish(keys.clock, tick)
     clock.lap("publishing")
