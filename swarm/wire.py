@@ -22,8 +22,9 @@ import numpy as np
 
 from swarm import wire_fast
 
-SCHEMA_VERSION = 2
-"""2: Rx carries ``seq``."""
+SCHEMA_VERSION = 3
+"""2: Rx carries ``seq``. 3: one AgentTick per agent (tick, pose, scan) and one Answer per
+agent (command and packets) per tick, instead of Tick + Poses + Scan and Cmd + Tx."""
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
 """Frames above this are refused on both sides (a large share is chunked by its sender)."""
 
@@ -164,7 +165,7 @@ class Poses:
     uavs: list[UavState]
 
 
-@message("scan")
+@_struct
 class Scan:
     """One UAV's depth rays at tick ``k``: end points (n, 3) float32 and hit flags (n,) bool."""
 
@@ -189,6 +190,17 @@ class WorldInfo:
     box_max: Vec3
 
 
+@message("agenttick")
+class AgentTick:
+    """Tick ``k`` for agent i (on ``uav/<i>/tick``), all in one message: the Tick, UAV i's
+    state (None when the tick does not list i) and its scan (None unless ``tick.sensed`` has
+    i)."""
+
+    tick: Tick
+    pose: UavState | None
+    scan: Scan | None
+
+
 @message("coverage")
 class Coverage:
     k: int
@@ -198,16 +210,7 @@ class Coverage:
     free_m3: float
 
 
-# Agent -> world.
-
-
-@message("cmd")
-class Cmd:
-    """The command of tick ``k``: a path (m, 3) float32 to follow; empty means hold position."""
-
-    k: int
-    uav: int
-    path: np.ndarray
+# Agent -> world and netem.
 
 
 @_struct
@@ -248,12 +251,15 @@ class Packet:
     payload: bytes
 
 
-@message("tx")
-class Tx:
-    """Exactly one per agent per tick (possibly with no packets), so netem knows it is done."""
+@message("answer")
+class Answer:
+    """Exactly one per agent per tick, read by the world and netem: the command (a path (m, 3)
+    float32 to follow; empty means hold position) and the packets for the radio (possibly
+    none, so netem knows the agent is done)."""
 
     k: int
     src: int
+    path: np.ndarray
     packets: list[Packet]
 
 
@@ -371,7 +377,7 @@ def encode(msg: Any) -> bytes:
     if tag is None or _REGISTRY.get(tag) is not type(msg):
         raise WireError(f"not a wire message: {type(msg).__name__}")
     try:
-        body = [SCHEMA_VERSION, tag, *_fields_out(msg)]
+        body = [SCHEMA_VERSION, tag, *_fields_out(msg)]  # msgpack asks _pack_default the rest
         data = msgpack.packb(body, default=_pack_default, use_bin_type=True)
     except WireError:
         raise
@@ -416,8 +422,6 @@ def decode(data: bytes | bytearray | memoryview, expect: type[M] | None = None) 
 
 _BUILDERS: dict[type, Callable[[list[Any]], Any]] = {}
 _NAMES: dict[type, tuple[str, ...]] = {}
-_PLAIN = frozenset({int, float, str, bytes, bool, type(None), np.ndarray})
-"""Values that go out as they are (exact types: a numpy scalar subclasses float)."""
 
 
 def _fast_builder(cls: type) -> Callable[[list[Any]], Any]:
@@ -431,30 +435,23 @@ def _fields_out(obj: Any) -> list[Any]:
     names = _NAMES.get(type(obj))
     if names is None:
         names = _NAMES[type(obj)] = wire_fast.field_names(type(obj))
-    return [_value_out(getattr(obj, n)) for n in names]
-
-
-def _value_out(v: Any) -> Any:
-    if type(v) in _PLAIN:
-        return v
-    if dataclasses.is_dataclass(v):
-        return _fields_out(v)
-    if isinstance(v, (list, tuple)):
-        return [_value_out(x) for x in v]
-    if isinstance(v, dict):
-        return {k: _value_out(x) for k, x in v.items()}
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
+    return [getattr(obj, n) for n in names]
 
 
 def _pack_default(obj: Any) -> Any:
+    """What msgpack cannot pack itself: a record (its fields, in order), an array (ext type
+    1), a numpy scalar (its Python value). Lists, tuples, dicts and Python scalars (their
+    subclasses too) msgpack packs in C, as arrays, maps and scalars."""
     if isinstance(obj, np.ndarray):
         if obj.dtype.name not in _ALLOWED_DTYPES:
             raise WireError(f"dtype {obj.dtype} is not allowed on the wire")
         arr = np.ascontiguousarray(obj)
         inner = msgpack.packb([arr.dtype.str, list(arr.shape), arr.tobytes()], use_bin_type=True)
         return msgpack.ExtType(_ND_EXT, inner)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return _fields_out(obj)
     raise WireError(f"cannot encode a {type(obj).__name__}")
 
 
@@ -547,9 +544,9 @@ def _check(tp: Any, v: Any, where: str) -> Any:
 
 
 __all__ = [
-    "ALL_MESSAGES", "BROADCAST", "Batch", "FieldError", "MAX_MESSAGE_BYTES", "OversizeError",
-    "VersionError", "WrongTypeError", "SCHEMA_VERSION", "Cmd", "Coverage",
-    "GraphSummary", "NetDone", "Packet", "Poses", "Rx", "Scan", "Share", "Status", "Stop",
-    "Tick", "Tx", "UavRecord", "UavState", "WireError", "WorldInfo", "decode", "empty",
+    "ALL_MESSAGES", "AgentTick", "Answer", "BROADCAST", "Batch", "FieldError",
+    "MAX_MESSAGE_BYTES", "OversizeError", "VersionError", "WrongTypeError", "SCHEMA_VERSION",
+    "Coverage", "GraphSummary", "NetDone", "Packet", "Poses", "Rx", "Scan", "Share", "Status",
+    "Stop", "Tick", "UavRecord", "UavState", "WireError", "WorldInfo", "decode", "empty",
     "encode",
 ]

@@ -9,6 +9,7 @@ publishes, logs and moves the UAVs accordingly.
 
 from __future__ import annotations
 
+import dataclasses
 import queue
 import sys
 import threading
@@ -60,8 +61,11 @@ class WorldServer:
         self.drops: Counter[str] = Counter()
         self.outbox: list[tuple[str, Any]] = []
         """The current tick's messages, as published (and re-sent)."""
-        self.published: tuple[list[wire.Scan], dict[int, int], list[int], bool] | None = None
+        self.published: tuple[list[wire.Scan], dict[int, int], list[int], bool,
+                              wire.Poses] | None = None
         """What the current tick's messages were built from."""
+        self.ahead: tuple[list[wire.Scan], wire.Poses] | None = None
+        """The next tick's scans and sent Poses when they were made while netem was at work."""
         self.traj: list[list[tuple[float, float, float]]] = [[] for _ in range(self.run.agents)]
         self.reason = ""
         self.bus: Bus | None = None
@@ -72,8 +76,8 @@ class WorldServer:
     def open(self) -> None:
         bus = self.bus = Bus(self.sc.zenoh, self.keys, "world")
         put = self.events.put
-        for key, expect in ((self.keys.cmd("*"), wire.Cmd), (self.keys.net_done, wire.NetDone),
-                            (self.keys.stop, wire.Stop)):
+        for key, expect in ((self.keys.answer("*"), wire.Answer),
+                            (self.keys.net_done, wire.NetDone), (self.keys.stop, wire.Stop)):
             bus.subscribe(key, lambda k, m: put(lockstep.Arrived(k, m)), expect=expect)
         bus.watch_alive(lambda role, inst, up: put(lockstep.Token(role, inst, up)))
         self.view.feed = ViewFeed.on_bus(bus, self.keys.view_world)
@@ -123,14 +127,12 @@ class WorldServer:
             tick_start = wall0 + t / rate if rate > 0 else time.monotonic()
             if rate > 0:
                 self._sleep_until(tick_start)
-            sensed = self.agents if self.sim.senses_now() else []
-            scans = self.sim.scan(sensed)
-            agents = list(self.agents)
-            head = self._sensing(scans, agents)
-            self._send(head)  # poses and scans go out while the world marks coverage
-            self.sim.cover()
+            sensed, self.ahead = self.ahead or self._sense(), None
+            scans, poses = sensed
             reason = self._end_reason()
-            self._publish_tick(scans, expect, agents, stop=bool(reason), head=head)
+            self._publish_tick(scans, expect, list(self.agents), bool(reason), poses)
+            self.sim.cover()  # if _sense left it: the agents are at work meanwhile
+            self._publish_coverage()
             self._log_tick()
             if reason:
                 return reason
@@ -138,14 +140,37 @@ class WorldServer:
             wait = self._wait_tick(k, deadline)
             if wait is None:
                 return self.reason or "signal"
-            for uav, path in sorted(wait.cmds.items()):
-                self.sim.command(uav, path)
-            for uav in self.sim.step():
-                self._event("collision", uav, f"collision {self.sim.uavs[uav].collisions}")
+            if self.sim.k == k:  # not moved ahead while netem was still at work
+                self._move(wait)
             due = wait.done.due if wait.done is not None else {}
             expect = {i: int(due.get(i, 0)) for i in self.agents}
             if rate > 0 and time.monotonic() - wall0 > self.sim.t / rate + 1.0:
                 wall0 = time.monotonic() - self.sim.t / rate  # behind: do not burst to catch up
+
+    def _sense(self) -> tuple[list[wire.Scan], wire.Poses]:
+        """Cast the rays of the live UAVs (on a sensing tick), publish the Poses (netem's),
+        and mark coverage if these rays could make it reach the goal (then the Tick must say
+        stop); else that waits until the tick is out. Returns the scans and the Poses sent."""
+        scans = self.sim.scan(self.agents if self.sim.senses_now() else [])
+        poses = self.sim.poses()
+        self._send([(self.keys.poses, poses)])
+        if self.sim.coverage_bound() >= self.run.goal:
+            self.sim.cover()
+        return scans, poses
+
+    def _move(self, wait: lockstep.TickWait) -> None:
+        """Every UAV along its command for dt: the tick's end."""
+        for uav, path in sorted(wait.cmds.items()):
+            self.sim.command(uav, path)
+        for uav in self.sim.step():
+            self._event("collision", uav, f"collision {self.sim.uavs[uav].collisions}")
+
+    def _ahead(self, wait: lockstep.TickWait) -> None:
+        """Lockstep, every command of tick k in and netem's NetDone not yet: move and sense
+        for tick k+1 now, while netem is at work (NetDone only gives tick k+1's ``expect``).
+        Nothing here waits on netem, and what the world does after it does not change."""
+        self._move(wait)
+        self.ahead = self._sense()
 
     def _end_reason(self) -> str:
         if self.stop_event.is_set():
@@ -165,6 +190,9 @@ class WorldServer:
             self._act()
             if not waiting:
                 return wait
+            if deadline is None and not wait.pending and self.sim.k == k:
+                self._ahead(wait)
+                continue
             if self.stop_event.is_set():
                 return None
             now = time.monotonic()
@@ -224,50 +252,62 @@ class WorldServer:
                 self.stop_event.set()
             case lockstep.Arrived(_, wire.NetDone() as done):
                 self.gate.on_done(done)
-            case lockstep.Arrived(key, wire.Cmd() as cmd):
-                self._on_cmd(key, cmd)
+            case lockstep.Arrived(key, wire.Answer() as answer):
+                self._on_answer(key, answer)
         self._act()
         return True
 
-    def _on_cmd(self, key: str, cmd: wire.Cmd) -> None:
+    def _on_answer(self, key: str, answer: wire.Answer) -> None:
+        """An agent's command (its packets are netem's)."""
         try:
             uav = self.keys.uav_of(key)
         except ValueError:
             uav = -1
-        path = cmd.path if cmd.path.size else np.zeros((0, 3), dtype=np.float32)  # hold
-        if (uav != cmd.uav or not 0 <= uav < self.run.agents or path.ndim != 2
+        path = answer.path if answer.path.size else np.zeros((0, 3), dtype=np.float32)  # hold
+        if (uav != answer.src or not 0 <= uav < self.run.agents or path.ndim != 2
                 or path.shape[1] != 3 or path.dtype.kind != "f" or not np.isfinite(path).all()):
             self.drops["bad_cmd"] += 1
             return
-        self.gate.on_cmd(uav, cmd.k, path.astype(float), time.monotonic())
+        self.gate.on_cmd(uav, answer.k, path.astype(float), time.monotonic())
+        wait = self.gate.wait
+        if (self.run.realtime <= 0 and wait is not None and uav in wait.cmds
+                and wait.k == self.sim.k):
+            # lockstep: this UAV's tick is decided, so it moves (and casts its next rays)
+            # while the world waits for the others
+            self.sim.command(uav, wait.cmds[uav])
+            self.sim.advance(uav, sense=uav in self.agents)
 
     # ------------------------------------------------------------------ publishing
-    def _sensing(self, scans: list[wire.Scan], agents: list[int]) -> list[tuple[str, Any]]:
-        """The first messages of a tick: the poses, each agent's own pose, the scans."""
-        poses = self.sim.poses()
-        out: list[tuple[str, Any]] = [(self.keys.poses, poses)]
-        out += [(self.keys.pose(u.uav), wire.Poses(k=poses.k, t=poses.t, uavs=[u]))
-                for u in poses.uavs if u.uav in agents]
-        return out + [(self.keys.scan(s.uav), s) for s in scans]
-
     def _publish_tick(self, scans: list[wire.Scan], expect: dict[int, int], agents: list[int],
-                      stop: bool, head: list[tuple[str, Any]] | None = None) -> None:
-        """Publish the tick's messages; ``head``: its ``_sensing`` messages, already sent."""
-        sim = self.sim
-        tick = wire.Tick(run=self.run.id, k=sim.k, t=sim.t, agents=agents,
+                      stop: bool, poses: wire.Poses, poses_sent: bool = True) -> None:
+        """Publish the tick's messages, the UAVs' states taken from ``poses`` (the tick's, as
+        sent, unless not ``poses_sent``: UAVs may have moved ahead since)."""
+        tick = wire.Tick(run=self.run.id, k=poses.k, t=poses.t, agents=agents,
                          sensed=[s.uav for s in scans], expect=dict(expect), stop=stop)
-        sent = head if head is not None else []
-        rest = [] if head is not None else self._sensing(scans, agents)
-        rest += [(self.keys.coverage, sim.coverage_msg()), (self.keys.clock, tick)]
-        self.outbox = sent + rest
-        self.published = (scans, expect, agents, stop)
+        head = [(self.keys.poses, poses)]
+        rest = [] if poses_sent else head
+        rest = rest + [(self.keys.tick(i), msg) for i, msg in
+                       enumerate(self.sim.agent_ticks(tick, scans, poses.uavs))]
+        rest += [(self.keys.clock, tick)]
+        self.outbox = head + rest if poses_sent else rest
+        self.published = (scans, expect, agents, stop, poses)
         self._send(rest)
+
+    def _publish_coverage(self) -> None:
+        """The tick's Coverage (the launcher's), once its rays are marked."""
+        msg = [(self.keys.coverage, self.sim.coverage_msg())]
+        self.outbox += msg
+        self._send(msg)
 
     def _republish(self) -> None:
         """The current tick anew, without the UAVs lost since it was published."""
         assert self.published is not None
-        scans, expect, agents, stop = self.published
-        self._publish_tick(scans, expect, [a for a in agents if a in self.agents], stop)
+        scans, expect, agents, stop, poses = self.published
+        marked = wire.Poses(k=poses.k, t=poses.t, uavs=[
+            dataclasses.replace(u, lost=self.sim.uavs[u.uav].lost) for u in poses.uavs])
+        self._publish_tick(scans, expect, [a for a in agents if a in self.agents], stop,
+                           marked, poses_sent=False)
+        self._publish_coverage()
 
     def _publish_info(self) -> None:
         assert self.bus is not None
