@@ -268,6 +268,21 @@ def frontier_cells(grid, lo, hi, unknown, free):
     return out[:, :n].copy()
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _cell_counts(vgrid, nx, ny, nz, cv, ci, cj, ck):
+    """FREE and OCCUPIED voxels of planning cell (ci, cj, ck) of the flat voxel grid (voxels
+    outside the box count as unknown)."""
+    free = occ = 0
+    for i in range(ci * cv, min(ci * cv + cv, nx)):
+        for j in range(cj * cv, min(cj * cv + cv, ny)):
+            base = (i * ny + j) * nz
+            for k in range(ck * cv, min(ck * cv + cv, nz)):
+                state = vgrid[base + k]
+                free += state == 1
+                occ += state == 2
+    return free, occ
+
+
 @njit(cache=True, nogil=True)
 def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reach, bad_p,
                 kernel_p, inner_p, mark, trav):
@@ -292,14 +307,7 @@ def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reac
     for c in cells:
         was = n_free[c] >= min_free and n_occ[c] == 0
         ci, cj, ck = c // (cy * cz), (c // cz) % cy, c % cz
-        free = occ = 0
-        for i in range(ci * cv, min(ci * cv + cv, nx)):
-            for j in range(cj * cv, min(cj * cv + cv, ny)):
-                base = (i * ny + j) * nz
-                for k in range(ck * cv, min(ck * cv + cv, nz)):
-                    state = vgrid[base + k]
-                    free += state == 1
-                    occ += state == 2
+        free, occ = _cell_counts(vgrid, nx, ny, nz, cv, ci, cj, ck)
         n_free[c] = free
         n_occ[c] = occ
         now = free >= min_free and occ == 0
@@ -447,14 +455,7 @@ def grid_rebuild(vgrid, vshape, cv, min_free, n_free, n_occ, cshape, reach, bad_
     for ci in range(cx):
         for cj in range(cy):
             for ck in range(cz):
-                free = occ = 0
-                for i in range(ci * cv, min(ci * cv + cv, nx)):
-                    for j in range(cj * cv, min(cj * cv + cv, ny)):
-                        base = (i * ny + j) * nz
-                        for k in range(ck * cv, min(ck * cv + cv, nz)):
-                            state = vgrid[base + k]
-                            free += state == 1
-                            occ += state == 2
+                free, occ = _cell_counts(vgrid, nx, ny, nz, cv, ci, cj, ck)
                 c = (ci * cy + cj) * cz + ck
                 n_free[c] = free
                 n_occ[c] = occ
