@@ -15,9 +15,9 @@ from typing import Protocol
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from agent.graph import ExplorationGraph
+from agent.graph_kernels import CsrArrays
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,11 @@ class Space:
         return Pendants.of(self.csr)
 
     @functools.cached_property
+    def csr_arrays(self) -> CsrArrays:
+        """The CSR's arrays as the compiled Dijkstra takes them (converted once)."""
+        return CsrArrays(self.csr)
+
+    @functools.cached_property
     def core_rows(self) -> CoreRows:
         """Cache of Dijkstra rows on the 2-core (shared by full rows and medoid search)."""
         return CoreRows(self.pendants.core_csr)
@@ -60,7 +65,8 @@ class Metric(Protocol):
 
 
 class GeodesicMetric:
-    """Shortest paths through the graph (scipy Dijkstra; the CSR is symmetric)."""
+    """Shortest paths through the graph (compiled Dijkstra, scipy's values; the CSR is
+    symmetric)."""
 
     graph_metric = True  # distances are path lengths in `space.csr` (enables pendant pruning)
 
@@ -79,7 +85,7 @@ class GeodesicMetric:
             core_rows = space.core_rows.get(comp.core_local[src[~peeled]])
             out[~peeled] = core_rows[:, comp.root_local] + comp.delta
         if peeled.any():
-            out[peeled] = dijkstra(space.csr, directed=True, indices=src[peeled])
+            out[peeled] = space.csr_arrays.rows(src[peeled])
         return out
 
     def median_lower_bound(self, space: Space, members: np.ndarray) -> np.ndarray | None:
@@ -112,6 +118,7 @@ class CoreRows:
 
     def __init__(self, core_csr: csr_matrix) -> None:
         self.csr = core_csr
+        self.arrays = CsrArrays(core_csr)
         n = core_csr.shape[0]
         self.slot = np.full(n, -1, dtype=np.int64)
         self.mat = np.empty((min(n, 32), n))
@@ -122,7 +129,7 @@ class CoreRows:
         local = np.asarray(local, dtype=np.int64).reshape(-1)
         need = np.unique(local[self.slot[local] < 0])
         if len(need):
-            block = np.atleast_2d(dijkstra(self.csr, directed=True, indices=need))
+            block = self.arrays.rows(need)
             end = self.used + len(need)
             if end > len(self.mat):
                 grown = np.empty((max(end, 2 * len(self.mat)), self.mat.shape[1]))

@@ -12,7 +12,7 @@ from launch import kernel_cache
 
 RUN_AFTER_WARM = textwrap.dedent("""
     import numpy as np
-    from agent import kernels
+    from agent import graph_kernels, kernels
     from agent.explorer import Explorer
     from agent.params import ExplorerParams
     from swarm import config
@@ -22,8 +22,9 @@ RUN_AFTER_WARM = textwrap.dedent("""
     from worldsim.worlds import load_world
 
     KERNELS = [kernels.window_dijkstra, kernels.window_nodes, kernels.traverse,
-               kernels.segments_clear, coverage._mark_rays]
+               kernels.segments_clear, coverage._mark_rays, graph_kernels.dijkstra_rows]
     kernels.warm_kernels()
+    graph_kernels.warm_kernels()
     coverage.warm_kernels()
     warmed = [set(f.signatures) for f in KERNELS]
     scenario = config.load(shipped_scenario("small"))
