@@ -129,16 +129,19 @@ class CoreRows:
         local = np.asarray(local, dtype=np.int64).reshape(-1)
         need = np.unique(local[self.slot[local] < 0])
         if len(need):
-            block = self.arrays.rows(need)
-            end = self.used + len(need)
-            if end > len(self.mat):
-                grown = np.empty((max(end, 2 * len(self.mat)), self.mat.shape[1]))
-                grown[: self.used] = self.mat[: self.used]
-                self.mat = grown
-            self.mat[self.used : end] = block
-            self.slot[need] = np.arange(self.used, end)
-            self.used = end
+            self.put(need, self.arrays.rows(need))
         return self.mat[self.slot[local]]
+
+    def put(self, local: np.ndarray, block: np.ndarray) -> None:
+        """Cache the rows `block` of the distinct, not yet cached core-local nodes `local`."""
+        end = self.used + len(local)
+        if end > len(self.mat):
+            grown = np.empty((max(end, 2 * len(self.mat)), self.mat.shape[1]))
+            grown[: self.used] = self.mat[: self.used]
+            self.mat = grown
+        self.mat[self.used : end] = block
+        self.slot[local] = np.arange(self.used, end)
+        self.used = end
 
     def has(self, local: np.ndarray) -> np.ndarray:
         return self.slot[local] >= 0

@@ -1,8 +1,11 @@
 """Compiled hot loops of the allocation (numba, cached on disk like agent/kernels.py).
 
 Shortest-path rows give the values scipy's ``dijkstra`` gives, to the bit: with non-negative
-lengths a Dijkstra's final distances are the least fixpoint of d(v) = min_u fl(d(u) + w(u, v)),
-whatever order ties are popped in, so any correct Dijkstra adding in float64 agrees.
+lengths its final distances are the fixpoint of d(v) = min_u fl(d(u) + w(u, v)), d(source) = 0,
+reached from above (fl: float64 addition, rounding is monotone), and that fixpoint is unique:
+by induction along scipy's settling order, any other fixpoint is <= it, and every value a
+label-correcting search holds is the rounded length of a walk, so >= it. Any search that
+scans a node each time its distance drops until nothing drops agrees, whatever its order.
 """
 
 from __future__ import annotations
@@ -12,73 +15,175 @@ from numba import njit
 from scipy.sparse import csr_matrix
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _sift_up(hd, hi, k, d, i):
-    """Place (d, i) at slot ``k`` of the min-heap or above it."""
-    while k > 0:
-        parent = (k - 1) >> 1
-        if hd[parent] <= d:
-            break
-        hd[k] = hd[parent]
-        hi[k] = hi[parent]
-        k = parent
-    hd[k] = d
-    hi[k] = i
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _sift_down(hd, hi, size, d, i):
-    """Place (d, i) at the root of a min-heap of ``size`` entries or below it."""
-    k = 0
-    while True:
-        c = 2 * k + 1
-        if c >= size:
-            break
-        if c + 1 < size and hd[c + 1] < hd[c]:
-            c += 1
-        if hd[c] >= d:
-            break
-        hd[k] = hd[c]
-        hi[k] = hi[c]
-        k = c
-    hd[k] = d
-    hi[k] = i
-
-
 @njit(cache=True, nogil=True)
-def _one_source(indptr, indices, data, source, dist, hd, hi):
-    """Fill ``dist`` (all inf on entry) with the distances from ``source``."""
+def _one_source(indptr, indices, data, source, dist, delta, heads, slot, nxt, prv):
+    """Fill ``dist`` (all inf on entry) with the distances from ``source``.
+
+    A bucket queue of width ``delta`` (delta-stepping): a node is (re)scanned whenever its
+    distance drops, so nothing depends on the order inside a bucket, and the result is the
+    fixpoint above, whatever ``delta`` is. The queue (`_queue`, left empty): a doubly linked
+    list of nodes per bucket (``heads``; ``slot``: a node's bucket, -1 when not queued;
+    ``nxt`` / ``prv``: its neighbours in the list), circular over the buckets one edge spans.
+    """
+    n_buckets = heads.size
     dist[source] = 0.0
-    hd[0] = 0.0
-    hi[0] = source
-    size = 1
-    while size > 0:
-        d, v = hd[0], hi[0]
-        size -= 1
-        if size > 0:
-            _sift_down(hd, hi, size, hd[size], hi[size])
-        if dist[v] < d:
-            continue  # stale: v was reached nearer after this entry was queued
-        for e in range(indptr[v], indptr[v + 1]):
-            u = indices[e]
-            nxt = d + data[e]
-            if nxt < dist[u]:
-                dist[u] = nxt
-                _sift_up(hd, hi, size, nxt, u)
-                size += 1
+    nxt[source] = -1
+    prv[source] = -1
+    heads[0] = source
+    slot[source] = 0
+    pending = 1
+    k = 0
+    while pending > 0:
+        b = k % n_buckets
+        while heads[b] >= 0:
+            v = heads[b]
+            heads[b] = nxt[v]
+            if nxt[v] >= 0:
+                prv[nxt[v]] = -1
+            slot[v] = -1
+            pending -= 1
+            d = dist[v]
+            for j in range(indptr[v], indptr[v + 1]):
+                u = indices[j]
+                nd = d + data[j]
+                if nd < dist[u]:
+                    dist[u] = nd
+                    if slot[u] >= 0:  # unlink u from the bucket of its old distance
+                        if prv[u] >= 0:
+                            nxt[prv[u]] = nxt[u]
+                        else:
+                            heads[slot[u]] = nxt[u]
+                        if nxt[u] >= 0:
+                            prv[nxt[u]] = prv[u]
+                    else:
+                        pending += 1
+                    t = np.int64(nd / delta) % n_buckets
+                    head = heads[t]
+                    nxt[u] = head
+                    prv[u] = -1
+                    if head >= 0:
+                        prv[head] = u
+                    heads[t] = u
+                    slot[u] = t
+        k += 1
 
 
 @njit(cache=True, nogil=True)
-def dijkstra_rows(indptr, indices, data, sources):
+def _queue(n, delta, max_len):
+    """An empty bucket queue over ``n`` nodes for `_one_source`: heads, per node its bucket
+    (-1: not queued) and its neighbours in the bucket's list."""
+    heads = np.full(int(max_len / delta) + 3, -1, np.int64)
+    return heads, np.full(n, -1, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
+
+
+@njit(cache=True, nogil=True)
+def dijkstra_rows(indptr, indices, data, delta, max_len, sources):
     """Distances (len(sources), n) from each source over the CSR graph; inf: unreachable."""
     n = indptr.size - 1
     out = np.full((sources.size, n), np.inf)
-    # Each scan queues at most one entry per edge: the queue never outgrows 1 + nnz.
-    hd = np.empty(1 + indices.size, np.float64)
-    hi = np.empty(1 + indices.size, np.int64)
+    heads, slot, nxt, prv = _queue(n, delta, max_len)
     for r in range(sources.size):
-        _one_source(indptr, indices, data, sources[r], out[r], hd, hi)
+        _one_source(indptr, indices, data, sources[r], out[r], delta, heads, slot, nxt, prv)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _landmark_bounds(land_t, w, const, q, bound):
+    """Raise bound[i] to sum_j w[j] |land_t[j, a] - q[i, a]| + const, the best landmark a.
+
+    Per landmark the targets' values are sorted once; a candidate's sum is then
+    q (2 W_below - W) + X - 2 X_below from prefix sums of w and w x (x below q).
+    """
+    m, n_land = land_t.shape
+    cw = np.zeros(m + 1)
+    cx = np.zeros(m + 1)
+    xs = np.empty(m)
+    for a in range(n_land):
+        vals = land_t[:, a].copy()
+        order = np.argsort(vals)
+        for r in range(m):
+            j = order[r]
+            xs[r] = vals[j]
+            cw[r + 1] = cw[r] + w[j]
+            cx[r + 1] = cx[r] + w[j] * vals[j]
+        for i in range(q.shape[0]):
+            x = q[i, a]
+            p = np.searchsorted(xs, x)
+            s = x * (2.0 * cw[p] - cw[m]) + cx[m] - 2.0 * cx[p] + const
+            if s > bound[i]:
+                bound[i] = s
+
+
+@njit(cache=True, nogil=True)
+def _pair_bound(land_t, w, const, q):
+    """sum_j w[j] max_a |land_t[j, a] - q[a]| + const: the best landmark for every target."""
+    m, n_land = land_t.shape
+    total = 0.0
+    for j in range(m):
+        best = 0.0
+        for a in range(n_land):
+            g = abs(land_t[j, a] - q[a])
+            if g > best:
+                best = g
+        total += w[j] * best
+    return total + const
+
+
+@njit(cache=True, nogil=True)
+def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, bound, land_t,
+                land_q, best_sum, rtol, atol):
+    """Best-first exact search of the smallest S(v) = sum_j w[j] d(v, targets[j]) + const.
+
+    ``cand``: candidate nodes (CSR rows); ``bound``: a valid lower bound on each one's S
+    (raised in place: on return it holds each exact S evaluated, or the bound that pruned it);
+    ``land_t`` (targets, landmarks) / ``land_q`` (candidates, landmarks): landmark rows at the
+    targets and at the candidates, all finite at the targets. Bounds grow cheapest first: one
+    landmark for the whole sum (all candidates), then the best landmark per target; the lowest
+    bound is then evaluated exactly (a Dijkstra row), until every bound exceeds the best sum
+    with the tie slack ``rtol`` / ``atol``. Returns the evaluated candidates' indices into
+    ``cand`` and their rows (for the caller's cache).
+    """
+    k = cand.size
+    n = indptr.size - 1
+    if land_t.shape[1]:
+        _landmark_bounds(land_t, w, const, land_q, bound)
+    level = np.zeros(k, np.int8)  # 0: one-landmark bound, 1: per-target bound, 2: exact
+    rows = np.empty((min(k, 8), n))
+    done = np.empty(k, np.int64)
+    n_done = 0
+    heads, slot, nxt, prv = _queue(n, delta, max_len)
+    while True:
+        limit = best_sum * (1.0 + rtol) + atol
+        i = -1
+        for c in range(k):
+            if level[c] < 2 and bound[c] <= limit and (i < 0 or bound[c] < bound[i]):
+                i = c
+        if i < 0:
+            break
+        if level[i] == 0 and land_t.shape[1]:
+            b = _pair_bound(land_t, w, const, land_q[i])
+            if b > bound[i]:
+                bound[i] = b
+            level[i] = 1
+            continue
+        if n_done == rows.shape[0]:
+            grown = np.empty((2 * n_done, n))
+            grown[:n_done] = rows
+            rows = grown
+        row = rows[n_done]
+        row[:] = np.inf
+        _one_source(indptr, indices, data, cand[i], row, delta, heads, slot, nxt, prv)
+        s = 0.0
+        for j in range(targets.size):
+            s += w[j] * row[targets[j]]
+        s += const
+        bound[i] = s
+        level[i] = 2
+        done[n_done] = i
+        n_done += 1
+        if s < best_sum:
+            best_sum = s
+    return done[:n_done].copy(), rows[:n_done].copy()
 
 
 class CsrArrays:
@@ -88,11 +193,17 @@ class CsrArrays:
         self.indptr = np.ascontiguousarray(csr.indptr, dtype=np.int64)
         self.indices = np.ascontiguousarray(csr.indices, dtype=np.int32)
         self.data = np.ascontiguousarray(csr.data, dtype=np.float64)
+        positive = self.data[self.data > 0.0]
+        # Bucket width: the shortest edge (no node is scanned twice), unless that makes
+        # too many empty buckets; any width gives the same distances.
+        self.delta = max(float(positive.min()), float(positive.mean()) / 8.0) if len(
+            positive) else 1.0
+        self.max_len = float(self.data.max()) if len(self.data) else 0.0
 
     def rows(self, sources: np.ndarray) -> np.ndarray:
         """scipy's ``dijkstra(csr, directed=True, indices=sources)``, as (len(sources), n)."""
         src = np.ascontiguousarray(sources, dtype=np.int64).reshape(-1)
-        return dijkstra_rows(self.indptr, self.indices, self.data, src)
+        return dijkstra_rows(self.indptr, self.indices, self.data, self.delta, self.max_len, src)
 
 
 def warm_kernels() -> None:
@@ -101,4 +212,6 @@ def warm_kernels() -> None:
     from numba import types as t
 
     f8, i8, i4 = t.float64, t.int64, t.int32
-    dijkstra_rows.compile((i8[::1], i4[::1], f8[::1], i8[::1]))
+    dijkstra_rows.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1]))
+    core_search.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1], f8[::1], f8, i8[::1],
+                         f8[::1], f8[:, ::1], f8[:, ::1], f8, f8, f8))

@@ -17,13 +17,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agent.distances import Distances, Pendants, Space
-from agent.landmark_bounds import SortedLandmarks, pair_bounds, tighten_with_rows
+from agent.graph_kernels import core_search
+from agent.landmark_bounds import tighten_with_rows
 
 _BATCH = 8
 _MAX_ANCHORS = 16
 _LANDMARKS = 12  # landmark rows per cluster for the core medoid bounds
-_TIGHT_BATCH = 32  # candidates per pass of the per-target bound
-_CORE_BATCH = 4  # exact core sums per round (each round tightens the others)
 _MAX_DELTA = 4  # changed members worth one Dijkstra each to carry bounds over
 _TIE_RTOL = 1e-9  # bounds come from other float sums: never prune a candidate that may tie
 _TIE_ATOL = 1e-9
@@ -264,11 +263,11 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
     For a 2-core node v, a pendant member u is reached through its root r(u):
     S(v) = sum_u d(v, r(u)) + sum_u depth(u), a weighted sum over core nodes only, so rows
     are core-length. Pendant members are candidates only when `Pendants.dominated` does not
-    rule them out (then summed from full rows). Core candidates are sorted out by lower
-    bounds of increasing cost and tightness from landmark rows L (all valid by the triangle
-    inequality |L(a, x) - L(a, v)| <= d(x, v)): one landmark for the whole sum, the best
-    landmark per group of targets, the best landmark per target; the survivors are summed
-    exactly, lowest bound first, until every bound exceeds the best sum (with the tie slack).
+    rule them out (then summed from full rows). Core candidates with a cached row are summed
+    at once; the others get the bounds carried from the previous iteration, then landmark
+    bounds of increasing cost and tightness (all valid by the triangle inequality
+    |L(a, x) - L(a, v)| <= d(x, v)) and are summed exactly, lowest bound first, until every
+    bound exceeds the best sum with the tie slack (`graph_kernels.core_search`, compiled).
     The contenders within the slack are finally summed from full rows exactly as
     `brute_medoid` sums them, and the same tie rule picks among them, so the answer is the
     reference's to the last bit.
@@ -291,79 +290,36 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
         cols.append(extra)
         sums.append(ctx.dist.rows(extra)[:, members].sum(axis=1))
     cand = members[~peeled]
-    local = pend.core_local[cand]
-    have = cr.has(local)
-    if have.any():
-        cols.append(cand[have])
-        sums.append(cr.get(local[have])[:, targets] @ w + const)
-    best_sum = min((float(x.min()) for x in sums if len(x)), default=np.inf)
-    cand, local = cand[~have], local[~have]
     lower = np.zeros(len(space))
+    bound = np.zeros(len(cand))
+    carried = _carried_bound(ctx, mask, members, cand, current)
+    if carried is not None:
+        bound = np.maximum(bound, carried)
+    cand, bound = _sum_cached(ctx, cand, bound, targets, w, const, cols, sums)
+    best_sum = min((float(x.min()) for x in sums if len(x)), default=np.inf)
+    live = bound <= best_sum * (1.0 + _TIE_RTOL) + _TIE_ATOL
+    lower[cand[~live]] = bound[~live]
+    cand, bound = cand[live], bound[live]
+    if len(cand):
+        start = int(cand[np.argmin(bound)]) if not np.isfinite(best_sum) else current
+        land = cr.get(pend.core_local[_core_landmarks(ctx, members[~peeled], start)])
+        land = land[np.all(np.isfinite(land[:, targets]), axis=1)]
+        cand, bound = _sum_cached(ctx, cand, bound, targets, w, const, cols, sums)
+        best_sum = min((float(x.min()) for x in sums if len(x)), default=np.inf)
+        local = pend.core_local[cand]
+        arrays = cr.arrays
+        done, rows = core_search(
+            arrays.indptr, arrays.indices, arrays.data, arrays.delta, arrays.max_len,
+            targets, w, const, local, bound,
+            np.ascontiguousarray(land[:, targets].T), np.ascontiguousarray(land[:, local].T),
+            best_sum, _TIE_RTOL, _TIE_ATOL,
+        )
+        cr.put(local[done], rows)
+        cols.append(cand[done])
+        sums.append(bound[done])
+        lower[cand] = bound
     for c, x in zip(cols, sums, strict=True):
         lower[c] = x
-    if len(cand):
-        bound = np.zeros(len(cand))
-        carried = _carried_bound(ctx, mask, members, cand, current)
-        if carried is not None:
-            bound = np.maximum(bound, carried)
-        land = None
-        level = np.zeros(len(cand), dtype=np.int8)  # bounds so far: 0 none, 1 single,
-        grouped: SortedLandmarks | None = None  # 2 grouped, 3 per target
-        while len(cand):
-            limit = best_sum * (1.0 + _TIE_RTOL) + _TIE_ATOL
-            keep = bound <= limit
-            lower[cand[~keep]] = bound[~keep]
-            cand, local, bound, level = cand[keep], local[keep], bound[keep], level[keep]
-            if len(cand) == 0:
-                break
-            order = np.argsort(bound, kind="stable")
-            head = int(level[order[:_CORE_BATCH]].min())
-            if head == 1 and not np.isfinite(best_sum):
-                head = 3  # probe: one exact batch first, so the limit is worth pruning with
-            if head < 3:
-                if land is None:
-                    start = int(cand[order[0]]) if not np.isfinite(best_sum) else current
-                    pick = _core_landmarks(ctx, members[~peeled], start)
-                    land = cr.get(pend.core_local[pick])
-                    land = land[np.all(np.isfinite(land[:, targets]), axis=1)]
-                if len(land) == 0:
-                    level[:] = 3
-                    continue
-                vals, q = land[:, targets], land[:, local]
-                if head == 0:
-                    fresh = np.flatnonzero(level == 0)
-                    single = SortedLandmarks(vals, w).query(q[:, fresh])[:, 0, :].max(axis=0)
-                    bound[fresh] = np.maximum(bound[fresh], single + const)
-                    level[fresh] = 1
-                elif head == 1:
-                    if grouped is None:
-                        ref = int(order[0])
-                        gap = np.abs(vals - q[:, [ref]])
-                        gap[q[:, ref] <= 0.0] = -1.0
-                        grouped = SortedLandmarks(vals, w, np.argmax(gap, axis=0))
-                    loose = order[level[order] == 1][: 4 * _TIGHT_BATCH]
-                    per = grouped.query(q[:, loose]).max(axis=0).sum(axis=0)
-                    bound[loose] = np.maximum(bound[loose], per + const)
-                    level[loose] = 2
-                else:
-                    loose = order[level[order] == 2][:_TIGHT_BATCH]
-                    tight = pair_bounds(vals, w, q[:, loose]) + const
-                    bound[loose] = np.maximum(bound[loose], tight)
-                    level[loose] = 3
-                continue
-            take, rest = order[:_CORE_BATCH], order[_CORE_BATCH:]
-            block = cr.get(local[take])
-            got = block[:, targets] @ w + const
-            cols.append(cand[take])
-            sums.append(got)
-            lower[cand[take]] = got
-            best_sum = min(best_sum, float(got.min()))
-            cand, local, bound, level = cand[rest], local[rest], bound[rest], level[rest]
-            if len(cand):  # new rows lie among the candidates: tight for their neighbours
-                block = block[np.all(np.isfinite(block[:, targets]), axis=1)]
-                if len(block):
-                    near = SortedLandmarks(block[:, targets], w).query(block[:, local])
-                    bound = np.maximum(bound, near[:, 0, :].max(axis=0) + const)
     allc, alls = np.concatenate(cols), np.concatenate(sums)
     limit = float(alls.min()) * (1.0 + _TIE_RTOL) + _TIE_ATOL
     contenders = allc[alls <= limit]
@@ -372,3 +328,16 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
     ctx.carry[best] = (mask, lower)
     return best
 
+
+def _sum_cached(
+    ctx: Context, cand: np.ndarray, bound: np.ndarray, targets: np.ndarray, w: np.ndarray,
+    const: float, cols: list[np.ndarray], sums: list[np.ndarray],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sum the core candidates whose row is cached (appended to cols / sums); the others."""
+    pend, cr = ctx.space.pendants, ctx.space.core_rows
+    local = pend.core_local[cand]
+    have = cr.has(local)
+    if have.any():
+        cols.append(cand[have])
+        sums.append(cr.get(local[have])[:, targets] @ w + const)
+    return cand[~have], bound[~have]

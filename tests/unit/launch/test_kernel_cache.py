@@ -22,7 +22,8 @@ RUN_AFTER_WARM = textwrap.dedent("""
     from worldsim.worlds import load_world
 
     KERNELS = [kernels.window_dijkstra, kernels.window_nodes, kernels.traverse,
-               kernels.segments_clear, coverage._mark_rays, graph_kernels.dijkstra_rows]
+               kernels.segments_clear, coverage._mark_rays, graph_kernels.dijkstra_rows,
+               graph_kernels.core_search]
     kernels.warm_kernels()
     graph_kernels.warm_kernels()
     coverage.warm_kernels()
