@@ -88,45 +88,65 @@ def dijkstra_rows(indptr, indices, data, delta, max_len, sources):
 
 
 @njit(cache=True, nogil=True)
-def _landmark_bounds(land_t, w, const, q, bound):
-    """Raise bound[i] to sum_j w[j] |land_t[j, a] - q[i, a]| + const, the best landmark a.
+def _landmark_bounds(lt, a, w, const, lq, alive, n_alive, bound, scratch):
+    """Raise bound[i] to sum_j w[j] |lt[j, a] - lq[i, a]| + const for the candidates
+    ``alive[:n_alive]`` (landmark a).
 
-    Per landmark the targets' values are sorted once; a candidate's sum is then
-    q (2 W_below - W) + X - 2 X_below from prefix sums of w and w x (x below q).
+    The targets' values are sorted once; a candidate's sum is then q (2 W_below - W) + X -
+    2 X_below from prefix sums of w and w x over the values below q.
     """
-    m, n_land = land_t.shape
-    cw = np.zeros(m + 1)
-    cx = np.zeros(m + 1)
-    xs = np.empty(m)
-    for a in range(n_land):
-        vals = land_t[:, a].copy()
-        order = np.argsort(vals)
-        for r in range(m):
-            j = order[r]
-            xs[r] = vals[j]
-            cw[r + 1] = cw[r] + w[j]
-            cx[r + 1] = cx[r] + w[j] * vals[j]
-        for i in range(q.shape[0]):
-            x = q[i, a]
-            p = np.searchsorted(xs, x)
-            s = x * (2.0 * cw[p] - cw[m]) + cx[m] - 2.0 * cx[p] + const
-            if s > bound[i]:
-                bound[i] = s
+    xs, cw, cx = scratch
+    m = lt.shape[0]
+    for j in range(m):
+        xs[j] = lt[j, a]
+    order = np.argsort(xs)
+    for r in range(m):
+        j = order[r]
+        xs[r] = lt[j, a]
+        cw[r + 1] = cw[r] + w[j]
+        cx[r + 1] = cx[r] + w[j] * xs[r]
+    for t in range(n_alive):
+        i = alive[t]
+        x = lq[i, a]
+        lo, hi = 0, m  # p: the number of values below x
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if xs[mid] < x:
+                lo = mid + 1
+            else:
+                hi = mid
+        s = x * (2.0 * cw[lo] - cw[m]) + cx[m] - 2.0 * cx[lo] + const
+        if s > bound[i]:
+            bound[i] = s
 
 
 @njit(cache=True, nogil=True)
-def _pair_bound(land_t, w, const, q):
-    """sum_j w[j] max_a |land_t[j, a] - q[a]| + const: the best landmark for every target."""
-    m, n_land = land_t.shape
+def _pair_bound(lt, n_land, w, const, q):
+    """sum_j w[j] max_a |lt[j, a] - q[a]| + const over the first ``n_land`` landmarks: the
+    best landmark for every target."""
     total = 0.0
-    for j in range(m):
+    for j in range(lt.shape[0]):
         best = 0.0
         for a in range(n_land):
-            g = abs(land_t[j, a] - q[a])
+            g = abs(lt[j, a] - q[a])
             if g > best:
                 best = g
         total += w[j] * best
     return total + const
+
+
+@njit(cache=True, nogil=True)
+def _prune(alive, n_alive, bound, limit):
+    """Keep in ``alive[:n_alive]`` the candidates whose bound is <= limit; their count."""
+    kept = 0
+    for t in range(n_alive):
+        if bound[alive[t]] <= limit:
+            alive[kept] = alive[t]
+            kept += 1
+    return kept
+
+
+_EXTRA_LANDMARKS = 32  # exact rows a search also uses as landmarks (they lie among the best)
 
 
 @njit(cache=True, nogil=True)
@@ -138,34 +158,49 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
     (raised in place: on return it holds each exact S evaluated, or the bound that pruned it);
     ``land_t`` (targets, landmarks) / ``land_q`` (candidates, landmarks): landmark rows at the
     targets and at the candidates, all finite at the targets. Bounds grow cheapest first: one
-    landmark for the whole sum (all candidates), then the best landmark per target; the lowest
-    bound is then evaluated exactly (a Dijkstra row), until every bound exceeds the best sum
-    with the tie slack ``rtol`` / ``atol``. Returns the evaluated candidates' indices into
-    ``cand`` and their rows (for the caller's cache).
+    landmark for the whole sum, then the best landmark per target; the lowest bound is then
+    evaluated exactly (a Dijkstra row, which becomes a landmark too), until every bound
+    exceeds the best sum with the tie slack ``rtol`` / ``atol``. Returns the evaluated
+    candidates' indices into ``cand`` and their rows (for the caller's cache).
     """
-    k = cand.size
+    k, m = cand.size, targets.size
     n = indptr.size - 1
-    if land_t.shape[1]:
-        _landmark_bounds(land_t, w, const, land_q, bound)
-    level = np.zeros(k, np.int8)  # 0: one-landmark bound, 1: per-target bound, 2: exact
+    n_given = land_t.shape[1]
+    cap = n_given + _EXTRA_LANDMARKS
+    lt = np.empty((m, cap))
+    lt[:, :n_given] = land_t
+    lq = np.empty((k, cap))
+    lq[:, :n_given] = land_q
+    scratch = (np.empty(m), np.zeros(m + 1), np.zeros(m + 1))
+    alive = np.arange(k)
+    n_alive = k
+    used = np.zeros(k, np.int64)  # landmarks in each one's per-target bound; -1: exact
     rows = np.empty((min(k, 8), n))
     done = np.empty(k, np.int64)
     n_done = 0
+    applied = 0  # given landmarks applied so far (the first, then the rest once a sum is known)
+    n_cols = n_given  # landmark columns: the given ones, then exact rows
     heads, slot, nxt, prv = _queue(n, delta, max_len)
     while True:
-        limit = best_sum * (1.0 + rtol) + atol
+        n_alive = _prune(alive, n_alive, bound, best_sum * (1.0 + rtol) + atol)
+        if applied < n_given and (applied == 0 or best_sum < np.inf):
+            _landmark_bounds(lt, applied, w, const, lq, alive, n_alive, bound, scratch)
+            applied += 1
+            continue
         i = -1
-        for c in range(k):
-            if level[c] < 2 and bound[c] <= limit and (i < 0 or bound[c] < bound[i]):
+        for t in range(n_alive):
+            c = alive[t]
+            if used[c] >= 0 and (i < 0 or bound[c] < bound[i]):
                 i = c
         if i < 0:
             break
-        if level[i] == 0 and land_t.shape[1]:
-            b = _pair_bound(land_t, w, const, land_q[i])
+        if best_sum < np.inf and applied == n_given and used[i] < n_cols:
+            b = _pair_bound(lt, n_cols, w, const, lq[i])
             if b > bound[i]:
                 bound[i] = b
-            level[i] = 1
+            used[i] = n_cols
             continue
+        # exact: a Dijkstra row (the first one probes, so that the limit can prune)
         if n_done == rows.shape[0]:
             grown = np.empty((2 * n_done, n))
             grown[:n_done] = rows
@@ -174,15 +209,24 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
         row[:] = np.inf
         _one_source(indptr, indices, data, cand[i], row, delta, heads, slot, nxt, prv)
         s = 0.0
-        for j in range(targets.size):
+        finite = True
+        for j in range(m):
             s += w[j] * row[targets[j]]
+            finite = finite and row[targets[j]] < np.inf
         s += const
         bound[i] = s
-        level[i] = 2
+        used[i] = -1
         done[n_done] = i
         n_done += 1
-        if s < best_sum:
-            best_sum = s
+        best_sum = min(best_sum, s)
+        if finite and n_cols < cap:
+            for j in range(m):
+                lt[j, n_cols] = row[targets[j]]
+            for c in range(k):
+                lq[c, n_cols] = row[cand[c]]
+            n_alive = _prune(alive, n_alive, bound, best_sum * (1.0 + rtol) + atol)
+            _landmark_bounds(lt, n_cols, w, const, lq, alive, n_alive, bound, scratch)
+            n_cols += 1
     return done[:n_done].copy(), rows[:n_done].copy()
 
 
