@@ -89,26 +89,25 @@ def dijkstra_rows(indptr, indices, data, delta, max_len, sources):
 
 @njit(cache=True, nogil=True)
 def _landmark_bounds(lt, a, w, const, lq, alive, n_alive, bound, scratch):
-    """Raise bound[i] to sum_j w[j] |lt[j, a] - lq[i, a]| + const for the candidates
+    """Raise bound[i] to sum_j w[j] |lt[a, j] - lq[a, i]| + const for the candidates
     ``alive[:n_alive]`` (landmark a).
 
     The targets' values are sorted once; a candidate's sum is then q (2 W_below - W) + X -
     2 X_below from prefix sums of w and w x over the values below q.
     """
     xs, cw, cx = scratch
-    m = lt.shape[0]
-    for j in range(m):
-        xs[j] = lt[j, a]
-    order = np.argsort(xs)
+    vals = lt[a]
+    m = vals.size
+    order = np.argsort(vals)
     for r in range(m):
         j = order[r]
-        xs[r] = lt[j, a]
+        xs[r] = vals[j]
         cw[r + 1] = cw[r] + w[j]
         cx[r + 1] = cx[r] + w[j] * xs[r]
     for t in range(n_alive):
         i = alive[t]
-        x = lq[i, a]
-        lo, hi = 0, m  # p: the number of values below x
+        x = lq[a, i]
+        lo, hi = 0, m  # lo: the number of values below x
         while lo < hi:
             mid = (lo + hi) >> 1
             if xs[mid] < x:
@@ -121,17 +120,22 @@ def _landmark_bounds(lt, a, w, const, lq, alive, n_alive, bound, scratch):
 
 
 @njit(cache=True, nogil=True)
-def _pair_bound(lt, n_land, w, const, q):
-    """sum_j w[j] max_a |lt[j, a] - q[a]| + const over the first ``n_land`` landmarks: the
-    best landmark for every target."""
+def _pair_bound(lt, n_land, w, const, lq, i, best):
+    """sum_j w[j] max_a |lt[a, j] - lq[a, i]| + const over the first ``n_land`` (>= 1)
+    landmarks: the best landmark for every target (``best``: scratch, one per target)."""
+    m = lt.shape[1]
+    q = lq[0, i]
+    row = lt[0]
+    for j in range(m):
+        best[j] = abs(row[j] - q)
+    for a in range(1, n_land):
+        q = lq[a, i]
+        row = lt[a]
+        for j in range(m):
+            best[j] = max(best[j], abs(row[j] - q))  # elementwise: vectorizes
     total = 0.0
-    for j in range(lt.shape[0]):
-        best = 0.0
-        for a in range(n_land):
-            g = abs(lt[j, a] - q[a])
-            if g > best:
-                best = g
-        total += w[j] * best
+    for j in range(m):
+        total += w[j] * best[j]
     return total + const
 
 
@@ -156,7 +160,7 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
 
     ``cand``: candidate nodes (CSR rows); ``bound``: a valid lower bound on each one's S
     (raised in place: on return it holds each exact S evaluated, or the bound that pruned it);
-    ``land_t`` (targets, landmarks) / ``land_q`` (candidates, landmarks): landmark rows at the
+    ``land_t`` (landmarks, targets) / ``land_q`` (landmarks, candidates): landmark rows at the
     targets and at the candidates, all finite at the targets. Bounds grow cheapest first: one
     landmark for the whole sum, then the best landmark per target; the lowest bound is then
     evaluated exactly (a Dijkstra row, which becomes a landmark too), until every bound
@@ -165,13 +169,14 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
     """
     k, m = cand.size, targets.size
     n = indptr.size - 1
-    n_given = land_t.shape[1]
+    n_given = land_t.shape[0]
     cap = n_given + _EXTRA_LANDMARKS
-    lt = np.empty((m, cap))
-    lt[:, :n_given] = land_t
-    lq = np.empty((k, cap))
-    lq[:, :n_given] = land_q
+    lt = np.empty((cap, m))  # per landmark: its values at the targets
+    lt[:n_given] = land_t
+    lq = np.empty((cap, k))  # and at the candidates
+    lq[:n_given] = land_q
     scratch = (np.empty(m), np.zeros(m + 1), np.zeros(m + 1))
+    best = np.empty(m)
     alive = np.arange(k)
     n_alive = k
     used = np.zeros(k, np.int64)  # landmarks in each one's per-target bound; -1: exact
@@ -195,7 +200,7 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
         if i < 0:
             break
         if best_sum < np.inf and applied == n_given and used[i] < n_cols:
-            b = _pair_bound(lt, n_cols, w, const, lq[i])
+            b = _pair_bound(lt, n_cols, w, const, lq, i, best)
             if b > bound[i]:
                 bound[i] = b
             used[i] = n_cols
@@ -221,9 +226,9 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
         best_sum = min(best_sum, s)
         if finite and n_cols < cap:
             for j in range(m):
-                lt[j, n_cols] = row[targets[j]]
+                lt[n_cols, j] = row[targets[j]]
             for c in range(k):
-                lq[c, n_cols] = row[cand[c]]
+                lq[n_cols, c] = row[cand[c]]
             n_alive = _prune(alive, n_alive, bound, best_sum * (1.0 + rtol) + atol)
             _landmark_bounds(lt, n_cols, w, const, lq, alive, n_alive, bound, scratch)
             n_cols += 1

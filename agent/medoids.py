@@ -22,7 +22,7 @@ from agent.landmark_bounds import tighten_with_rows
 
 _BATCH = 8
 _MAX_ANCHORS = 16
-_LANDMARKS = 12  # landmark rows per cluster for the core medoid bounds
+_LANDMARKS = 8  # landmark rows per cluster for the core medoid bounds
 _MAX_DELTA = 4  # changed members worth one Dijkstra each to carry bounds over
 _TIE_RTOL = 1e-9  # bounds come from other float sums: never prune a candidate that may tie
 _TIE_ATOL = 1e-9
@@ -311,7 +311,7 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
         done, rows = core_search(
             arrays.indptr, arrays.indices, arrays.data, arrays.delta, arrays.max_len,
             targets, w, const, local, bound,
-            np.ascontiguousarray(land[:, targets].T), np.ascontiguousarray(land[:, local].T),
+            land[:, targets], land[:, local],
             best_sum, _TIE_RTOL, _TIE_ATOL,
         )
         cr.put(local[done], rows)
