@@ -235,6 +235,88 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
     return done[:n_done].copy(), rows[:n_done].copy()
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _dist_to(pts, u, y):
+    return np.sqrt((pts[u, 0] - y[0]) ** 2 + (pts[u, 1] - y[1]) ** 2 + (pts[u, 2] - y[2]) ** 2)
+
+
+@njit(cache=True, nogil=True)
+def _median_order(pts):
+    """Rows of ``pts`` by distance to an approximate geometric median (3 Weiszfeld steps;
+    it only orders a search, exactness never depends on it)."""
+    m = pts.shape[0]
+    y = np.empty(3)
+    for c in range(3):
+        y[c] = pts[:, c].mean()
+    for _ in range(3):
+        acc = np.zeros(3)
+        total = 0.0
+        for u in range(m):
+            wu = 1.0 / max(_dist_to(pts, u, y), 1e-9)
+            total += wu
+            for c in range(3):
+                acc[c] += pts[u, c] * wu
+        y = acc / total
+    d = np.empty(m)
+    for u in range(m):
+        d[u] = _dist_to(pts, u, y)
+    return np.argsort(d, kind="mergesort")
+
+
+@njit(cache=True, nogil=True)
+def euclidean_search(pts, first, rtol, atol):
+    """Members (rows of ``pts``) whose distance sum f(v) = sum_u |v - u| may be the least.
+
+    f is convex, so the tangent plane at an evaluated member a, f(a) + g(a).(v - a) with
+    g(a) = sum_{u != a} (a - u) / |a - u|, bounds it everywhere. ``first`` (or -1) is
+    evaluated first, then the lowest bound (ties: nearest an approximate geometric median)
+    until every bound exceeds the best sum with the tie slack. Returns the evaluated members
+    and their sums (the caller sums the contenders again as the reference does).
+    """
+    m = pts.shape[0]
+    order = _median_order(pts)
+    pos = np.empty(m, np.int64)
+    for r in range(m):
+        pos[order[r]] = r
+    bound = np.full(m, -np.inf)
+    open_ = np.ones(m, np.bool_)
+    done = np.empty(m, np.int64)
+    sums = np.empty(m)
+    n_done = 0
+    best_sum = np.inf
+    i = first if first >= 0 else order[0]
+    while i >= 0:
+        open_[i] = False
+        s = 0.0
+        g0 = g1 = g2 = 0.0
+        for u in range(m):
+            d0, d1, d2 = pts[i, 0] - pts[u, 0], pts[i, 1] - pts[u, 1], pts[i, 2] - pts[u, 2]
+            d = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            s += d
+            if d > 0.0:
+                g0 += d0 / d
+                g1 += d1 / d
+                g2 += d2 / d
+        done[n_done] = i
+        sums[n_done] = s
+        n_done += 1
+        best_sum = min(best_sum, s)
+        limit = best_sum * (1.0 + rtol) + atol
+        nxt = -1
+        for v in range(m):
+            if not open_[v] or bound[v] > limit:
+                continue
+            b = s + g0 * (pts[v, 0] - pts[i, 0]) + g1 * (pts[v, 1] - pts[i, 1]) + g2 * (
+                pts[v, 2] - pts[i, 2])
+            if b > bound[v]:
+                bound[v] = b
+            if bound[v] <= limit and (nxt < 0 or bound[v] < bound[nxt] or (
+                    bound[v] == bound[nxt] and pos[v] < pos[nxt])):
+                nxt = v
+        i = nxt
+    return done[:n_done].copy(), sums[:n_done].copy()
+
+
 class CsrArrays:
     """A CSR matrix's arrays in the dtypes the kernels are compiled for."""
 
@@ -262,5 +344,6 @@ def warm_kernels() -> None:
 
     f8, i8, i4 = t.float64, t.int64, t.int32
     dijkstra_rows.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1]))
+    euclidean_search.compile((f8[:, ::1], i8, f8, f8))
     core_search.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1], f8[::1], f8, i8[::1],
                          f8[::1], f8[:, ::1], f8[:, ::1], f8, f8, f8))

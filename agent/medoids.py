@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agent.distances import Distances, Pendants, Space
-from agent.graph_kernels import core_search
+from agent.graph_kernels import core_search, euclidean_search
 from agent.landmark_bounds import tighten_with_rows
 
 _BATCH = 8
@@ -180,56 +180,17 @@ def _carried_bound(
 
 
 def euclidean_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
-    """Exact medoid by convexity: f(v) = sum_u |v - u| is convex, so the tangent plane at
-    any evaluated member a, f(a) + g(a).(v - a) with g(a) = sum_{u != a} (a - u) / |a - u|,
-    bounds f everywhere. Members are evaluated nearest the geometric median first, and the
-    planes of those around it prune everything farther out. Distances are computed among
-    the members only, element by element as `EuclideanMetric.rows` computes them, so the
-    sums are the ones `brute_medoid` adds up."""
-    pts = ctx.space.coords[members]
-    y = _weiszfeld(pts)
-    order = np.argsort(np.linalg.norm(pts - y, axis=1), kind="stable")
-    bound = np.full(len(members), -np.inf)
+    """Exact medoid by convexity (`graph_kernels.euclidean_search`, compiled): tangent planes
+    of the distance sum at members evaluated nearest the geometric median first prune
+    everything farther out. The contenders within the tie slack are summed again from the
+    metric's rows exactly as `brute_medoid` sums them, and the same tie rule picks."""
+    pts = np.ascontiguousarray(ctx.space.coords[members])
     cur = int(np.searchsorted(members, current))  # members are sorted rows
-    first = [cur] if cur < len(members) and members[cur] == current else []
-    open_mask = np.ones(len(members), dtype=bool)
-    best_sum = np.inf
-    cols_seen: list[np.ndarray] = []
-    sums_seen: list[np.ndarray] = []
-    queue = list(dict.fromkeys([*first, *order[:_BATCH].tolist()]))
-    while queue:
-        take = np.asarray(queue, dtype=np.int64)
-        open_mask[take] = False
-        diff = pts[take][:, None, :] - pts[None, :, :]
-        rows = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-        sums = rows.sum(axis=1)
-        cols_seen.append(members[take])
-        sums_seen.append(sums)
-        best_sum = min(best_sum, float(sums.min()))
-        rest = np.flatnonzero(open_mask)
-        if len(rest) == 0:
-            break
-        with np.errstate(divide="ignore"):
-            inv = np.where(rows > 0.0, 1.0 / rows, 0.0)
-        grads = pts[take] * inv.sum(axis=1)[:, None] - inv @ pts  # (k, 3)
-        planes = (sums - np.einsum("jk,jk->j", grads, pts[take]))[:, None] + grads @ pts[
-            rest
-        ].T
-        bound[rest] = np.maximum(bound[rest], planes.max(axis=0))
-        limit = best_sum * (1.0 + _TIE_RTOL) + _TIE_ATOL
-        live = rest[bound[rest] <= limit]
-        queue = live[np.argsort(bound[live], kind="stable")[:_BATCH]].tolist()
-    return _best(np.concatenate(cols_seen), np.concatenate(sums_seen), current, ctx.rank)[0]
-
-
-def _weiszfeld(pts: np.ndarray, iterations: int = 3) -> np.ndarray:
-    """Approximate geometric median (only orders the search: exactness never depends on it)."""
-    y = pts.mean(axis=0)
-    for _ in range(iterations):
-        d = np.linalg.norm(pts - y, axis=1)
-        w = 1.0 / np.maximum(d, 1e-9)
-        y = (pts * w[:, None]).sum(axis=0) / w.sum()
-    return y
+    first = cur if cur < len(members) and members[cur] == current else -1
+    idx, sums = euclidean_search(pts, first, _TIE_RTOL, _TIE_ATOL)
+    contenders = members[idx[sums <= float(sums.min()) * (1.0 + _TIE_RTOL) + _TIE_ATOL]]
+    exact = ctx.dist.rows(contenders)[:, members].sum(axis=1)  # as brute_medoid sums
+    return _best(contenders, exact, current, ctx.rank)[0]
 
 
 def _core_landmarks(ctx: Context, core_members: np.ndarray, start: int) -> np.ndarray:
