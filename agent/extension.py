@@ -29,6 +29,8 @@ import numpy as np
 import numpy.typing as npt
 
 from agent.graph import GES, ExplorationGraph, ges_center
+from agent.graph_kernels import PACK_BIAS as _BIAS
+from agent.graph_kernels import candidate_cells, parent_sets_connected
 from agent.registry import Registry, allow_in_scenarios, guarded
 
 Undiscovered = Callable[[GES], bool]
@@ -40,7 +42,7 @@ NEIGHBOURS_18: tuple[GES, ...] = tuple(
     if 1 <= abs(di) + abs(dj) + abs(dk) <= 2
 )
 
-_BIAS = 1 << 20  # GES indices are packed in 21 bits each (|i| < 2**20 cells: 2000 km at 2 m)
+_OFFSETS_18 = np.array(NEIGHBOURS_18, dtype=np.int64)
 
 
 ExtensionFn = Callable[..., ExplorationGraph]
@@ -78,8 +80,8 @@ def candidate_arrays(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(cells (c, 3) in sorted GES order, offsets (c + 1), parent F ids) of the candidates.
 
-    Candidate i has the sorted F parents `parents[offsets[i]:offsets[i + 1]]`. Vectorized: all
-    frontier x offset pairs at once, `undiscovered` asked once per distinct GES.
+    Candidate i has the sorted F parents `parents[offsets[i]:offsets[i + 1]]`. All frontier x
+    offset pairs at once (compiled), `undiscovered` asked once per distinct GES.
     """
     frontiers = graph.frontier_ges()
     none = (np.empty((0, 3), dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty(0, np.int64))
@@ -87,25 +89,11 @@ def candidate_arrays(
         return none
     ges = np.array(list(frontiers), dtype=np.int64)
     fids = np.fromiter(frontiers.values(), dtype=np.int64, count=len(frontiers))
-    cand = (ges[:, None, :] + np.array(NEIGHBOURS_18, dtype=np.int64)[None, :, :]).reshape(-1, 3)
-    parent = np.repeat(fids, len(NEIGHBOURS_18))
-    key = pack_ges(cand)
-    order = np.lexsort((parent, key))  # by GES, then parent id
-    key, parent = key[order], parent[order]
-    new = np.empty(len(key), dtype=bool)
-    new[0] = True
-    np.not_equal(key[1:], key[:-1], out=new[1:])
-    starts = np.flatnonzero(new)
-    cells = cand[order[starts]]
-    known = np.sort(pack_ges(ges))
-    at = np.minimum(np.searchsorted(known, key[starts]), len(known) - 1)
-    ok = known[at] != key[starts]  # no node in the graph yet
-    ok[ok] = ask_undiscovered(undiscovered, cells[ok])
-    sizes = np.diff(np.r_[starts, len(key)])
-    sel = np.repeat(ok, sizes)
-    if not sel.any():
+    cells, sizes, parent = candidate_cells(ges, fids, _OFFSETS_18)
+    ok = ask_undiscovered(undiscovered, cells)
+    if not ok.any():
         return none
-    return cells[ok], np.r_[0, np.cumsum(sizes[ok])], parent[sel]
+    return cells[ok], np.r_[0, np.cumsum(sizes[ok])], parent[np.repeat(ok, sizes)]
 
 
 def connected_parent_sets(
@@ -113,53 +101,17 @@ def connected_parent_sets(
 ) -> np.ndarray:
     """Per candidate: is the subgraph induced by U = P_F | P_H connected?
 
-    All candidates at once on the CSR export: list the (candidate, node) pairs of every U,
-    keep the graph edges whose both ends are in the same U, and spread the smallest pair
-    index along them until nothing changes (each U is a handful of nodes, so a few rounds);
-    U is connected when all its pairs end with the same label.
+    On the CSR export, compiled: U's nodes are stamped, and a search from one F parent
+    through stamped nodes only must reach them all (each U is a handful of nodes).
     """
-    n_cand = len(offsets) - 1
-    ok = np.ones(n_cand, dtype=bool)
-    if n_cand == 0 or len(parents) == 0:
-        return ok
     ids, csr, _ = graph.to_csr()
-    n = len(ids)
-    indptr, indices = csr.indptr, csr.indices
-    is_f = np.zeros(n, dtype=bool)
+    is_f = np.zeros(len(ids), dtype=bool)
     is_f[graph.rows_of(list(graph.frontier_ges().values()))] = True
-    cand = np.repeat(np.arange(n_cand), np.diff(offsets))
-    frow = graph.rows_of(parents)
-    c_nb, nb = _expand(cand, frow, indptr, indices)
-    hist = ~is_f[nb]
-    keys = np.sort(np.concatenate([cand * n + frow, c_nb[hist] * n + nb[hist]]))
-    keys = keys[np.r_[True, keys[1:] != keys[:-1]]]
-    c_u, x_u = np.divmod(keys, n)
-    c_e, y_e = _expand(c_u, x_u, indptr, indices)
-    want = c_e * n + y_e
-    pos = np.minimum(np.searchsorted(keys, want), len(keys) - 1)
-    inside = keys[pos] == want
-    src = np.repeat(np.arange(len(keys)), np.diff(indptr)[x_u])[inside]
-    dst = pos[inside]  # edges come in both directions: each end sees the other
-    label = np.arange(len(keys))
-    while True:
-        new = label.copy()
-        np.minimum.at(new, src, label[dst])
-        if np.array_equal(new, label):
-            break
-        label = new
-    first = np.searchsorted(c_u, np.arange(n_cand))
-    split = label != label[first[c_u]]
-    return np.bincount(c_u, weights=split, minlength=n_cand) == 0
-
-
-def _expand(
-    tag: np.ndarray, rows: np.ndarray, indptr: np.ndarray, indices: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """(tag, neighbour row) for every neighbour of every row, in CSR order."""
-    deg = indptr[rows + 1] - indptr[rows]
-    start = np.repeat(indptr[rows] - np.cumsum(deg) + deg, deg)
-    flat = start + np.arange(int(deg.sum()))
-    return np.repeat(tag, deg), indices[flat].astype(np.int64)
+    return parent_sets_connected(
+        np.ascontiguousarray(csr.indptr, dtype=np.int64),
+        np.ascontiguousarray(csr.indices, dtype=np.int32), is_f,
+        np.ascontiguousarray(offsets, dtype=np.int64), graph.rows_of(parents),
+    )
 
 
 def _std(graph: ExplorationGraph, **_: Any) -> ExplorationGraph:

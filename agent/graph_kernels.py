@@ -317,6 +317,123 @@ def euclidean_search(pts, first, rtol, atol):
     return done[:n_done].copy(), sums[:n_done].copy()
 
 
+PACK_BIAS = 1 << 20
+"""GES indices are packed in 21 bits each (|i| < 2**20 cells: 2000 km at 2 m), as
+agent.extension.pack_ges packs them."""
+_BIAS = PACK_BIAS
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _pack(i, j, k):
+    return ((i + _BIAS) << 42) | ((j + _BIAS) << 21) | (k + _BIAS)
+
+
+@njit(cache=True, nogil=True)
+def candidate_cells(ges, fids, offsets):
+    """The GES next to the frontier GES ``ges`` (ids ``fids``) by ``offsets`` that hold no
+    frontier: (cells in sorted GES order, per cell its number of parents, the parents' ids
+    sorted within each cell, end to end).
+
+    Packing keeps the lexicographic order and an offset keeps a sorted list sorted, so the
+    frontiers are sorted once and the offset lists merged (no sort of all the pairs).
+    """
+    n_f, n_off = ges.shape[0], offsets.shape[0]
+    known = np.empty(n_f, np.int64)
+    for f in range(n_f):
+        known[f] = _pack(ges[f, 0], ges[f, 1], ges[f, 2])
+    by_key = np.argsort(known)
+    known = known[by_key]
+    head = np.zeros(n_off, np.int64)  # next frontier (in key order) of each offset's list
+    head_key = np.empty(n_off, np.int64)
+    for o in range(n_off):
+        head_key[o] = _offset_key(ges, by_key[0], offsets, o)
+    e = n_f * n_off
+    out_cells = np.empty((e, 3), np.int64)
+    sizes = np.zeros(e, np.int64)
+    parents = np.empty(e, np.int64)
+    n_c = n_p = 0
+    done = 0
+    while done < e:
+        key = head_key[0]
+        for o in range(1, n_off):
+            key = min(key, head_key[o])
+        at = np.searchsorted(known, key)
+        fresh = at == n_f or known[at] != key  # no frontier (hence no node) there yet
+        start = n_p
+        for o in range(n_off):
+            if head_key[o] != key:
+                continue  # a list holds each cell once at most: one frontier per GES
+            f = by_key[head[o]]
+            if fresh:
+                p = fids[f]
+                q = n_p
+                while q > start and parents[q - 1] > p:  # a handful: insertion by id
+                    parents[q] = parents[q - 1]
+                    q -= 1
+                parents[q] = p
+                n_p += 1
+                if n_p - start == 1:
+                    for c in range(3):
+                        out_cells[n_c, c] = ges[f, c] + offsets[o, c]
+            head[o] += 1
+            done += 1
+            head_key[o] = (_offset_key(ges, by_key[head[o]], offsets, o) if head[o] < n_f
+                           else np.iinfo(np.int64).max)
+        if fresh:
+            sizes[n_c] = n_p - start
+            n_c += 1
+    return out_cells[:n_c].copy(), sizes[:n_c].copy(), parents[:n_p].copy()
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _offset_key(ges, f, offsets, o):
+    return _pack(ges[f, 0] + offsets[o, 0], ges[f, 1] + offsets[o, 1], ges[f, 2] + offsets[o, 2])
+
+
+@njit(cache=True, nogil=True)
+def parent_sets_connected(indptr, indices, is_f, offsets, frow):
+    """Per candidate c with F parents ``frow[offsets[c]:offsets[c + 1]]`` (graph rows): is the
+    subgraph induced by U = its F parents and their non-F neighbours connected? A search from
+    the first parent through U's nodes only."""
+    n = indptr.size - 1
+    n_cand = offsets.size - 1
+    in_u = np.zeros(n, np.int64)  # stamp c + 1: in the U of candidate c
+    seen = np.zeros(n, np.int64)
+    stack = np.empty(n, np.int64)
+    out = np.ones(n_cand, np.bool_)
+    for c in range(n_cand):
+        lo, hi = offsets[c], offsets[c + 1]
+        if hi - lo <= 1:
+            continue  # a lone F parent is adjacent to all of its H parents
+        tag = c + 1
+        size = 0
+        for t in range(lo, hi):
+            f = frow[t]
+            if in_u[f] != tag:
+                in_u[f] = tag
+                size += 1
+            for j in range(indptr[f], indptr[f + 1]):
+                h = indices[j]
+                if not is_f[h] and in_u[h] != tag:
+                    in_u[h] = tag
+                    size += 1
+        seen[frow[lo]] = tag
+        stack[0] = frow[lo]
+        top, reached = 1, 1
+        while top > 0:
+            top -= 1
+            v = stack[top]
+            for j in range(indptr[v], indptr[v + 1]):
+                u = indices[j]
+                if in_u[u] == tag and seen[u] != tag:
+                    seen[u] = tag
+                    stack[top] = u
+                    top += 1
+                    reached += 1
+        out[c] = reached == size
+    return out
+
+
 class CsrArrays:
     """A CSR matrix's arrays in the dtypes the kernels are compiled for."""
 
@@ -345,5 +462,7 @@ def warm_kernels() -> None:
     f8, i8, i4 = t.float64, t.int64, t.int32
     dijkstra_rows.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1]))
     euclidean_search.compile((f8[:, ::1], i8, f8, f8))
+    candidate_cells.compile((i8[:, ::1], i8[::1], i8[:, ::1]))
+    parent_sets_connected.compile((i8[::1], i4[::1], t.boolean[::1], i8[::1], i8[::1]))
     core_search.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1], f8[::1], f8, i8[::1],
                          f8[::1], f8[:, ::1], f8[:, ::1], f8, f8, f8))

@@ -12,7 +12,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from agent.distances import Distances, Metric, Space
-from agent.extension import Undiscovered, candidate_arrays
+from agent.extension import NEIGHBOURS_18, Undiscovered, candidate_arrays
 from agent.graph import GES, ExplorationGraph
 from agent.medoids import brute_medoid
 from agent.partition import Allocation, allocate_with
@@ -42,6 +42,20 @@ def candidate_parents(graph: ExplorationGraph, undiscovered: Undiscovered) -> di
     return {
         (c[0], c[1], c[2]): pars[bounds[i] : bounds[i + 1]] for i, c in enumerate(cells.tolist())
     }
+
+
+def reference_candidates(
+    graph: ExplorationGraph, undiscovered: Undiscovered
+) -> dict[GES, list[int]]:
+    """`candidate_parents` spelled out: every frontier's 18 neighbours, one at a time."""
+    frontiers = graph.frontier_ges()
+    out: dict[GES, list[int]] = {}
+    for ges, fid in frontiers.items():
+        for d in NEIGHBOURS_18:
+            cell = (ges[0] + d[0], ges[1] + d[1], ges[2] + d[2])
+            if cell not in frontiers and undiscovered(cell):
+                out.setdefault(cell, []).append(fid)
+    return {cell: sorted(out[cell]) for cell in sorted(out)}
 
 
 def history_parents(graph: ExplorationGraph, frontier: int) -> frozenset[int]:

@@ -18,6 +18,7 @@ from tests.unit.agent.oracles import (
     history_parents,
     induced_connected,
     parents_connected,
+    reference_candidates,
 )
 
 S = 2.0
@@ -318,6 +319,23 @@ def test_vectorized_parent_sets_agree_with_the_graph_walk() -> None:
         hist = {f: history_parents(g, f) for f in fs}
         want = [induced_connected(g, set(p).union(*(hist[f] for f in p))) for p in sets]
         assert got.tolist() == want
+
+
+def test_candidates_agree_with_the_one_frontier_at_a_time_reading() -> None:
+    rng = np.random.default_rng(12)
+    for trial in range(40):
+        g = ExplorationGraph()
+        h = g.add_history((0.0, 0.0, 0.0))
+        span = int(rng.integers(2, 9))
+        cells = {tuple(int(x) for x in rng.integers(-span, span, 3)) for _ in range(30)}
+        for ges in sorted(cells, key=lambda c: int(rng.integers(1000))):  # ids out of order
+            g.add_edge(frontier(g, ges), h, 1.0)
+        cut = int(rng.integers(-3, 3)) if trial % 5 else -span  # some layers discovered
+        got = candidate_parents(g, lambda ges, cut=cut: ges[2] >= cut)
+        assert got == reference_candidates(g, lambda ges, cut=cut: ges[2] >= cut)
+        assert list(got) == sorted(got)
+    base, undiscovered = make_exploration_graph(400, 3, np.random.default_rng(3))
+    assert candidate_parents(base, undiscovered) == reference_candidates(base, undiscovered)
 
 
 def test_ext_on_bench_graphs_matches_the_one_candidate_at_a_time_reading() -> None:
