@@ -17,7 +17,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 
 from agent.graph import ExplorationGraph
-from agent.graph_kernels import CsrArrays
+from agent.graph_kernels import CsrArrays, dominated_rows
 
 
 @dataclass(frozen=True)
@@ -242,17 +242,12 @@ class Pendants:
             rounds, parent, length, is_peeled, core_local[root], delta, core_local, core_csr
         )
 
+    @functools.cached_property
+    def order(self) -> np.ndarray:
+        """Peeled rows round after round (children before their parents)."""
+        return np.concatenate(self.rounds) if self.rounds else np.empty(0, dtype=np.int64)
+
     def dominated(self, member_mask: np.ndarray, m: int) -> np.ndarray:
         """Per row: True when the rule above proves it is not the medoid of the members."""
-        count = member_mask.astype(np.int64)
-        for r in self.rounds:
-            np.add.at(count, self.parent[r], count[r])
-        peeled = np.zeros(len(count), dtype=bool)
-        for r in self.rounds:
-            peeled[r] = True
-        dom = np.zeros(len(count), dtype=bool)
-        for r in reversed(self.rounds):
-            p = self.parent[r]
-            own = member_mask[p] & (2 * count[r] < m) & (self.length[r] > 0)
-            dom[r] = own | (dom[p] & peeled[p])
-        return dom
+        return dominated_rows(self.order, self.parent, self.length, self.peeled,
+                              np.ascontiguousarray(member_mask, dtype=np.bool_), m)

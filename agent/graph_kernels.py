@@ -434,6 +434,21 @@ def parent_sets_connected(indptr, indices, is_f, offsets, frow):
     return out
 
 
+@njit(cache=True, nogil=True)
+def dominated_rows(order, parent, length, peeled, member_mask, m):
+    """`distances.Pendants.dominated`: members counted up each pendant tree (children before
+    parents in ``order``), then the rule applied from the core outwards."""
+    count = member_mask.astype(np.int64)
+    for x in order:
+        count[parent[x]] += count[x]
+    dom = np.zeros(member_mask.size, np.bool_)
+    for t in range(order.size - 1, -1, -1):
+        x = order[t]
+        p = parent[x]
+        dom[x] = (member_mask[p] and 2 * count[x] < m and length[x] > 0) or (dom[p] and peeled[p])
+    return dom
+
+
 class CsrArrays:
     """A CSR matrix's arrays in the dtypes the kernels are compiled for."""
 
@@ -462,6 +477,7 @@ def warm_kernels() -> None:
     f8, i8, i4 = t.float64, t.int64, t.int32
     dijkstra_rows.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1]))
     euclidean_search.compile((f8[:, ::1], i8, f8, f8))
+    dominated_rows.compile((i8[::1], i8[::1], f8[::1], t.boolean[::1], t.boolean[::1], i8))
     candidate_cells.compile((i8[:, ::1], i8[::1], i8[:, ::1]))
     parent_sets_connected.compile((i8[::1], i4[::1], t.boolean[::1], i8[::1], i8[::1]))
     core_search.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1], f8[::1], f8, i8[::1],

@@ -11,7 +11,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from agent.distances import Distances, Metric, Space
+from agent.distances import Distances, Metric, Pendants, Space
 from agent.extension import NEIGHBOURS_18, Undiscovered, candidate_arrays
 from agent.graph import GES, ExplorationGraph
 from agent.medoids import brute_medoid
@@ -32,6 +32,19 @@ def allocate_reference(graph: ExplorationGraph, method: str, metric: str, *, max
     """`allocate` (same arguments) from an all-pairs matrix and brute-force medoids."""
     return allocate_with(graph, method, metric, FullDistances, brute_medoid,
                          max_iter=max_iter, rng=rng)
+
+
+def reference_dominated(pend: Pendants, member_mask: np.ndarray, m: int) -> np.ndarray:
+    """`Pendants.dominated` round by round in numpy (what the compiled kernel replaced)."""
+    count = member_mask.astype(np.int64)
+    for r in pend.rounds:
+        np.add.at(count, pend.parent[r], count[r])
+    dom = np.zeros(len(count), dtype=bool)
+    for r in reversed(pend.rounds):
+        p = pend.parent[r]
+        own = member_mask[p] & (2 * count[r] < m) & (pend.length[r] > 0)
+        dom[r] = own | (dom[p] & pend.peeled[p])
+    return dom
 
 
 # --------------------------------------------------------------------------- extension

@@ -13,6 +13,7 @@ from agent.extension import extend
 from agent.graph_kernels import CsrArrays
 from agent.synthetic_graph import make_exploration_graph
 from swarm.config import AgentSettings
+from tests.unit.agent.oracles import reference_dominated
 
 RUN = AgentSettings()
 
@@ -73,3 +74,16 @@ def test_rows_are_scipys_on_extended_exploration_graphs(ext: str) -> None:
 def test_no_source_gives_an_empty_block() -> None:
     csr = random_csr(np.random.default_rng(1), 5, np.array([1.0]))
     assert CsrArrays(csr).rows(np.empty(0, dtype=np.int64)).shape == (0, 5)
+
+
+def test_dominated_pendants_are_the_round_by_round_ones() -> None:
+    rng = np.random.default_rng(7)
+    for seed in range(3):
+        base, undiscovered = make_exploration_graph(300, 3, np.random.default_rng(seed))
+        for ext in ("std", "ext"):
+            g = extend(base, ext, undiscovered=undiscovered, penalty=RUN.rho_ff)
+            pend = Space.of(g).pendants
+            for _ in range(20):
+                mask = rng.random(len(g)) < rng.uniform(0.05, 0.9)
+                m = int(mask.sum())
+                assert np.array_equal(pend.dominated(mask, m), reference_dominated(pend, mask, m))
