@@ -449,6 +449,28 @@ def dominated_rows(order, parent, length, peeled, member_mask, m):
     return dom
 
 
+@njit(cache=True, nogil=True)
+def farthest_points(pts, seeds, want):
+    """Up to ``want`` rows of ``pts`` picked farthest-first in space from ``seeds`` and the
+    rows picked before them (fewer when every row coincides with a pick)."""
+    k = pts.shape[0]
+    near = np.full(k, np.inf)
+    for s in range(seeds.shape[0]):
+        for i in range(k):
+            near[i] = min(near[i], _dist_to(pts, i, seeds[s]))
+    out = np.empty(want, np.int64)
+    n = 0
+    while n < want:
+        i = np.argmax(near)
+        if near[i] <= 0.0:
+            break
+        out[n] = i
+        n += 1
+        for u in range(k):
+            near[u] = min(near[u], _dist_to(pts, u, pts[i]))
+    return out[:n].copy()
+
+
 class CsrArrays:
     """A CSR matrix's arrays in the dtypes the kernels are compiled for."""
 
@@ -477,6 +499,7 @@ def warm_kernels() -> None:
     f8, i8, i4 = t.float64, t.int64, t.int32
     dijkstra_rows.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1]))
     euclidean_search.compile((f8[:, ::1], i8, f8, f8))
+    farthest_points.compile((f8[:, ::1], f8[:, ::1], i8))
     dominated_rows.compile((i8[::1], i8[::1], f8[::1], t.boolean[::1], t.boolean[::1], i8))
     candidate_cells.compile((i8[:, ::1], i8[::1], i8[:, ::1]))
     parent_sets_connected.compile((i8[::1], i4[::1], t.boolean[::1], i8[::1], i8[::1]))

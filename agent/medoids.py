@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agent.distances import Distances, Pendants, Space
-from agent.graph_kernels import core_search, euclidean_search
+from agent.graph_kernels import core_search, euclidean_search, farthest_points
 from agent.landmark_bounds import tighten_with_rows
 
 _BATCH = 8
@@ -202,15 +202,11 @@ def _core_landmarks(ctx: Context, core_members: np.ndarray, start: int) -> np.nd
     """
     mask = ctx.member_mask(core_members)
     chosen = [c for c in ctx.landmarks if mask[c]]
-    pts = ctx.space.coords[core_members]
-    seeds = ctx.space.coords[chosen or [start]]
-    near = np.sqrt(((pts[:, None, :] - seeds[None, :, :]) ** 2).sum(axis=2)).min(axis=1)
-    while len(chosen) < min(_LANDMARKS, len(core_members)):
-        i = int(np.argmax(near))
-        if near[i] <= 0.0:
-            break
-        chosen.append(int(core_members[i]))
-        np.minimum(near, np.sqrt(((pts - pts[i]) ** 2).sum(axis=1)), out=near)
+    coords = ctx.space.coords
+    want = max(min(_LANDMARKS, len(core_members)) - len(chosen), 0)
+    picks = farthest_points(np.ascontiguousarray(coords[core_members]),
+                            np.ascontiguousarray(coords[chosen or [start]]), want)
+    chosen += core_members[picks].tolist()
     for c in chosen:
         if c not in ctx.landmark_set:
             ctx.landmark_set.add(c)

@@ -25,7 +25,7 @@ RUN_AFTER_WARM = textwrap.dedent("""
                kernels.segments_clear, coverage._mark_rays, graph_kernels.dijkstra_rows,
                graph_kernels.core_search, graph_kernels.euclidean_search,
                graph_kernels.candidate_cells, graph_kernels.parent_sets_connected,
-               graph_kernels.dominated_rows]
+               graph_kernels.dominated_rows, graph_kernels.farthest_points]
     kernels.warm_kernels()
     graph_kernels.warm_kernels()
     coverage.warm_kernels()
