@@ -6,7 +6,8 @@ keep the current medoid, then go by position). `brute_medoid` sums every member'
 (`Pendants.dominated`), triangle-inequality bounds from landmark rows (agent/landmark_bounds.py),
 bounds carried between iterations, a search on the 2-core for shortest-path metrics
 (`core_medoid`) and tangent planes of the convex distance sum for the Euclidean one
-(`euclidean_medoid`).
+(`euclidean_medoid`), both compiled (agent/graph_kernels.py); their contenders are summed
+again exactly as `brute_medoid` sums them.
 """
 
 from __future__ import annotations

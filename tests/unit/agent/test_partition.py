@@ -11,7 +11,7 @@ from agent import partition
 from agent.distances import GeodesicMetric, Space
 from agent.extension import extend
 from agent.graph import GES, ExplorationGraph
-from agent.landmark_bounds import SortedLandmarks, pair_bounds
+from agent.graph_kernels import _landmark_bounds, _pair_bound
 from agent.partition import METHODS, METRICS, Allocation, MethodResult, register_method
 from agent.synthetic_graph import make_exploration_graph
 from swarm.config import AgentSettings
@@ -285,26 +285,27 @@ def test_fast_equals_reference_on_bench_shaped_graphs(ext: str) -> None:
 
 
 def test_landmark_bounds_are_exact_sums_and_valid_lower_bounds() -> None:
+    """The compiled search's bounds: one landmark's sum of |L(t) - L(v)| exactly, and the
+    per-target best landmark, on values below, inside and above the targets' and on ties."""
     rng = np.random.default_rng(8)
     for trial in range(200):
         a, m, k = (int(x) for x in rng.integers(1, (6, 40, 9)))
         vals = np.round(rng.random((a, m)) * 20, 1)
-        q = np.round(rng.random((a, k)) * 30 - 5, 1)  # queries below, inside and above
+        q = np.round(rng.random((a, k)) * 30 - 5, 1)
         if trial % 3 == 0:
             q[:, 0] = vals[:, 0]  # exact ties
         w = rng.integers(1, 4, m).astype(float)
-        group = rng.integers(0, int(rng.integers(1, 4)), m)
-        got = SortedLandmarks(vals, w, group).query(q)
-        for g in range(int(group.max()) + 1):
-            sel = group == g
-            want = (w[sel] * np.abs(vals[:, None, sel] - q[:, :, None])).sum(axis=2)
-            assert np.allclose(got[:, g, :], want, atol=1e-9)
-        per_pair = (w * np.abs(vals[:, None, :] - q[:, :, None]).max(axis=0)).sum(axis=1)
-        scale = 10.0 ** int(rng.integers(-2, 5))
-        bound = pair_bounds(vals * scale, w, q * scale)  # float32 inside, lowered to stay valid
-        assert np.all(bound <= per_pair * scale)
-        slack = 2.0**-19 * float(max(np.abs(vals).max(), np.abs(q).max())) * scale * w.sum()
-        assert np.all(per_pair * scale - bound <= slack)
+        const = float(rng.random())
+        per_landmark = (w * np.abs(vals[:, None, :] - q[:, :, None])).sum(axis=2) + const
+        scratch = (np.empty(m), np.zeros(m + 1), np.zeros(m + 1))
+        for lm in range(a):
+            bound = np.full(k, -np.inf)
+            _landmark_bounds(vals, lm, w, const, q, np.arange(k), k, bound, scratch)
+            assert np.allclose(bound, per_landmark[lm], rtol=1e-12, atol=1e-9)
+        per_pair = (w * np.abs(vals[:, None, :] - q[:, :, None]).max(axis=0)).sum(axis=1) + const
+        got = [_pair_bound(vals, a, w, const, q, i, np.empty(m)) for i in range(k)]
+        assert np.allclose(got, per_pair, rtol=1e-12, atol=1e-9)
+        assert np.all(per_pair >= per_landmark.max(axis=0) - 1e-9)
 
 
 @pytest.mark.parametrize("ext", ["std", "ext", "samp"])
