@@ -1,5 +1,8 @@
 """Compiled hot loops of the allocation (numba, cached on disk like agent/kernels.py).
 
+Every kernel and whatever it calls live in this file: numba's cache does not notice a change
+in another file a cached kernel calls into.
+
 Shortest-path rows give the values scipy's ``dijkstra`` gives, to the bit: with non-negative
 lengths its final distances are the fixpoint of d(v) = min_u fl(d(u) + w(u, v)), d(source) = 0,
 reached from above (fl: float64 addition, rounding is monotone), and that fixpoint is unique:
