@@ -15,9 +15,9 @@ from typing import Protocol
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from agent.graph import ExplorationGraph
+from agent.graph_kernels import CsrArrays, dominated_rows
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,11 @@ class Space:
         return Pendants.of(self.csr)
 
     @functools.cached_property
+    def csr_arrays(self) -> CsrArrays:
+        """The CSR's arrays as the compiled Dijkstra takes them (converted once)."""
+        return CsrArrays(self.csr)
+
+    @functools.cached_property
     def core_rows(self) -> CoreRows:
         """Cache of Dijkstra rows on the 2-core (shared by full rows and medoid search)."""
         return CoreRows(self.pendants.core_csr)
@@ -60,7 +65,8 @@ class Metric(Protocol):
 
 
 class GeodesicMetric:
-    """Shortest paths through the graph (scipy Dijkstra; the CSR is symmetric)."""
+    """Shortest paths through the graph (compiled Dijkstra, scipy's values; the CSR is
+    symmetric)."""
 
     graph_metric = True  # distances are path lengths in `space.csr` (enables pendant pruning)
 
@@ -79,7 +85,7 @@ class GeodesicMetric:
             core_rows = space.core_rows.get(comp.core_local[src[~peeled]])
             out[~peeled] = core_rows[:, comp.root_local] + comp.delta
         if peeled.any():
-            out[peeled] = dijkstra(space.csr, directed=True, indices=src[peeled])
+            out[peeled] = space.csr_arrays.rows(src[peeled])
         return out
 
     def median_lower_bound(self, space: Space, members: np.ndarray) -> np.ndarray | None:
@@ -112,6 +118,7 @@ class CoreRows:
 
     def __init__(self, core_csr: csr_matrix) -> None:
         self.csr = core_csr
+        self.arrays = CsrArrays(core_csr)
         n = core_csr.shape[0]
         self.slot = np.full(n, -1, dtype=np.int64)
         self.mat = np.empty((min(n, 32), n))
@@ -122,16 +129,19 @@ class CoreRows:
         local = np.asarray(local, dtype=np.int64).reshape(-1)
         need = np.unique(local[self.slot[local] < 0])
         if len(need):
-            block = np.atleast_2d(dijkstra(self.csr, directed=True, indices=need))
-            end = self.used + len(need)
-            if end > len(self.mat):
-                grown = np.empty((max(end, 2 * len(self.mat)), self.mat.shape[1]))
-                grown[: self.used] = self.mat[: self.used]
-                self.mat = grown
-            self.mat[self.used : end] = block
-            self.slot[need] = np.arange(self.used, end)
-            self.used = end
+            self.put(need, self.arrays.rows(need))
         return self.mat[self.slot[local]]
+
+    def put(self, local: np.ndarray, block: np.ndarray) -> None:
+        """Cache the rows `block` of the distinct, not yet cached core-local nodes `local`."""
+        end = self.used + len(local)
+        if end > len(self.mat):
+            grown = np.empty((max(end, 2 * len(self.mat)), self.mat.shape[1]))
+            grown[: self.used] = self.mat[: self.used]
+            self.mat = grown
+        self.mat[self.used : end] = block
+        self.slot[local] = np.arange(self.used, end)
+        self.used = end
 
     def has(self, local: np.ndarray) -> np.ndarray:
         return self.slot[local] >= 0
@@ -232,17 +242,12 @@ class Pendants:
             rounds, parent, length, is_peeled, core_local[root], delta, core_local, core_csr
         )
 
+    @functools.cached_property
+    def order(self) -> np.ndarray:
+        """Peeled rows round after round (children before their parents)."""
+        return np.concatenate(self.rounds) if self.rounds else np.empty(0, dtype=np.int64)
+
     def dominated(self, member_mask: np.ndarray, m: int) -> np.ndarray:
         """Per row: True when the rule above proves it is not the medoid of the members."""
-        count = member_mask.astype(np.int64)
-        for r in self.rounds:
-            np.add.at(count, self.parent[r], count[r])
-        peeled = np.zeros(len(count), dtype=bool)
-        for r in self.rounds:
-            peeled[r] = True
-        dom = np.zeros(len(count), dtype=bool)
-        for r in reversed(self.rounds):
-            p = self.parent[r]
-            own = member_mask[p] & (2 * count[r] < m) & (self.length[r] > 0)
-            dom[r] = own | (dom[p] & peeled[p])
-        return dom
+        return dominated_rows(self.order, self.parent, self.length, self.peeled,
+                              np.ascontiguousarray(member_mask, dtype=np.bool_), m)

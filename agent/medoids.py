@@ -6,7 +6,8 @@ keep the current medoid, then go by position). `brute_medoid` sums every member'
 (`Pendants.dominated`), triangle-inequality bounds from landmark rows (agent/landmark_bounds.py),
 bounds carried between iterations, a search on the 2-core for shortest-path metrics
 (`core_medoid`) and tangent planes of the convex distance sum for the Euclidean one
-(`euclidean_medoid`).
+(`euclidean_medoid`), both compiled (agent/graph_kernels.py); their contenders are summed
+again exactly as `brute_medoid` sums them.
 """
 
 from __future__ import annotations
@@ -17,13 +18,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agent.distances import Distances, Pendants, Space
-from agent.landmark_bounds import SortedLandmarks, pair_bounds, tighten_with_rows
+from agent.graph_kernels import core_search, euclidean_search, farthest_points
+from agent.landmark_bounds import tighten_with_rows
 
 _BATCH = 8
 _MAX_ANCHORS = 16
-_LANDMARKS = 12  # landmark rows per cluster for the core medoid bounds
-_TIGHT_BATCH = 32  # candidates per pass of the per-target bound
-_CORE_BATCH = 4  # exact core sums per round (each round tightens the others)
+_LANDMARKS = 8  # landmark rows per cluster for the core medoid bounds
 _MAX_DELTA = 4  # changed members worth one Dijkstra each to carry bounds over
 _TIE_RTOL = 1e-9  # bounds come from other float sums: never prune a candidate that may tie
 _TIE_ATOL = 1e-9
@@ -181,56 +181,17 @@ def _carried_bound(
 
 
 def euclidean_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
-    """Exact medoid by convexity: f(v) = sum_u |v - u| is convex, so the tangent plane at
-    any evaluated member a, f(a) + g(a).(v - a) with g(a) = sum_{u != a} (a - u) / |a - u|,
-    bounds f everywhere. Members are evaluated nearest the geometric median first, and the
-    planes of those around it prune everything farther out. Distances are computed among
-    the members only, element by element as `EuclideanMetric.rows` computes them, so the
-    sums are the ones `brute_medoid` adds up."""
-    pts = ctx.space.coords[members]
-    y = _weiszfeld(pts)
-    order = np.argsort(np.linalg.norm(pts - y, axis=1), kind="stable")
-    bound = np.full(len(members), -np.inf)
+    """Exact medoid by convexity (`graph_kernels.euclidean_search`, compiled): tangent planes
+    of the distance sum at members evaluated nearest the geometric median first prune
+    everything farther out. The contenders within the tie slack are summed again from the
+    metric's rows exactly as `brute_medoid` sums them, and the same tie rule picks."""
+    pts = np.ascontiguousarray(ctx.space.coords[members])
     cur = int(np.searchsorted(members, current))  # members are sorted rows
-    first = [cur] if cur < len(members) and members[cur] == current else []
-    open_mask = np.ones(len(members), dtype=bool)
-    best_sum = np.inf
-    cols_seen: list[np.ndarray] = []
-    sums_seen: list[np.ndarray] = []
-    queue = list(dict.fromkeys([*first, *order[:_BATCH].tolist()]))
-    while queue:
-        take = np.asarray(queue, dtype=np.int64)
-        open_mask[take] = False
-        diff = pts[take][:, None, :] - pts[None, :, :]
-        rows = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-        sums = rows.sum(axis=1)
-        cols_seen.append(members[take])
-        sums_seen.append(sums)
-        best_sum = min(best_sum, float(sums.min()))
-        rest = np.flatnonzero(open_mask)
-        if len(rest) == 0:
-            break
-        with np.errstate(divide="ignore"):
-            inv = np.where(rows > 0.0, 1.0 / rows, 0.0)
-        grads = pts[take] * inv.sum(axis=1)[:, None] - inv @ pts  # (k, 3)
-        planes = (sums - np.einsum("jk,jk->j", grads, pts[take]))[:, None] + grads @ pts[
-            rest
-        ].T
-        bound[rest] = np.maximum(bound[rest], planes.max(axis=0))
-        limit = best_sum * (1.0 + _TIE_RTOL) + _TIE_ATOL
-        live = rest[bound[rest] <= limit]
-        queue = live[np.argsort(bound[live], kind="stable")[:_BATCH]].tolist()
-    return _best(np.concatenate(cols_seen), np.concatenate(sums_seen), current, ctx.rank)[0]
-
-
-def _weiszfeld(pts: np.ndarray, iterations: int = 3) -> np.ndarray:
-    """Approximate geometric median (only orders the search: exactness never depends on it)."""
-    y = pts.mean(axis=0)
-    for _ in range(iterations):
-        d = np.linalg.norm(pts - y, axis=1)
-        w = 1.0 / np.maximum(d, 1e-9)
-        y = (pts * w[:, None]).sum(axis=0) / w.sum()
-    return y
+    first = cur if cur < len(members) and members[cur] == current else -1
+    idx, sums = euclidean_search(pts, first, _TIE_RTOL, _TIE_ATOL)
+    contenders = members[idx[sums <= float(sums.min()) * (1.0 + _TIE_RTOL) + _TIE_ATOL]]
+    exact = ctx.dist.rows(contenders)[:, members].sum(axis=1)  # as brute_medoid sums
+    return _best(contenders, exact, current, ctx.rank)[0]
 
 
 def _core_landmarks(ctx: Context, core_members: np.ndarray, start: int) -> np.ndarray:
@@ -242,15 +203,11 @@ def _core_landmarks(ctx: Context, core_members: np.ndarray, start: int) -> np.nd
     """
     mask = ctx.member_mask(core_members)
     chosen = [c for c in ctx.landmarks if mask[c]]
-    pts = ctx.space.coords[core_members]
-    seeds = ctx.space.coords[chosen or [start]]
-    near = np.sqrt(((pts[:, None, :] - seeds[None, :, :]) ** 2).sum(axis=2)).min(axis=1)
-    while len(chosen) < min(_LANDMARKS, len(core_members)):
-        i = int(np.argmax(near))
-        if near[i] <= 0.0:
-            break
-        chosen.append(int(core_members[i]))
-        np.minimum(near, np.sqrt(((pts - pts[i]) ** 2).sum(axis=1)), out=near)
+    coords = ctx.space.coords
+    want = max(min(_LANDMARKS, len(core_members)) - len(chosen), 0)
+    picks = farthest_points(np.ascontiguousarray(coords[core_members]),
+                            np.ascontiguousarray(coords[chosen or [start]]), want)
+    chosen += core_members[picks].tolist()
     for c in chosen:
         if c not in ctx.landmark_set:
             ctx.landmark_set.add(c)
@@ -264,11 +221,11 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
     For a 2-core node v, a pendant member u is reached through its root r(u):
     S(v) = sum_u d(v, r(u)) + sum_u depth(u), a weighted sum over core nodes only, so rows
     are core-length. Pendant members are candidates only when `Pendants.dominated` does not
-    rule them out (then summed from full rows). Core candidates are sorted out by lower
-    bounds of increasing cost and tightness from landmark rows L (all valid by the triangle
-    inequality |L(a, x) - L(a, v)| <= d(x, v)): one landmark for the whole sum, the best
-    landmark per group of targets, the best landmark per target; the survivors are summed
-    exactly, lowest bound first, until every bound exceeds the best sum (with the tie slack).
+    rule them out (then summed from full rows). Core candidates with a cached row are summed
+    at once; the others get the bounds carried from the previous iteration, then landmark
+    bounds of increasing cost and tightness (all valid by the triangle inequality
+    |L(a, x) - L(a, v)| <= d(x, v)) and are summed exactly, lowest bound first, until every
+    bound exceeds the best sum with the tie slack (`graph_kernels.core_search`, compiled).
     The contenders within the slack are finally summed from full rows exactly as
     `brute_medoid` sums them, and the same tie rule picks among them, so the answer is the
     reference's to the last bit.
@@ -291,79 +248,36 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
         cols.append(extra)
         sums.append(ctx.dist.rows(extra)[:, members].sum(axis=1))
     cand = members[~peeled]
-    local = pend.core_local[cand]
-    have = cr.has(local)
-    if have.any():
-        cols.append(cand[have])
-        sums.append(cr.get(local[have])[:, targets] @ w + const)
-    best_sum = min((float(x.min()) for x in sums if len(x)), default=np.inf)
-    cand, local = cand[~have], local[~have]
     lower = np.zeros(len(space))
+    bound = np.zeros(len(cand))
+    carried = _carried_bound(ctx, mask, members, cand, current)
+    if carried is not None:
+        bound = np.maximum(bound, carried)
+    cand, bound = _sum_cached(ctx, cand, bound, targets, w, const, cols, sums)
+    best_sum = min((float(x.min()) for x in sums if len(x)), default=np.inf)
+    live = bound <= best_sum * (1.0 + _TIE_RTOL) + _TIE_ATOL
+    lower[cand[~live]] = bound[~live]
+    cand, bound = cand[live], bound[live]
+    if len(cand):
+        start = int(cand[np.argmin(bound)]) if not np.isfinite(best_sum) else current
+        land = cr.get(pend.core_local[_core_landmarks(ctx, members[~peeled], start)])
+        land = land[np.all(np.isfinite(land[:, targets]), axis=1)]
+        cand, bound = _sum_cached(ctx, cand, bound, targets, w, const, cols, sums)
+        best_sum = min((float(x.min()) for x in sums if len(x)), default=np.inf)
+        local = pend.core_local[cand]
+        arrays = cr.arrays
+        done, rows = core_search(
+            arrays.indptr, arrays.indices, arrays.data, arrays.delta, arrays.max_len,
+            targets, w, const, local, bound,
+            land[:, targets], land[:, local],
+            best_sum, _TIE_RTOL, _TIE_ATOL,
+        )
+        cr.put(local[done], rows)
+        cols.append(cand[done])
+        sums.append(bound[done])
+        lower[cand] = bound
     for c, x in zip(cols, sums, strict=True):
         lower[c] = x
-    if len(cand):
-        bound = np.zeros(len(cand))
-        carried = _carried_bound(ctx, mask, members, cand, current)
-        if carried is not None:
-            bound = np.maximum(bound, carried)
-        land = None
-        level = np.zeros(len(cand), dtype=np.int8)  # bounds so far: 0 none, 1 single,
-        grouped: SortedLandmarks | None = None  # 2 grouped, 3 per target
-        while len(cand):
-            limit = best_sum * (1.0 + _TIE_RTOL) + _TIE_ATOL
-            keep = bound <= limit
-            lower[cand[~keep]] = bound[~keep]
-            cand, local, bound, level = cand[keep], local[keep], bound[keep], level[keep]
-            if len(cand) == 0:
-                break
-            order = np.argsort(bound, kind="stable")
-            head = int(level[order[:_CORE_BATCH]].min())
-            if head == 1 and not np.isfinite(best_sum):
-                head = 3  # probe: one exact batch first, so the limit is worth pruning with
-            if head < 3:
-                if land is None:
-                    start = int(cand[order[0]]) if not np.isfinite(best_sum) else current
-                    pick = _core_landmarks(ctx, members[~peeled], start)
-                    land = cr.get(pend.core_local[pick])
-                    land = land[np.all(np.isfinite(land[:, targets]), axis=1)]
-                if len(land) == 0:
-                    level[:] = 3
-                    continue
-                vals, q = land[:, targets], land[:, local]
-                if head == 0:
-                    fresh = np.flatnonzero(level == 0)
-                    single = SortedLandmarks(vals, w).query(q[:, fresh])[:, 0, :].max(axis=0)
-                    bound[fresh] = np.maximum(bound[fresh], single + const)
-                    level[fresh] = 1
-                elif head == 1:
-                    if grouped is None:
-                        ref = int(order[0])
-                        gap = np.abs(vals - q[:, [ref]])
-                        gap[q[:, ref] <= 0.0] = -1.0
-                        grouped = SortedLandmarks(vals, w, np.argmax(gap, axis=0))
-                    loose = order[level[order] == 1][: 4 * _TIGHT_BATCH]
-                    per = grouped.query(q[:, loose]).max(axis=0).sum(axis=0)
-                    bound[loose] = np.maximum(bound[loose], per + const)
-                    level[loose] = 2
-                else:
-                    loose = order[level[order] == 2][:_TIGHT_BATCH]
-                    tight = pair_bounds(vals, w, q[:, loose]) + const
-                    bound[loose] = np.maximum(bound[loose], tight)
-                    level[loose] = 3
-                continue
-            take, rest = order[:_CORE_BATCH], order[_CORE_BATCH:]
-            block = cr.get(local[take])
-            got = block[:, targets] @ w + const
-            cols.append(cand[take])
-            sums.append(got)
-            lower[cand[take]] = got
-            best_sum = min(best_sum, float(got.min()))
-            cand, local, bound, level = cand[rest], local[rest], bound[rest], level[rest]
-            if len(cand):  # new rows lie among the candidates: tight for their neighbours
-                block = block[np.all(np.isfinite(block[:, targets]), axis=1)]
-                if len(block):
-                    near = SortedLandmarks(block[:, targets], w).query(block[:, local])
-                    bound = np.maximum(bound, near[:, 0, :].max(axis=0) + const)
     allc, alls = np.concatenate(cols), np.concatenate(sums)
     limit = float(alls.min()) * (1.0 + _TIE_RTOL) + _TIE_ATOL
     contenders = allc[alls <= limit]
@@ -372,3 +286,16 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
     ctx.carry[best] = (mask, lower)
     return best
 
+
+def _sum_cached(
+    ctx: Context, cand: np.ndarray, bound: np.ndarray, targets: np.ndarray, w: np.ndarray,
+    const: float, cols: list[np.ndarray], sums: list[np.ndarray],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sum the core candidates whose row is cached (appended to cols / sums); the others."""
+    pend, cr = ctx.space.pendants, ctx.space.core_rows
+    local = pend.core_local[cand]
+    have = cr.has(local)
+    if have.any():
+        cols.append(cand[have])
+        sums.append(cr.get(local[have])[:, targets] @ w + const)
+    return cand[~have], bound[~have]

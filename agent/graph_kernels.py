@@ -1,0 +1,510 @@
+"""Compiled hot loops of the allocation (numba, cached on disk like agent/kernels.py).
+
+Every kernel and whatever it calls live in this file: numba's cache does not notice a change
+in another file a cached kernel calls into.
+
+Shortest-path rows give the values scipy's ``dijkstra`` gives, to the bit: with non-negative
+lengths its final distances are the fixpoint of d(v) = min_u fl(d(u) + w(u, v)), d(source) = 0,
+reached from above (fl: float64 addition, rounding is monotone), and that fixpoint is unique:
+by induction along scipy's settling order, any other fixpoint is <= it, and every value a
+label-correcting search holds is the rounded length of a walk, so >= it. Any search that
+scans a node each time its distance drops until nothing drops agrees, whatever its order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from scipy.sparse import csr_matrix
+
+
+@njit(cache=True, nogil=True)
+def _one_source(indptr, indices, data, source, dist, delta, heads, slot, nxt, prv):
+    """Fill ``dist`` (all inf on entry) with the distances from ``source``.
+
+    A bucket queue of width ``delta`` (delta-stepping): a node is (re)scanned whenever its
+    distance drops, so nothing depends on the order inside a bucket, and the result is the
+    fixpoint above, whatever ``delta`` is. The queue (`_queue`, left empty): a doubly linked
+    list of nodes per bucket (``heads``; ``slot``: a node's bucket, -1 when not queued;
+    ``nxt`` / ``prv``: its neighbours in the list), circular over the buckets one edge spans.
+    """
+    n_buckets = heads.size
+    dist[source] = 0.0
+    nxt[source] = -1
+    prv[source] = -1
+    heads[0] = source
+    slot[source] = 0
+    pending = 1
+    k = 0
+    while pending > 0:
+        b = k % n_buckets
+        while heads[b] >= 0:
+            v = heads[b]
+            heads[b] = nxt[v]
+            if nxt[v] >= 0:
+                prv[nxt[v]] = -1
+            slot[v] = -1
+            pending -= 1
+            d = dist[v]
+            for j in range(indptr[v], indptr[v + 1]):
+                u = indices[j]
+                nd = d + data[j]
+                if nd < dist[u]:
+                    dist[u] = nd
+                    if slot[u] >= 0:  # unlink u from the bucket of its old distance
+                        if prv[u] >= 0:
+                            nxt[prv[u]] = nxt[u]
+                        else:
+                            heads[slot[u]] = nxt[u]
+                        if nxt[u] >= 0:
+                            prv[nxt[u]] = prv[u]
+                    else:
+                        pending += 1
+                    t = np.int64(nd / delta) % n_buckets
+                    head = heads[t]
+                    nxt[u] = head
+                    prv[u] = -1
+                    if head >= 0:
+                        prv[head] = u
+                    heads[t] = u
+                    slot[u] = t
+        k += 1
+
+
+@njit(cache=True, nogil=True)
+def _queue(n, delta, max_len):
+    """An empty bucket queue over ``n`` nodes for `_one_source`: heads, per node its bucket
+    (-1: not queued) and its neighbours in the bucket's list."""
+    heads = np.full(int(max_len / delta) + 3, -1, np.int64)
+    return heads, np.full(n, -1, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
+
+
+@njit(cache=True, nogil=True)
+def dijkstra_rows(indptr, indices, data, delta, max_len, sources):
+    """Distances (len(sources), n) from each source over the CSR graph; inf: unreachable."""
+    n = indptr.size - 1
+    out = np.full((sources.size, n), np.inf)
+    heads, slot, nxt, prv = _queue(n, delta, max_len)
+    for r in range(sources.size):
+        _one_source(indptr, indices, data, sources[r], out[r], delta, heads, slot, nxt, prv)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _landmark_bounds(lt, a, w, const, lq, alive, n_alive, bound, scratch):
+    """Raise bound[i] to sum_j w[j] |lt[a, j] - lq[a, i]| + const for the candidates
+    ``alive[:n_alive]`` (landmark a).
+
+    The targets' values are sorted once; a candidate's sum is then q (2 W_below - W) + X -
+    2 X_below from prefix sums of w and w x over the values below q.
+    """
+    xs, cw, cx = scratch
+    vals = lt[a]
+    m = vals.size
+    order = np.argsort(vals)
+    for r in range(m):
+        j = order[r]
+        xs[r] = vals[j]
+        cw[r + 1] = cw[r] + w[j]
+        cx[r + 1] = cx[r] + w[j] * xs[r]
+    for t in range(n_alive):
+        i = alive[t]
+        x = lq[a, i]
+        lo, hi = 0, m  # lo: the number of values below x
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if xs[mid] < x:
+                lo = mid + 1
+            else:
+                hi = mid
+        s = x * (2.0 * cw[lo] - cw[m]) + cx[m] - 2.0 * cx[lo] + const
+        if s > bound[i]:
+            bound[i] = s
+
+
+@njit(cache=True, nogil=True)
+def _pair_bound(lt, n_land, w, const, lq, i, best):
+    """sum_j w[j] max_a |lt[a, j] - lq[a, i]| + const over the first ``n_land`` (>= 1)
+    landmarks: the best landmark for every target (``best``: scratch, one per target)."""
+    m = lt.shape[1]
+    q = lq[0, i]
+    row = lt[0]
+    for j in range(m):
+        best[j] = abs(row[j] - q)
+    for a in range(1, n_land):
+        q = lq[a, i]
+        row = lt[a]
+        for j in range(m):
+            best[j] = max(best[j], abs(row[j] - q))  # elementwise: vectorizes
+    total = 0.0
+    for j in range(m):
+        total += w[j] * best[j]
+    return total + const
+
+
+@njit(cache=True, nogil=True)
+def _prune(alive, n_alive, bound, limit):
+    """Keep in ``alive[:n_alive]`` the candidates whose bound is <= limit; their count."""
+    kept = 0
+    for t in range(n_alive):
+        if bound[alive[t]] <= limit:
+            alive[kept] = alive[t]
+            kept += 1
+    return kept
+
+
+_EXTRA_LANDMARKS = 32  # exact rows a search also uses as landmarks (they lie among the best)
+
+
+@njit(cache=True, nogil=True)
+def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, bound, land_t,
+                land_q, best_sum, rtol, atol):
+    """Best-first exact search of the smallest S(v) = sum_j w[j] d(v, targets[j]) + const.
+
+    ``cand``: candidate nodes (CSR rows); ``bound``: a valid lower bound on each one's S
+    (raised in place: on return it holds each exact S evaluated, or the bound that pruned it);
+    ``land_t`` (landmarks, targets) / ``land_q`` (landmarks, candidates): landmark rows at the
+    targets and at the candidates, all finite at the targets. Bounds grow cheapest first: one
+    landmark for the whole sum, then the best landmark per target; the lowest bound is then
+    evaluated exactly (a Dijkstra row, which becomes a landmark too), until every bound
+    exceeds the best sum with the tie slack ``rtol`` / ``atol``. Returns the evaluated
+    candidates' indices into ``cand`` and their rows (for the caller's cache).
+    """
+    k, m = cand.size, targets.size
+    n = indptr.size - 1
+    n_given = land_t.shape[0]
+    cap = n_given + _EXTRA_LANDMARKS
+    lt = np.empty((cap, m))  # per landmark: its values at the targets
+    lt[:n_given] = land_t
+    lq = np.empty((cap, k))  # and at the candidates
+    lq[:n_given] = land_q
+    scratch = (np.empty(m), np.zeros(m + 1), np.zeros(m + 1))
+    best = np.empty(m)
+    alive = np.arange(k)
+    n_alive = k
+    used = np.zeros(k, np.int64)  # landmarks in each one's per-target bound; -1: exact
+    rows = np.empty((min(k, 8), n))
+    done = np.empty(k, np.int64)
+    n_done = 0
+    applied = 0  # given landmarks applied so far (the first, then the rest once a sum is known)
+    n_cols = n_given  # landmark columns: the given ones, then exact rows
+    heads, slot, nxt, prv = _queue(n, delta, max_len)
+    while True:
+        n_alive = _prune(alive, n_alive, bound, best_sum * (1.0 + rtol) + atol)
+        if applied < n_given and (applied == 0 or best_sum < np.inf):
+            _landmark_bounds(lt, applied, w, const, lq, alive, n_alive, bound, scratch)
+            applied += 1
+            continue
+        i = -1
+        for t in range(n_alive):
+            c = alive[t]
+            if used[c] >= 0 and (i < 0 or bound[c] < bound[i]):
+                i = c
+        if i < 0:
+            break
+        if best_sum < np.inf and applied == n_given and used[i] < n_cols:
+            b = _pair_bound(lt, n_cols, w, const, lq, i, best)
+            if b > bound[i]:
+                bound[i] = b
+            used[i] = n_cols
+            continue
+        # exact: a Dijkstra row (the first one probes, so that the limit can prune)
+        if n_done == rows.shape[0]:
+            grown = np.empty((2 * n_done, n))
+            grown[:n_done] = rows
+            rows = grown
+        row = rows[n_done]
+        row[:] = np.inf
+        _one_source(indptr, indices, data, cand[i], row, delta, heads, slot, nxt, prv)
+        s = 0.0
+        finite = True
+        for j in range(m):
+            s += w[j] * row[targets[j]]
+            finite = finite and row[targets[j]] < np.inf
+        s += const
+        bound[i] = s
+        used[i] = -1
+        done[n_done] = i
+        n_done += 1
+        best_sum = min(best_sum, s)
+        if finite and n_cols < cap:
+            for j in range(m):
+                lt[n_cols, j] = row[targets[j]]
+            for c in range(k):
+                lq[n_cols, c] = row[cand[c]]
+            n_alive = _prune(alive, n_alive, bound, best_sum * (1.0 + rtol) + atol)
+            _landmark_bounds(lt, n_cols, w, const, lq, alive, n_alive, bound, scratch)
+            n_cols += 1
+    return done[:n_done].copy(), rows[:n_done].copy()
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _dist_to(pts, u, y):
+    return np.sqrt((pts[u, 0] - y[0]) ** 2 + (pts[u, 1] - y[1]) ** 2 + (pts[u, 2] - y[2]) ** 2)
+
+
+@njit(cache=True, nogil=True)
+def _median_order(pts):
+    """Rows of ``pts`` by distance to an approximate geometric median (3 Weiszfeld steps;
+    it only orders a search, exactness never depends on it)."""
+    m = pts.shape[0]
+    y = np.empty(3)
+    for c in range(3):
+        y[c] = pts[:, c].mean()
+    for _ in range(3):
+        acc = np.zeros(3)
+        total = 0.0
+        for u in range(m):
+            wu = 1.0 / max(_dist_to(pts, u, y), 1e-9)
+            total += wu
+            for c in range(3):
+                acc[c] += pts[u, c] * wu
+        y = acc / total
+    d = np.empty(m)
+    for u in range(m):
+        d[u] = _dist_to(pts, u, y)
+    return np.argsort(d, kind="mergesort")
+
+
+@njit(cache=True, nogil=True)
+def euclidean_search(pts, first, rtol, atol):
+    """Members (rows of ``pts``) whose distance sum f(v) = sum_u |v - u| may be the least.
+
+    f is convex, so the tangent plane at an evaluated member a, f(a) + g(a).(v - a) with
+    g(a) = sum_{u != a} (a - u) / |a - u|, bounds it everywhere. ``first`` (or -1) is
+    evaluated first, then the lowest bound (ties: nearest an approximate geometric median)
+    until every bound exceeds the best sum with the tie slack. Returns the evaluated members
+    and their sums (the caller sums the contenders again as the reference does).
+    """
+    m = pts.shape[0]
+    order = _median_order(pts)
+    pos = np.empty(m, np.int64)
+    for r in range(m):
+        pos[order[r]] = r
+    bound = np.full(m, -np.inf)
+    open_ = np.ones(m, np.bool_)
+    done = np.empty(m, np.int64)
+    sums = np.empty(m)
+    n_done = 0
+    best_sum = np.inf
+    i = first if first >= 0 else order[0]
+    while i >= 0:
+        open_[i] = False
+        s = 0.0
+        g0 = g1 = g2 = 0.0
+        for u in range(m):
+            d0, d1, d2 = pts[i, 0] - pts[u, 0], pts[i, 1] - pts[u, 1], pts[i, 2] - pts[u, 2]
+            d = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            s += d
+            if d > 0.0:
+                g0 += d0 / d
+                g1 += d1 / d
+                g2 += d2 / d
+        done[n_done] = i
+        sums[n_done] = s
+        n_done += 1
+        best_sum = min(best_sum, s)
+        limit = best_sum * (1.0 + rtol) + atol
+        nxt = -1
+        for v in range(m):
+            if not open_[v] or bound[v] > limit:
+                continue
+            b = s + g0 * (pts[v, 0] - pts[i, 0]) + g1 * (pts[v, 1] - pts[i, 1]) + g2 * (
+                pts[v, 2] - pts[i, 2])
+            if b > bound[v]:
+                bound[v] = b
+            if bound[v] <= limit and (nxt < 0 or bound[v] < bound[nxt] or (
+                    bound[v] == bound[nxt] and pos[v] < pos[nxt])):
+                nxt = v
+        i = nxt
+    return done[:n_done].copy(), sums[:n_done].copy()
+
+
+PACK_BIAS = 1 << 20
+"""GES indices are packed in 21 bits each (|i| < 2**20 cells: 2000 km at 2 m), as
+agent.extension.pack_ges packs them."""
+_BIAS = PACK_BIAS
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _pack(i, j, k):
+    return ((i + _BIAS) << 42) | ((j + _BIAS) << 21) | (k + _BIAS)
+
+
+@njit(cache=True, nogil=True)
+def candidate_cells(ges, fids, offsets):
+    """The GES next to the frontier GES ``ges`` (ids ``fids``) by ``offsets`` that hold no
+    frontier: (cells in sorted GES order, per cell its number of parents, the parents' ids
+    sorted within each cell, end to end).
+
+    Packing keeps the lexicographic order and an offset keeps a sorted list sorted, so the
+    frontiers are sorted once and the offset lists merged (no sort of all the pairs).
+    """
+    n_f, n_off = ges.shape[0], offsets.shape[0]
+    known = np.empty(n_f, np.int64)
+    for f in range(n_f):
+        known[f] = _pack(ges[f, 0], ges[f, 1], ges[f, 2])
+    by_key = np.argsort(known)
+    known = known[by_key]
+    head = np.zeros(n_off, np.int64)  # next frontier (in key order) of each offset's list
+    head_key = np.empty(n_off, np.int64)
+    for o in range(n_off):
+        head_key[o] = _offset_key(ges, by_key[0], offsets, o)
+    e = n_f * n_off
+    out_cells = np.empty((e, 3), np.int64)
+    sizes = np.zeros(e, np.int64)
+    parents = np.empty(e, np.int64)
+    n_c = n_p = 0
+    done = 0
+    while done < e:
+        key = head_key[0]
+        for o in range(1, n_off):
+            key = min(key, head_key[o])
+        at = np.searchsorted(known, key)
+        fresh = at == n_f or known[at] != key  # no frontier (hence no node) there yet
+        start = n_p
+        for o in range(n_off):
+            if head_key[o] != key:
+                continue  # a list holds each cell once at most: one frontier per GES
+            f = by_key[head[o]]
+            if fresh:
+                p = fids[f]
+                q = n_p
+                while q > start and parents[q - 1] > p:  # a handful: insertion by id
+                    parents[q] = parents[q - 1]
+                    q -= 1
+                parents[q] = p
+                n_p += 1
+                if n_p - start == 1:
+                    for c in range(3):
+                        out_cells[n_c, c] = ges[f, c] + offsets[o, c]
+            head[o] += 1
+            done += 1
+            head_key[o] = (_offset_key(ges, by_key[head[o]], offsets, o) if head[o] < n_f
+                           else np.iinfo(np.int64).max)
+        if fresh:
+            sizes[n_c] = n_p - start
+            n_c += 1
+    return out_cells[:n_c].copy(), sizes[:n_c].copy(), parents[:n_p].copy()
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _offset_key(ges, f, offsets, o):
+    return _pack(ges[f, 0] + offsets[o, 0], ges[f, 1] + offsets[o, 1], ges[f, 2] + offsets[o, 2])
+
+
+@njit(cache=True, nogil=True)
+def parent_sets_connected(indptr, indices, is_f, offsets, frow):
+    """Per candidate c with F parents ``frow[offsets[c]:offsets[c + 1]]`` (graph rows): is the
+    subgraph induced by U = its F parents and their non-F neighbours connected? A search from
+    the first parent through U's nodes only."""
+    n = indptr.size - 1
+    n_cand = offsets.size - 1
+    in_u = np.zeros(n, np.int64)  # stamp c + 1: in the U of candidate c
+    seen = np.zeros(n, np.int64)
+    stack = np.empty(n, np.int64)
+    out = np.ones(n_cand, np.bool_)
+    for c in range(n_cand):
+        lo, hi = offsets[c], offsets[c + 1]
+        if hi - lo <= 1:
+            continue  # a lone F parent is adjacent to all of its H parents
+        tag = c + 1
+        size = 0
+        for t in range(lo, hi):
+            f = frow[t]
+            if in_u[f] != tag:
+                in_u[f] = tag
+                size += 1
+            for j in range(indptr[f], indptr[f + 1]):
+                h = indices[j]
+                if not is_f[h] and in_u[h] != tag:
+                    in_u[h] = tag
+                    size += 1
+        seen[frow[lo]] = tag
+        stack[0] = frow[lo]
+        top, reached = 1, 1
+        while top > 0:
+            top -= 1
+            v = stack[top]
+            for j in range(indptr[v], indptr[v + 1]):
+                u = indices[j]
+                if in_u[u] == tag and seen[u] != tag:
+                    seen[u] = tag
+                    stack[top] = u
+                    top += 1
+                    reached += 1
+        out[c] = reached == size
+    return out
+
+
+@njit(cache=True, nogil=True)
+def dominated_rows(order, parent, length, peeled, member_mask, m):
+    """`distances.Pendants.dominated`: members counted up each pendant tree (children before
+    parents in ``order``), then the rule applied from the core outwards."""
+    count = member_mask.astype(np.int64)
+    for x in order:
+        count[parent[x]] += count[x]
+    dom = np.zeros(member_mask.size, np.bool_)
+    for t in range(order.size - 1, -1, -1):
+        x = order[t]
+        p = parent[x]
+        dom[x] = (member_mask[p] and 2 * count[x] < m and length[x] > 0) or (dom[p] and peeled[p])
+    return dom
+
+
+@njit(cache=True, nogil=True)
+def farthest_points(pts, seeds, want):
+    """Up to ``want`` rows of ``pts`` picked farthest-first in space from ``seeds`` and the
+    rows picked before them (fewer when every row coincides with a pick)."""
+    k = pts.shape[0]
+    near = np.full(k, np.inf)
+    for s in range(seeds.shape[0]):
+        for i in range(k):
+            near[i] = min(near[i], _dist_to(pts, i, seeds[s]))
+    out = np.empty(want, np.int64)
+    n = 0
+    while n < want:
+        i = np.argmax(near)
+        if near[i] <= 0.0:
+            break
+        out[n] = i
+        n += 1
+        for u in range(k):
+            near[u] = min(near[u], _dist_to(pts, u, pts[i]))
+    return out[:n].copy()
+
+
+class CsrArrays:
+    """A CSR matrix's arrays in the dtypes the kernels are compiled for."""
+
+    def __init__(self, csr: csr_matrix) -> None:
+        self.indptr = np.ascontiguousarray(csr.indptr, dtype=np.int64)
+        self.indices = np.ascontiguousarray(csr.indices, dtype=np.int32)
+        self.data = np.ascontiguousarray(csr.data, dtype=np.float64)
+        positive = self.data[self.data > 0.0]
+        # Bucket width: the shortest edge (no node is scanned twice), unless that makes
+        # too many empty buckets; any width gives the same distances.
+        self.delta = max(float(positive.min()), float(positive.mean()) / 8.0) if len(
+            positive) else 1.0
+        self.max_len = float(self.data.max()) if len(self.data) else 0.0
+
+    def rows(self, sources: np.ndarray) -> np.ndarray:
+        """scipy's ``dijkstra(csr, directed=True, indices=sources)``, as (len(sources), n)."""
+        src = np.ascontiguousarray(sources, dtype=np.int64).reshape(-1)
+        return dijkstra_rows(self.indptr, self.indices, self.data, self.delta, self.max_len, src)
+
+
+def warm_kernels() -> None:
+    """Compile (or load from the cache) every kernel for the argument types the allocation
+    passes (launch/kernel_cache.py runs this once per install)."""
+    from numba import types as t
+
+    f8, i8, i4 = t.float64, t.int64, t.int32
+    dijkstra_rows.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1]))
+    euclidean_search.compile((f8[:, ::1], i8, f8, f8))
+    farthest_points.compile((f8[:, ::1], f8[:, ::1], i8))
+    dominated_rows.compile((i8[::1], i8[::1], f8[::1], t.boolean[::1], t.boolean[::1], i8))
+    candidate_cells.compile((i8[:, ::1], i8[::1], i8[:, ::1]))
+    parent_sets_connected.compile((i8[::1], i4[::1], t.boolean[::1], i8[::1], i8[::1]))
+    core_search.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1], f8[::1], f8, i8[::1],
+                         f8[::1], f8[:, ::1], f8[:, ::1], f8, f8, f8))
