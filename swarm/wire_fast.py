@@ -73,7 +73,7 @@ class _Compiler:
                  "    if type(values) is not list: raise Mismatch",
                  "    n = len(values)",
                  f"    if n < {required} or n > {len(fields)}: raise Mismatch"]
-        names = []
+        names: list[str] = []
         for i, f in enumerate(fields):
             if i >= required:
                 lines.append(f"    if n == {i}: return {cls_name}({', '.join(names)})")

@@ -284,7 +284,7 @@ class WorldServer:
         sent, unless not ``poses_sent``: UAVs may have moved ahead since)."""
         tick = wire.Tick(run=self.run.id, k=poses.k, t=poses.t, agents=agents,
                          sensed=[s.uav for s in scans], expect=dict(expect), stop=stop)
-        head = [(self.keys.poses, poses)]
+        head: list[tuple[str, Any]] = [(self.keys.poses, poses)]
         rest = [] if poses_sent else head
         rest = rest + [(self.keys.tick(i), msg) for i, msg in
                        enumerate(self.sim.agent_ticks(tick, scans, poses.uavs))]
