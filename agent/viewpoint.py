@@ -43,6 +43,7 @@ from scipy import ndimage
 from agent.freespace import DistanceField, FreeSpace
 from agent.kernels import lines_free
 from agent.mapping import EXPLORED, FREE, FRONTIER, Ges, ScanDelta, VoxelMap
+from agent.view_kernels import CONE_MARGIN, EDGE, IN, view_candidates
 
 
 @dataclass(frozen=True)
@@ -138,14 +139,27 @@ class _Reachable:
         return cls(cells, free.cell_centers(cells), fld.dist[reach])
 
 
+def in_view(eyes: np.ndarray, focus: np.ndarray, view_distance: float, sight: Sight,
+            ) -> np.ndarray:
+    """Per row of ``eyes`` (C-contiguous float64): ``focus`` within ``view_distance`` and in
+    ``sight``; compiled (``agent.view_kernels``), the same booleans as
+    ``(norm(eyes - focus) <= view_distance) & sight.covers(eyes, focus)``."""
+    status = view_candidates(eyes, focus, float(view_distance), float(sight.range),
+                             float(sight.half_fov), CONE_MARGIN)
+    edge = np.flatnonzero(status == EDGE)
+    if edge.size:  # numpy's arctan2 decides what libm's might not
+        status[edge] = sight.covers(eyes[edge], focus)
+    return status == IN
+
+
 def view_cell(reach: _Reachable, vmap: VoxelMap, focus: np.ndarray, view_distance: float,
               sight: Sight) -> int | None:
     """The reachable cell nearest by path that sees ``focus`` from within ``view_distance``
     and has it in ``sight``."""
     if reach.cells.size == 0:
         return None
-    near = (np.linalg.norm(reach.centres - focus, axis=1) <= view_distance) & \
-        sight.covers(reach.centres, focus)
+    focus = np.ascontiguousarray(focus, np.float64)
+    near = in_view(reach.centres, focus, view_distance, sight)
     cells, centres, dist = reach.cells[near], reach.centres[near], reach.dist[near]
     order = np.argsort(dist, kind="stable")
     for chunk in np.array_split(order, max(1, len(order) // 64)):  # nearest first, few casts

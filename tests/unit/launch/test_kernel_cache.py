@@ -12,7 +12,7 @@ from launch import kernel_cache
 
 RUN_AFTER_WARM = textwrap.dedent("""
     import numpy as np
-    from agent import graph_kernels, kernels
+    from agent import graph_kernels, kernels, view_kernels
     from agent.explorer import Explorer
     from agent.params import ExplorerParams
     from swarm import config
@@ -23,11 +23,12 @@ RUN_AFTER_WARM = textwrap.dedent("""
 
     from numba.core.registry import CPUDispatcher
 
-    KERNELS = [f for m in (kernels, graph_kernels, coverage) for f in vars(m).values()
+    KERNELS = [f for m in (kernels, graph_kernels, view_kernels, coverage) for f in vars(m).values()
                if isinstance(f, CPUDispatcher) and f.py_func.__module__ == m.__name__
                and f.targetoptions.get("inline") != "always"]
     kernels.warm_kernels()
     graph_kernels.warm_kernels()
+    view_kernels.warm_kernels()
     coverage.warm_kernels()
     warmed = [set(f.signatures) for f in KERNELS]
     scenario = config.load(shipped_scenario("small"))
