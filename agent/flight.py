@@ -35,6 +35,7 @@ from agent.mapping import EXPLORED, FRONTIER, INFEASIBLE, Ges, VoxelMap
 from agent.params import ExplorerParams
 from agent.planner import graph_route
 from agent.update import GraphUpdater
+from agent.view_kernels import polyline_traversable
 from agent.viewpoint import view_path
 from swarm.config import AgentSettings
 
@@ -138,10 +139,9 @@ class TargetFlight:
         if len(rest) < 2:
             return True
         seg = np.diff(rest, axis=0)
-        n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / PATH_CHECK_STEP).astype(int), 1)
-        samples = np.vstack([a + np.outer(np.arange(m) / m, d)
-                             for a, d, m in zip(rest[:-1], seg, n, strict=True)] + [rest[-1:]])
-        return bool(self.free.is_traversable(samples).all())
+        n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / PATH_CHECK_STEP).astype(np.int64), 1)
+        return polyline_traversable(np.ascontiguousarray(rest), n, self.free.origin,
+                                    float(self.free.cell), self.free.trav)
 
     def _plan(self, position: np.ndarray) -> bool:
         """Path toward the target GES; False when there is none.

@@ -46,6 +46,27 @@ def view_candidates(centres, focus, view_distance, reach, half_fov, margin):
     return out
 
 
+@njit(cache=True, nogil=True)
+def polyline_traversable(pts, steps, origin, cell, trav):
+    """Whether every sample of the polyline ``pts`` lies in a traversable cell of ``trav``
+    (3-D): segment i sampled at ``pts[i] + (j / steps[i]) * (pts[i + 1] - pts[i])`` for
+    j < steps[i], then the last point; the cell of a point is ``floor((p - origin) / cell)``
+    (agent.flight's ``_path_clear``, sample for sample)."""
+    shape = trav.shape
+    q = np.empty(3, np.int64)
+    for i in range(pts.shape[0]):
+        last = i == pts.shape[0] - 1
+        m = 1 if last else steps[i]
+        for j in range(m):
+            for c in range(3):
+                p = pts[i, c] if last else pts[i, c] + (j / m) * (pts[i + 1, c] - pts[i, c])
+                q[c] = int(np.floor((p - origin[c]) / cell))
+            if not (0 <= q[0] < shape[0] and 0 <= q[1] < shape[1] and 0 <= q[2] < shape[2]) \
+                    or not trav[q[0], q[1], q[2]]:
+                return False
+    return True
+
+
 def warm_kernels() -> None:
     """Compile (or load from the cache) every kernel for the argument types the viewpoint
     search passes (launch/kernel_cache.py runs this once per install)."""
@@ -53,3 +74,5 @@ def warm_kernels() -> None:
 
     f8 = t.float64
     view_candidates.compile((f8[:, ::1], f8[::1], f8, f8, f8, f8))
+    polyline_traversable.compile((f8[:, ::1], t.int64[::1], f8[::1], f8,
+                                  t.Array(t.boolean, 3, "C")))

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agent.view_kernels import EDGE, view_candidates
+from agent.view_kernels import EDGE, polyline_traversable, view_candidates
 from agent.viewpoint import Sight, in_view
 
 
@@ -52,3 +52,37 @@ def test_cells_on_the_cones_edge_are_left_to_numpy():
     status = view_candidates(eyes, focus, 5.0, sight.range, sight.half_fov, 1e-9)
     assert status.tolist() == [EDGE, 1, 0]
     assert in_view(eyes, focus, 5.0, sight).tolist() == oracle(eyes, focus, 5.0, sight).tolist()
+
+
+def path_oracle(rest: np.ndarray, step: float, origin: np.ndarray, cell: float,
+                trav: np.ndarray) -> bool:
+    """agent.flight's ``_path_clear`` sampling before it was compiled, with
+    ``FreeSpace.is_traversable``'s cell lookup."""
+    seg = np.diff(rest, axis=0)
+    n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / step).astype(int), 1)
+    samples = np.vstack([a + np.outer(np.arange(m) / m, d)
+                         for a, d, m in zip(rest[:-1], seg, n, strict=True)] + [rest[-1:]])
+    ijk = np.floor((samples - origin) / cell).astype(np.int64)
+    ok = np.all((ijk >= 0) & (ijk < np.asarray(trav.shape)), axis=-1)
+    return bool((ok & trav[tuple(np.where(ok[:, None], ijk, 0).T)]).all())
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_polyline_traversable_gives_the_numpy_answer(seed):
+    rng = np.random.default_rng(seed)
+    cell, origin = 0.2, np.array([-1.0, -2.0, 0.0])
+    trav = rng.random((30, 25, 12)) < 0.97
+    answers = []
+    for _ in range(400):
+        k = int(rng.integers(2, 6))
+        # float32 waypoints like the commanded paths', some on cell boundaries, some outside
+        rest = origin + rng.uniform(-0.3, 1.05, 3) * np.array([6.0, 5.0, 2.4]) \
+            + np.cumsum(rng.normal(0, 0.4, (k, 3)), axis=0)
+        rest = np.where(rng.random((k, 3)) < 0.2, np.round(rest / cell) * cell, rest)
+        rest = rest.astype(np.float32).astype(np.float64)
+        seg = np.diff(rest, axis=0)
+        n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / 0.1).astype(np.int64), 1)
+        got = polyline_traversable(rest, n, origin, cell, trav)
+        assert got == path_oracle(rest, 0.1, origin, cell, trav)
+        answers.append(got)
+    assert any(answers) and not all(answers)
