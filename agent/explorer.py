@@ -349,8 +349,7 @@ class Explorer(TargetFlight):
                 return
             self._no_path_to(ges, k)
             excluded.add(target)
-        self.target_ges = None
-        self.path = np.zeros((0, 3), np.float32)
+        self._drop_target()
 
     def _next_hint(self) -> np.ndarray | None:
         """The target after the current one: the best of the same partition as seen from the

@@ -65,7 +65,7 @@ class TargetFlight:
     _no_path: Counter[Ges]
     _end_reason: str | None
     _flown: np.ndarray
-    _flown_of: np.ndarray | None
+    _flown_of: np.ndarray
     _held: np.ndarray | None
 
     def _changed_ges(self, ges: Ges) -> None:
@@ -219,7 +219,7 @@ class TargetFlight:
                 self._stalled_legs += 1
                 if self._stalled_legs >= MAX_STALLED_LEGS:  # routes swing: leave it for a while
                     self._no_path_to(self.target_ges, k)
-                    self.target_ges, self.path = None, np.zeros((0, 3), np.float32)
+                    self._drop_target()
             else:
                 self._stalled_legs = 0
             if self.target_ges is None or not self._at_path_end(position):
