@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter, deque
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -328,11 +329,7 @@ class Explorer(TargetFlight):
         penalty = turn_penalty(position, self.velocity, self.params.brake) \
             if self.s.turn_cost else None
         for _ in range(MAX_TARGET_TRIES):
-            target = choose_target(graph, alloc, self.uav, w_uav=self.s.w_uav,
-                                   w_medoid=self.s.w_medoid, exclude=excluded, penalty=penalty,
-                                   include_extension=self.s.extension_targets)
-            if target is not None:
-                target = base_frontier(graph, target)
+            target = self._best_target(graph, alloc, excluded, penalty=penalty)
             ges = None if target is None else graph.ges_of(target)
             if ges is not None and ges == self.target_ges and len(self.path) \
                     and self._path_clear(position):
@@ -357,10 +354,18 @@ class Explorer(TargetFlight):
         c = self._chosen_from
         if c is None or not c.graph.has_node(c.target):
             return None
-        nxt = choose_target(c.graph, c.alloc, self.uav, w_uav=self.s.w_uav,
-                            w_medoid=self.s.w_medoid, exclude=c.excluded, origin=c.target,
-                            include_extension=self.s.extension_targets)
-        return None if nxt is None else c.graph.position(base_frontier(c.graph, nxt))
+        nxt = self._best_target(c.graph, c.alloc, c.excluded, origin=c.target)
+        return None if nxt is None else c.graph.position(nxt)
+
+    def _best_target(self, graph: ExplorationGraph, alloc: Allocation, exclude: Collection[int],
+                     penalty: Callable[[np.ndarray], np.ndarray] | None = None,
+                     origin: int | None = None) -> int | None:
+        """``planner.choose_target`` with this UAV's weights, as the base frontier to fly to
+        (an extension target is flown to through the frontier it extends)."""
+        target = choose_target(graph, alloc, self.uav, w_uav=self.s.w_uav,
+                               w_medoid=self.s.w_medoid, exclude=exclude, penalty=penalty,
+                               origin=origin, include_extension=self.s.extension_targets)
+        return None if target is None else base_frontier(graph, target)
 
     def _finishing(self, position: np.ndarray, t: float) -> bool:
         """On the final leg to a target that is still a frontier: keep it whatever the new
