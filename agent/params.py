@@ -46,7 +46,7 @@ class ExplorerParams:
     alloc_latency_ticks: int
     """Ticks from an allocation's start until it takes effect (0: in the same tick)."""
     dwell_ticks: int
-    """Ticks of scanning at the target GES without learning more before giving up on it."""
+    """Ticks a UAV scans at its target GES at most before the dwell safety net ends it."""
     unreachable_ticks: int
     """Ticks a target without a path (or set aside) rests before it is tried again."""
     sight: Sight
@@ -65,6 +65,7 @@ class ExplorerParams:
         """The parameters of a run of these settings over the exploration box."""
         dt = world.dt
         alloc_ticks = to_ticks(agent.alloc_period, dt)
+        brake = BRAKE_FRACTION * world.max_accel
         return cls(
             settings=agent,
             dt=dt,
@@ -87,8 +88,8 @@ class ExplorerParams:
             dwell_ticks=to_ticks(agent.dwell_time, dt),
             unreachable_ticks=to_ticks(agent.unreachable_rest, dt),
             sight=_sight(world),
-            brake=BRAKE_FRACTION * world.max_accel,
-            runout=world.max_speed**2 / (2 * BRAKE_FRACTION * world.max_accel) + RUNOUT_MARGIN,
+            brake=brake,
+            runout=world.max_speed**2 / (2 * brake) + RUNOUT_MARGIN,
         )
 
 
