@@ -15,6 +15,7 @@ from typing import Any
 
 import typer
 
+from launch.studies import STUDIES, StudyError, load_study
 from swarm.cliutil import (
     PLUGIN_HELP,
     SET_HELP,
@@ -172,12 +173,14 @@ def _settings(items: list[str] | None) -> list[str]:
 
 
 def bench_paper(
-    world: str = typer.Option("all", "--world",
-                              help="maze | subt | small | all (maze+subt) | a .png/.json world."),
-    runs: int = typer.Option(20, "--runs", help="Seeds 0..RUNS-1 per configuration."),
+    world: str = typer.Option(None, "--world", help="maze | subt | small | all (maze+subt) | a "
+                              ".png/.json world. [default: the study's; the paper's: all]"),
+    runs: int = typer.Option(None, "--runs", help="Seeds 0..RUNS-1 per configuration. "
+                             "[default: the study's; the paper's: 20]"),
     jobs: int = typer.Option(1, "--jobs", "-j", help="Runs at once."),
     out: str = typer.Option(..., "--out", help="Grid directory (resumed if it exists)."),
-    metric: str = typer.Option("geodesic", "--metric", help="geodesic | euclidean | both."),
+    metric: str = typer.Option(None, "--metric", help="geodesic | euclidean | both. "
+                               "[default: the study's; the paper's: geodesic]"),
     agents: int = typer.Option(None, "--agents", help="UAVs per run (default: the world's)."),
     max_time: float = typer.Option(None, "--max-time", help="Simulated seconds per run."),
     wall_limit: float = typer.Option(None, "--wall-limit", help="Wall seconds per run."),
@@ -188,16 +191,28 @@ def bench_paper(
     no_report: bool = typer.Option(False, "--no-report", help="Skip table and figures."),
     plugin: list[str] = typer.Option(None, "--plugin", metavar="MODULE", help=PLUGIN_HELP),
     settings: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
+    study: str = typer.Option("paper", "--study", metavar="NAME|FILE.toml",
+                              help=f"A study: {', '.join(STUDIES)}, or a study file. "
+                              "Flags given beside it override its fields."),
 ) -> None:
     """The paper's grid: {voronoi,kmedoids} x {glob,loc} x {std,ext,samp} x seeds, per world.
 
     A plugin's method, metric or extension joins it by name (``--plugin MODULE --method
     voronoi --method mine``); every run loads the plugin, and the report tables it. ``--set``
-    fields go to every run (a study: e.g. ``--set agent.planning_medoid=cell --out study``)."""
+    fields go to every run (a study: e.g. ``--set agent.planning_medoid=cell --out study``);
+    ``--study`` runs a named one (``swarm bench paper --study latency --out lat``)."""
     from launch import grid
     from swarm.config import choices
 
     load_plugins(plugin or [], "bench paper")
+    try:
+        chosen = load_study(study).overridden(world=world, runs=runs, metric=metric,
+                                              methods=method, comms=comm, exts=ext,
+                                              settings=settings)
+    except StudyError as exc:
+        fail(str(exc))
+    world, runs, metric, settings = chosen.world, chosen.runs, chosen.metric, list(chosen.settings)
+    method, comm, ext = list(chosen.methods), list(chosen.comms), list(chosen.exts)
     if runs < 1:
         fail("--runs: must be at least 1")
     if jobs < 1:

@@ -112,40 +112,101 @@ def matters_little(c: Comparison | None) -> str:
 
 
 def findings(rows: list[dict[str, Any]]) -> list[Finding]:
-    """The paper's four claims, per world present in the rows (and per method)."""
+    """The paper's claims, per world present in the rows (and per method). The paper's own
+    claims are read on geodesic runs; Euclidean runs (a study) only meet them in the last one."""
     out: list[Finding] = []
     for world in sorted({r["world"] for r in rows}):
-        w = [r for r in rows if r["world"] == world]
-        for m in METHODS:
-            c = compare(values(w, "D_std", comm="loc", ext="ext", method=m),
-                        values(w, "D_std", comm="loc", ext="std", method=m))
-            out.append(Finding("Ext lowers D_std under Loc", world,
-                               f"{METHOD_LABEL[m]}-Loc: Ext vs Std", "D_std", c, lower_wins(c)))
+        every = [r for r in rows if r["world"] == world]
+        w = [r for r in every if r.get("metric", "geodesic") == "geodesic"] or every
+        out += _extension_claims(world, w)
         for comm in ("glob", "loc"):
             c = compare(values(w, "T_tot", comm=comm, method="voronoi"),
                         values(w, "T_tot", comm=comm, method="kmedoids"))
             out.append(Finding("Voronoi beats K-medoid on T_tot", world,
                                f"{comm.capitalize()}, all extensions: Voronoi vs K-medoid",
                                "T_tot", c, lower_wins(c)))
-        if world not in ("subt", "maze"):
-            continue
-        for m in METHODS:
-            c = compare(values(w, "T_tot", comm="glob", method=m),
-                        values(w, "T_tot", comm="loc", method=m))
-            claim, verdict = (("Glob beats Loc in SubT", lower_wins(c)) if world == "subt"
-                              else ("In Maze the comm scope matters little", matters_little(c)))
-            out.append(Finding(claim, world, f"{METHOD_LABEL[m]}, all extensions: Glob vs Loc",
-                               "T_tot", c, verdict))
+        if world in ("subt", "maze"):
+            for m in METHODS:
+                c = compare(values(w, "T_tot", comm="glob", method=m),
+                            values(w, "T_tot", comm="loc", method=m))
+                claim, verdict = (("Glob beats Loc in SubT", lower_wins(c)) if world == "subt"
+                                  else ("In Maze the comm scope matters little",
+                                        matters_little(c)))
+                out.append(Finding(claim, world, f"{METHOD_LABEL[m]}, all extensions: Glob vs "
+                                   "Loc", "T_tot", c, verdict))
+        out += _metric_claims(world, every)
     return out
+
+
+def _extension_claims(world: str, w: list[dict[str, Any]]) -> list[Finding]:
+    """What the paper's Sec. V-B says the extensions do (its numbers are SubT's)."""
+    out = []
+    for m in METHODS:
+        c = compare(values(w, "D_std", comm="loc", ext="ext", method=m),
+                    values(w, "D_std", comm="loc", ext="std", method=m))
+        out.append(Finding("Ext lowers D_std under Loc", world,
+                           f"{METHOD_LABEL[m]}-Loc: Ext vs Std", "D_std", c, lower_wins(c)))
+    for e in ("ext", "samp"):
+        for key in ("T_tot", "D_avg"):
+            c = compare(values(w, key, comm="loc", ext=e, method="voronoi"),
+                        values(w, key, comm="loc", ext="std", method="voronoi"))
+            out.append(Finding("Ext and Samp improve Voronoi under Loc (~20 s, ~20 m)", world,
+                               f"Voronoi-Loc: {e.capitalize()} vs Std", key, c, lower_wins(c)))
+    for key in ("T_tot", "D_avg"):
+        c = compare(values(w, key, comm="glob", ext="samp", method="kmedoids"),
+                    values(w, key, comm="glob", ext="std", method="kmedoids"))
+        out.append(Finding("Samp improves K-medoid under Glob (~15%)", world,
+                           "K-medoid-Glob: Samp vs Std", key, c, lower_wins(c)))
+    c = compare(values(w, "T_tot", comm="loc", ext="ext", method="kmedoids"),
+                values(w, "T_tot", comm="loc", ext="std", method="kmedoids"))
+    out.append(Finding("Ext keeps K-medoid's performance under Loc", world,
+                       "K-medoid-Loc: Ext vs Std", "T_tot", c, matters_little(c)))
+    return out
+
+
+def _metric_claims(world: str, every: list[dict[str, Any]]) -> list[Finding]:
+    """Euclidean against geodesic partitioning, per method and scope where both ran, on the
+    seeds both have (the paper: which is better depends on the world's topology)."""
+    out = []
+    for m in METHODS:
+        for comm in ("glob", "loc"):
+            mine = [r for r in every if r["method"] == m and r["comm"] == comm]
+            both = ({(r["ext"], r["seed"]) for r in mine if r.get("metric") == "euclidean"}
+                    & {(r["ext"], r["seed"]) for r in mine if r.get("metric") == "geodesic"})
+            if not both:
+                continue
+            paired = [r for r in mine if (r["ext"], r["seed"]) in both]
+            c = compare(values(paired, "T_tot", metric="euclidean"),
+                        values(paired, "T_tot", metric="geodesic"))
+            out.append(Finding("Euclidean vs geodesic depends on the world", world,
+                               f"{METHOD_LABEL[m]}-{comm.capitalize()}, all extensions: "
+                               "Euclidean vs geodesic", "T_tot", c, which_lower(c, "Euclidean",
+                                                                                "geodesic")))
+    return out
+
+
+def which_lower(c: Comparison | None, a: str, b: str) -> str:
+    """Verdict of a claim that only asks which of two is lower."""
+    if c is None:
+        return "no data"
+    if c.mean_a == c.mean_b:
+        return "equal"
+    return (f"{a if c.mean_a < c.mean_b else b} faster"
+            + ("" if c.significant else ", within noise"))
 
 
 def _num(v: float) -> str:
     return f"{v:.3g}" if abs(v) < 10 else f"{v:.1f}"
 
 
-def findings_markdown(rows: list[dict[str, Any]], jobs: int | None = None) -> str:
-    """The whole of findings.md; ``jobs``: runs at once when the grid ran (for its wall time)."""
-    lines = ["# The paper's findings in these runs\n", *runs_summary(rows, jobs), "",
+def findings_markdown(rows: list[dict[str, Any]], grid_info: dict[str, Any] | None = None,
+                      ) -> str:
+    """The whole of findings.md; ``grid_info``: grid.json (runs at once, the sessions' measured
+    wall time)."""
+    info = grid_info or {}
+    jobs = info.get("jobs") if _positive_int(info.get("jobs")) else None
+    lines = ["# The paper's findings in these runs\n",
+             *runs_summary(rows, jobs, info.get("sessions") or []), "",
              "## The claims\n",
              f"Means of group a vs group b; p: two-sided Mann-Whitney U (significant below "
              f"{ALPHA}). T_tot of a run that missed the goal counts as its stop time. \"Matters "
@@ -159,9 +220,9 @@ def findings_markdown(rows: list[dict[str, Any]], jobs: int | None = None) -> st
             "--" if c.p is None else f"{c.p:.3f}")
         lines.append(f"| {f.claim} | {f.world} | {f.subject} | {f.key} | " + " | ".join(nums)
                      + f" | {f.verdict} |")
-    subt = [r for r in rows if r["world"] == "subt"]
+    subt = [r for r in rows if r["world"] == "subt" and r.get("metric", "geodesic") == "geodesic"]
     if subt:
-        lines += ["", *_beside_paper(subt)]
+        lines += ["", *_beside_paper(subt), "", *paper_ratios(subt)]
     lines += ["", *motion_table(rows)]
     return "\n".join(lines) + "\n"
 
@@ -191,8 +252,14 @@ def motion_table(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def runs_summary(rows: list[dict[str, Any]], jobs: int | None = None) -> list[str]:
-    """Runs per configuration, goals missed, collisions, and wall time per run and per grid."""
+def _positive_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v > 0
+
+
+def runs_summary(rows: list[dict[str, Any]], jobs: int | None = None,
+                 sessions: list[dict[str, Any]] | None = None) -> list[str]:
+    """Runs per configuration, goals missed, collisions, wall time per run, and the grid's wall
+    time: measured (its sessions in grid.json) when known, else from the runs'."""
     if not rows:
         return ["No runs yet."]
     per_config = Counter(r["config"] for r in rows)
@@ -211,6 +278,8 @@ def runs_summary(rows: list[dict[str, Any]], jobs: int | None = None) -> list[st
     lines += [f"- Wall time per {world} run{at_once}: median {np.median(wall):.0f} s, range "
               f"{min(wall):.0f}-{max(wall):.0f} s." for world, wall in walls.items() if wall]
     every = [w for wall in walls.values() for w in wall]
+    if sessions:
+        lines.append(_measured_time(rows, sessions))
     if every and jobs:
         lines.append(_grid_time(rows, every, jobs, len(per_config)))
     elif every:
@@ -226,6 +295,58 @@ def _grid_time(rows: list[dict[str, Any]], walls: list[float], jobs: int, config
     return (f"- The grid: {sum(walls) / 3600:.1f} h of run wall time, about {grid_s / 3600:.1f} h"
             f" at {jobs} at once, {sim / grid_s:.1f}x real time in all. 20 seeds of these "
             f"{configs} configurations would take about {full_h:.1f} h.")
+
+
+def _measured_time(rows: list[dict[str, Any]], sessions: list[dict[str, Any]]) -> str:
+    wall = sum(float(s.get("wall") or 0.0) for s in sessions)
+    ran = sum(int(s.get("runs") or 0) for s in sessions)
+    jobs = sorted({int(s.get("jobs") or 1) for s in sessions})
+    where = sorted({s["cluster"] for s in sessions if s.get("cluster")})
+    sim = sum(float(r.get("sim_time") or 0.0) for r in rows)
+    return (f"- The grid's measured wall time: {wall / 3600:.2f} h over {len(sessions)} "
+            f"session{'s' if len(sessions) != 1 else ''} ({ran} runs run, "
+            f"{'/'.join(map(str, jobs))} at once"
+            f"{' on ' + ', '.join(where) if where else ' on this machine'}); "
+            f"{sim / max(wall, 1e-9):.1f}x real time in all.")
+
+
+def paper_ratios(subt: list[dict[str, Any]]) -> list[str]:
+    """Our SubT means over the paper's, per cell of its Table III that is a time or a distance:
+    how much longer our runs take and fly, and the mean speed each side implies."""
+    lines = ["## SubT against the paper: ratios", "",
+             "Our mean / the paper's mean (T_tot over the runs that reached the goal); speed "
+             "= D_avg / T_tot of each side.", "",
+             "| Scope | Method | glob T_tot | glob D_avg | loc T_tot | loc D_avg | "
+             "our speed glob / loc | paper's speed glob / loc |",
+             "|---|---|---|---|---|---|---|---|"]
+    ratios: dict[str, list[float]] = {"T_tot": [], "D_avg": []}
+    reached = [r for r in subt if r.get("T_tot") is not None]
+    for e in EXTS:
+        for m in METHODS:
+            paper = PAPER_TABLE_III[(e, m)]
+            cells, ours_speed, paper_speed = [], [], []
+            for comm in ("glob", "loc"):
+                t = _mean(values(reached, "T_tot", comm=comm, ext=e, method=m))
+                d = _mean(values(reached, "D_avg", comm=comm, ext=e, method=m))
+                for key, mean in (("T_tot", t), ("D_avg", d)):
+                    if mean is None:
+                        cells.append("--")
+                        continue
+                    ratios[key].append(mean / paper[f"{comm} {key}"])
+                    cells.append(f"{ratios[key][-1]:.2f}")
+                ours_speed.append("--" if t is None or d is None else f"{d / t:.2f}")
+                paper_speed.append(f"{paper[f'{comm} D_avg'] / paper[f'{comm} T_tot']:.2f}")
+            lines.append(f"| {e.capitalize()} | {METHOD_LABEL[m]} | " + " | ".join(cells)
+                         + f" | {' / '.join(ours_speed)} | {' / '.join(paper_speed)} |")
+    for key, got in ratios.items():
+        if got:
+            lines.append(f"\n{key}: ours / the paper's {min(got):.2f}-{max(got):.2f}, mean "
+                         f"{np.mean(got):.2f}.")
+    return lines
+
+
+def _mean(got: list[float]) -> float | None:
+    return float(np.mean(got)) if got else None
 
 
 def _beside_paper(subt: list[dict[str, Any]]) -> list[str]:

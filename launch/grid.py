@@ -147,6 +147,8 @@ class Outcome:
     wall: float
     reason: str = ""
     tail: str = ""
+    where: str = ""
+    """The Dask worker that ran it (empty: this machine)."""
 
 
 class ProcessGroups:
@@ -258,9 +260,19 @@ def remote_run(spec_fields: dict[str, Any]) -> dict[str, Any]:
         files = {str(p.relative_to(scratch / "run")): p.read_bytes()
                  for p in sorted((scratch / "run").rglob("*")) if p.is_file()}
         return {"ok": out.ok, "returncode": out.returncode, "wall": out.wall,
-                "reason": out.reason, "tail": out.tail, "files": files}
+                "reason": out.reason, "tail": out.tail, "files": files,
+                "worker": _worker_address()}
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _worker_address() -> str:
+    from distributed import get_worker
+
+    try:
+        return str(get_worker().address)
+    except ValueError:  # not in a worker (a task run by hand)
+        return ""
 
 
 def write_files(run_dir: Path, files: dict[str, bytes]) -> None:
@@ -284,8 +296,10 @@ class Progress:
         self.total, self.done, self.jobs, self.echo = total, already, max(1, jobs), echo
         self.failed = 0
         self.walls: list[float] = []
+        self.outcomes: list[Outcome] = []
 
     def record(self, out: Outcome) -> None:
+        self.outcomes.append(out)
         self.done += 1
         self.failed += 0 if out.ok else 1
         self.walls.append(out.wall)
@@ -294,6 +308,7 @@ class Progress:
         status = "ok  " if out.ok else "FAIL"
         self.echo(f"[{self.done:>{len(str(self.total))}}/{self.total}] {status} {out.spec.name}"
                   f"  {out.wall:6.1f} s  | {self.failed} failed  ETA {_duration(eta)}"
+                  + (f"  on {out.where}" if out.where else "")
                   + ("" if out.ok else f"  ({out.reason})"))
 
 
@@ -312,14 +327,40 @@ def record_failure(out_dir: Path, out: Outcome) -> None:
 
 def write_grid_file(out_dir: Path, specs: list[RunSpec], jobs: int, cluster: str | None,
                     ) -> None:
-    """What was asked for (for the record; the report reads only ``jobs`` from it, to turn the
-    runs' wall times into the grid's)."""
-    worlds = sorted({s.world for s in specs})
-    configs = sorted({s.config for s in specs})
-    info = {"worlds": worlds, "configs": configs, "runs": max(s.seed for s in specs) + 1,
+    """What was asked for, merged with what the directory already held (a study may add its
+    configurations to a grid), and the sessions that ran it so far."""
+    old = read_grid_file(out_dir)
+    configs = sorted({*old.get("configs", []), *(s.config for s in specs)})
+    info = {**old, "worlds": sorted({*old.get("worlds", []), *(s.world for s in specs)}),
+            "configs": configs, "runs": max([s.seed + 1 for s in specs] + [old.get("runs", 0)]),
             "agents": specs[0].agents, "max_time": specs[0].max_time, "jobs": jobs,
-            "cluster": cluster}
-    (out_dir / "grid.json").write_text(json.dumps(info, indent=2) + "\n")
+            "cluster": cluster, "sessions": old.get("sessions", [])}
+    _write_json(out_dir / "grid.json", info)
+
+
+def read_grid_file(out_dir: Path) -> dict[str, Any]:
+    try:
+        info = json.loads((out_dir / "grid.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+    return info if isinstance(info, dict) else {}
+
+
+def record_session(out_dir: Path, started: float, jobs: int, cluster: str | None,
+                   outcomes: list[Outcome]) -> None:
+    """One invocation's measured wall time and runs, appended to grid.json's sessions: the
+    grid's own wall time is their sum, however many sessions it took."""
+    info = read_grid_file(out_dir)
+    info.setdefault("sessions", []).append({
+        "started": round(started, 1), "wall": round(time.time() - started, 1), "jobs": jobs,
+        "cluster": cluster, "runs": len(outcomes), "ok": sum(o.ok for o in outcomes)})
+    _write_json(out_dir / "grid.json", info)
+
+
+def _write_json(path: Path, info: dict[str, Any]) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(info, indent=2) + "\n")
+    tmp.replace(path)
 
 
 def run_grid(specs: list[RunSpec], out_dir: Path, *, jobs: int, cluster: str | None = None,
@@ -335,7 +376,11 @@ def run_grid(specs: list[RunSpec], out_dir: Path, *, jobs: int, cluster: str | N
     if not todo:
         return []
     runner = _run_on_cluster if cluster else _run_locally
-    return runner(todo, out_dir, jobs, progress, cluster)
+    started = time.time()
+    try:
+        return runner(todo, out_dir, jobs, progress, cluster)
+    finally:  # an interrupted session's wall time and runs count too
+        record_session(out_dir, started, jobs, cluster, progress.outcomes)
 
 
 def _finish(out_dir: Path, outcome: Outcome, progress: Progress) -> Outcome:
@@ -403,4 +448,5 @@ def _gather(fut: Any, spec: RunSpec, out_dir: Path) -> Outcome:
         return Outcome(spec, False, None, 0.0, f"task failed: {type(exc).__name__}: {exc}")
     write_files(out_dir / spec.rel_dir, res["files"])
     ok = res["ok"] and _completed(out_dir / spec.rel_dir)[0]
-    return Outcome(spec, ok, res["returncode"], res["wall"], res["reason"], res["tail"])
+    return Outcome(spec, ok, res["returncode"], res["wall"], res["reason"], res["tail"],
+                   res.get("worker", ""))

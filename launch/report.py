@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from launch.findings import findings_markdown
-from launch.grid import COMMS, EXTS, METHODS, method_label, ordered, world_name
+from launch.findings import PAPER_TABLE_III, findings_markdown
+from launch.grid import COMMS, EXTS, METHODS, method_label, ordered, read_grid_file, world_name
 
 BOOTSTRAP = 2000
 SEED = 0
@@ -166,11 +166,14 @@ def table_markdown(rows: list[dict[str, Any]]) -> str:
     keys = sorted({(r["world"], r["metric"]) for r in rows})
     for world, metric in keys:
         sub = [r for r in rows if r["world"] == world and r["metric"] == metric]
-        parts.append(f"\n## {world}, {metric}\n\n" + _table(sub))
+        paper = world == "subt" and metric == "geodesic"
+        parts.append(f"\n## {world}, {metric}\n\n"
+                     + ("Below each of our cells, the paper's Table III mean (20 runs).\n\n"
+                        if paper else "") + _table(sub, paper))
     return "\n".join(parts)
 
 
-def _table(rows: list[dict[str, Any]]) -> str:
+def _table(rows: list[dict[str, Any]], paper: bool = False) -> str:
     groups: dict[tuple[str, str, str], list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
         groups[(r["comm"], r["ext"], r["method"])].append(r)
@@ -184,6 +187,9 @@ def _table(rows: list[dict[str, Any]]) -> str:
         rank = ranks({k: s[0] if s else None for k, s in stats.items()}) if key in RANKED else {}
         for em, s in stats.items():
             cells[em][(comm, key)] = _cell(s, groups.get((comm, *em), []), key, rank.get(em))
+            theirs = PAPER_TABLE_III.get(em, {}).get(f"{comm} {key}") if paper else None
+            if theirs is not None:
+                cells[em][(comm, key)] += f"<br>paper {fmt(theirs)}"
     for e in exts:
         for m in methods:
             lines.append(f"| {ext_label(e)} | {method_label(m)} | "
@@ -324,22 +330,13 @@ def _curve_band(ax: Any, curves: list, label: str, color: str, ext: str) -> None
 # --------------------------------------------------------------------------- all of it
 
 
-def grid_jobs(grid_dir: Path) -> int | None:
-    """Runs at once, as ``swarm bench paper`` recorded it in grid.json (None: not known)."""
-    try:
-        jobs = json.loads((grid_dir / "grid.json").read_text()).get("jobs")
-    except (OSError, ValueError, AttributeError):
-        return None
-    return jobs if isinstance(jobs, int) and not isinstance(jobs, bool) and jobs > 0 else None
-
-
 def build(grid_dir: Path) -> dict[str, Any]:
     """(Re)build results.csv, table.md and the figures; returns what was written."""
     rows = collect(grid_dir)
     load_labels(rows)
     write_csv(rows, grid_dir / "results.csv")
     (grid_dir / "table.md").write_text(table_markdown(rows))
-    (grid_dir / "findings.md").write_text(findings_markdown(rows, grid_jobs(grid_dir)))
+    (grid_dir / "findings.md").write_text(findings_markdown(rows, read_grid_file(grid_dir)))
     figures: list[str] = []
     metrics = sorted({r["metric"] for r in rows})
     for metric in metrics:

@@ -73,8 +73,12 @@ def test_tiny_grid_runs_reports_and_resumes(tmp_path: Path) -> None:
     assert (out / "results.csv").read_text().count("\n") == 3
     assert (out / "table.md").exists() and (out / "fig_T_tot.png").exists()
     assert "2 runs, 0 already done, 2 to run" in res.output
-    assert json.loads((out / "grid.json").read_text())["jobs"] == 2
-    assert "h at 2 at once" in (out / "findings.md").read_text()  # the grid's wall time
+    info = json.loads((out / "grid.json").read_text())
+    assert info["jobs"] == 2 and [s["runs"] for s in info["sessions"]] == [2]
+    assert info["sessions"][0]["wall"] > 0
+    findings = (out / "findings.md").read_text()
+    assert "h at 2 at once" in findings  # the grid's wall time, from its runs
+    assert "measured wall time" in findings and "1 session (2 runs run" in findings
 
     stamps = {r: (r / "metrics.json").stat().st_mtime_ns for r in runs}
     (runs[0] / "metrics.json").unlink()  # as if that run had been cut short
@@ -83,6 +87,8 @@ def test_tiny_grid_runs_reports_and_resumes(tmp_path: Path) -> None:
     assert "2 runs, 1 already done, 1 to run" in res.output
     assert (runs[1] / "metrics.json").stat().st_mtime_ns == stamps[runs[1]]  # never redone
     assert (runs[0] / "metrics.json").exists()
+    sessions = json.loads((out / "grid.json").read_text())["sessions"]
+    assert [s["runs"] for s in sessions] == [2, 1]  # the grid's time is both sessions'
 
 
 def test_failed_runs_are_recorded_and_do_not_stop_the_grid(tmp_path: Path) -> None:

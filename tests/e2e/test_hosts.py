@@ -3,14 +3,12 @@
 Host A runs the router, the world and netem; host B runs the agents, which reach the router
 only through the link-local veth link: once open, once as the README's secure recipe (access
 control, a password per process, TLS). Skipped, with the reason, where namespaces cannot be
-made (not root, no iproute2, or a sandbox that forbids them).
+made (tests/e2e/netns.py).
 """
 
 from __future__ import annotations
 
-import os
 import secrets
-import shutil
 import subprocess
 import sys
 import time
@@ -21,44 +19,22 @@ import pytest
 
 from swarm import config
 from swarm.logs import LogReader
+from tests.e2e.netns import star, start_in, stop
 from tests.e2e.tlscerts import make_certs
 from tests.paths import ROOT, SCENARIOS
 
-HOST_A, HOST_B = "169.254.77.1", "169.254.77.2"
-
-
-def _ip(*args: str) -> None:
-    subprocess.run(["ip", *args], check=True, capture_output=True, text=True, timeout=10)
+HOST_A, HOST_B = "169.254.77.1", "169.254.77.2"  # star(1): the hub and its one spoke
 
 
 @pytest.fixture()
 def hosts() -> Iterator[tuple[str, str]]:
-    if os.geteuid() != 0 or shutil.which("ip") is None:
-        pytest.skip("network namespaces need root and iproute2")
-    tag = secrets.token_hex(3)
-    a, b = f"swa-{tag}", f"swb-{tag}"
-    try:
-        _ip("netns", "add", a)
-        _ip("netns", "add", b)
-        _ip("link", "add", f"va{tag}", "netns", a, "type", "veth", "peer", "name", f"vb{tag}",
-            "netns", b)
-        for ns, dev, addr in ((a, f"va{tag}", HOST_A), (b, f"vb{tag}", HOST_B)):
-            _ip("-n", ns, "addr", "add", f"{addr}/30", "dev", dev)
-            _ip("-n", ns, "link", "set", dev, "up")
-            _ip("-n", ns, "link", "set", "lo", "up")
-    except (subprocess.CalledProcessError, OSError) as exc:
-        for ns in (a, b):
-            subprocess.run(["ip", "netns", "del", ns], capture_output=True)
-        detail = getattr(exc, "stderr", "") or str(exc)
-        pytest.skip(f"cannot create network namespaces here: {detail.strip()}")
-    yield a, b
-    for ns in (a, b):
-        subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+    with star(1) as net:
+        assert (net.hub_address(0), net.spoke_address(0)) == (HOST_A, HOST_B)
+        yield net.hub, net.spokes[0]
 
 
 def _start(ns: str, log: Path, *args: str) -> subprocess.Popen:
-    cmd = ["ip", "netns", "exec", ns, sys.executable, "-m", "launch.cli", *args]
-    return subprocess.Popen(cmd, cwd=ROOT, stdout=open(log, "wb"), stderr=subprocess.STDOUT)  # noqa: SIM115
+    return start_in(ns, log, "-m", "launch.cli", *args)
 
 
 def _secure(tmp: Path, run: str, endpoint: str) -> tuple[list[str], dict[str, object]]:
@@ -101,14 +77,7 @@ def test_agents_on_another_host_explore_through_the_router(hosts: tuple[str, str
         procs.append(world)
         assert world.wait(timeout=240) == 0, (tmp_path / "world.log").read_text()[-2000:]
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop(procs)
     coverage = [r.data["fraction"] for r in LogReader(out_a / "world.mcap").records(
         ["/world/coverage"])]
     assert max(coverage) >= scenario.run.goal

@@ -17,6 +17,7 @@ def grid_rows(world: str, t_tot: Any, d_std: Any, seeds: int = 5) -> list[dict[s
                 for seed in range(seeds):
                     t = t_tot(comm, ext, method, seed)
                     rows.append({"world": world, "method": method, "comm": comm, "ext": ext,
+                                 "metric": "geodesic",
                                  "config": f"{world}-{method}-geodesic-{comm}-{ext}",
                                  "seed": seed, "T_tot": t, "wall_time": 100.0 + seed,
                                  "coverage_final": 0.93 if t is None else 0.95,
@@ -128,3 +129,59 @@ def test_the_motion_table_gives_each_configurations_mean_speed_and_shares() -> N
     assert subt == "| subt-kmedoids-geodesic-glob-std | 1 | 900.0 | 50.0 | -- | -- | -- |"
     grid = grid_rows("maze", t_tot=lambda c, e, m, s: 200.0, d_std=lambda c, e, m, s: 5.0)
     assert "## How the UAVs flew" in findings_markdown(grid)
+
+
+def test_the_extension_claims_read_voronoi_loc_and_kmedoid_glob() -> None:
+    # Voronoi-Loc: Ext and Samp 20 s faster than Std; K-medoid-Glob: Samp 15% faster.
+    def t(c: str, e: str, m: str, s: int) -> float:
+        gain = 20 if (m, c) == ("voronoi", "loc") and e != "std" else 0
+        gain += 45 if (m, c, e) == ("kmedoids", "glob", "samp") else 0
+        return 300.0 - gain + s
+    v = {(f.claim, f.subject, f.key): f.verdict
+         for f in findings(grid_rows("subt", t_tot=t, d_std=lambda *a: 5.0))}
+    claim = "Ext and Samp improve Voronoi under Loc (~20 s, ~20 m)"
+    assert v[(claim, "Voronoi-Loc: Ext vs Std", "T_tot")] == "holds"
+    assert v[(claim, "Voronoi-Loc: Samp vs Std", "T_tot")] == "holds"
+    assert v[(claim, "Voronoi-Loc: Samp vs Std", "D_avg")] == "does not hold, within noise"
+    assert v[("Samp improves K-medoid under Glob (~15%)", "K-medoid-Glob: Samp vs Std",
+              "T_tot")] == "holds"
+    assert v[("Ext keeps K-medoid's performance under Loc", "K-medoid-Loc: Ext vs Std",
+              "T_tot")] == "holds"
+
+
+def test_euclidean_runs_meet_geodesic_ones_only_in_the_metric_claim() -> None:
+    geo = grid_rows("maze", t_tot=lambda c, e, m, s: 200.0 + s, d_std=lambda *a: 5.0)
+    # Euclidean under Loc only, seeds 0-2, 50 s slower; its D_std would reverse the Ext claim.
+    euc = [{**r, "metric": "euclidean", "T_tot": r["T_tot"] + 50,
+            "D_std": 1.0 if r["ext"] == "std" else 50.0}
+           for r in geo if r["comm"] == "loc" and r["seed"] < 3]
+    fs = findings(geo + euc)
+    metric = [f for f in fs if f.claim == "Euclidean vs geodesic depends on the world"]
+    assert [f.subject for f in metric] == ["Voronoi-Loc, all extensions: Euclidean vs geodesic",
+                                          "K-medoid-Loc, all extensions: Euclidean vs geodesic"]
+    c = metric[0].comparison
+    assert c is not None and (c.n_a, c.n_b) == (9, 9)  # the seeds both have, 3 extensions
+    assert c.mean_a - c.mean_b == 50 and metric[0].verdict == "geodesic faster"
+    d_std = next(f for f in fs if f.subject == "Voronoi-Loc: Ext vs Std")
+    assert d_std.comparison is not None and d_std.comparison.n_a == 5  # geodesic rows only
+
+
+def test_the_summary_states_the_grids_measured_wall_time_over_sessions() -> None:
+    rows = grid_rows("maze", t_tot=lambda c, e, m, s: 360.0, d_std=lambda *a: 5.0)
+    sessions = [{"wall": 3600.0, "runs": 40, "jobs": 2}, {"wall": 1800.0, "runs": 20, "jobs": 2}]
+    text = "\n".join(runs_summary(rows, 2, sessions))
+    # 60 runs x 360 s simulated = 21600 s in 5400 s of wall
+    assert "measured wall time: 1.50 h over 2 sessions (60 runs run, 2 at once on this " \
+        "machine); 4.0x real time in all" in text
+
+
+def test_ratios_against_the_paper_divide_our_subt_means_by_its_table() -> None:
+    from launch.findings import PAPER_TABLE_III, paper_ratios
+
+    rows = grid_rows("subt", t_tot=lambda c, e, m, s: 2 * PAPER_TABLE_III[(e, m)][f"{c} T_tot"],
+                     d_std=lambda *a: 5.0)
+    lines = paper_ratios(rows)
+    std_voronoi = next(x for x in lines if x.startswith("| Std | Voronoi |"))
+    # T_tot doubled, D_avg 300 against the paper's 291.1 (glob) and 352.7 (loc)
+    assert std_voronoi.startswith("| Std | Voronoi | 2.00 | 1.03 | 2.00 | 0.85 |")
+    assert "T_tot: ours / the paper's 2.00-2.00, mean 2.00." in "\n".join(lines)

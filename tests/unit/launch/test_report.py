@@ -31,7 +31,8 @@ def run_config(run: Path, *, world: str = "small", method: str = "voronoi",
         f'ext = "{ext}"\n[netem]\ncomm = "{comm}"\n')
 
 
-def fake_grid(root: Path, seeds: int = 3) -> dict[tuple[str, str, str], float]:
+def fake_grid(root: Path, seeds: int = 3, world: str = "small",
+              ) -> dict[tuple[str, str, str], float]:
     """A grid whose T_tot is known per configuration: base + seed; one run misses the goal."""
     base: dict[tuple[str, str, str], float] = {}
     for c, comm in enumerate(COMMS):
@@ -39,8 +40,8 @@ def fake_grid(root: Path, seeds: int = 3) -> dict[tuple[str, str, str], float]:
             for m, method in enumerate(METHODS):
                 base[(comm, ext, method)] = 100.0 + 10 * (e * 2 + m) + 5 * c
                 for seed in range(seeds):
-                    run = root / "runs" / f"small-{method}-geodesic-{comm}-{ext}" / str(seed)
-                    run_config(run, method=method, comm=comm, ext=ext, seed=seed)
+                    run = root / "runs" / f"{world}-{method}-geodesic-{comm}-{ext}" / str(seed)
+                    run_config(run, world=world, method=method, comm=comm, ext=ext, seed=seed)
                     t_tot = base[(comm, ext, method)] + seed
                     missed = (comm, ext, method, seed) == ("loc", "samp", "kmedoids", 2)
                     metrics = {"T_tot": None if missed else t_tot, "D_avg": 2 * t_tot,
@@ -95,6 +96,18 @@ def test_table_has_the_paper_layout_with_cis_best_bold_second_underlined(tmp_pat
     assert rows[("Std", "Voronoi")][7] == "--"  # V_s,disc: K-medoids only
     assert rows[("Std", "K-medoid")][8].startswith("**4.00**")  # V_c ranked, lower better
     assert not rows[("Std", "K-medoid")][5].startswith("**")  # rho_conn is not ranked
+
+
+def test_the_subt_table_puts_the_papers_mean_under_each_cell_it_has(tmp_path: Path) -> None:
+    fake_grid(tmp_path, world="subt")
+    build(tmp_path)
+    rows = table_rows((tmp_path / "table.md").read_text())
+    assert rows[("Std", "Voronoi")][0].endswith("<br>paper 267.8")  # Glob T_tot
+    assert rows[("Ext (ours)", "K-medoid")][4].endswith("<br>paper 5.50")  # Loc D_std
+    assert "paper" not in rows[("Std", "K-medoid")][7]  # V_s,disc: not in our copy
+    fake_grid(tmp_path / "m")
+    build(tmp_path / "m")
+    assert "paper" not in (tmp_path / "m" / "table.md").read_text()  # no paper cells
 
 
 def test_report_is_deterministic_and_draws_the_figures(tmp_path: Path) -> None:
@@ -211,6 +224,7 @@ def test_plot_draws_walls_trajectories_and_the_graph(tmp_path: Path) -> None:
      "--metric"),
     (["bench", "paper", "--world", "small", "--ext", "big", "--out", "g"], "--ext"),
     (["bench", "paper", "--world", "small", "--runs", "0", "--out", "g"], "--runs"),
+    (["bench", "paper", "--study", "celll", "--out", "g"], "--study: 'celll'"),
 ])
 def test_bad_input_is_one_clear_line_and_a_nonzero_exit(args: list[str], message: str,
                                                         tmp_path: Path) -> None:
