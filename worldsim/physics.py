@@ -152,24 +152,35 @@ class UavMotion:
         self.target = 0
 
 
+def norm3(v: np.ndarray) -> float:
+    """``float(np.linalg.norm(v))`` of a 1-D float64 vector without numpy's wrapper: the same
+    ``sqrt(v.dot(v))`` (a correctly rounded sqrt either way), at a fraction of the cost."""
+    return math.sqrt(v.dot(v))
+
+
+def clamp(x: float, lo: float, hi: float) -> float:
+    """``float(np.clip(x, lo, hi))`` of a scalar (the same min of max, NaN passing through)."""
+    return min(max(x, lo), hi)
+
+
 def turn_speed(max_speed: float, a: np.ndarray, b: np.ndarray) -> float:
     """Speed allowed at a waypoint where the path turns from direction a to b."""
-    na, nb = np.linalg.norm(a), np.linalg.norm(b)
+    na, nb = norm3(a), norm3(b)
     if na < 1e-9 or nb < 1e-9:
         return 0.0
-    cos = float(np.clip(a @ b / (na * nb), -1.0, 1.0))
+    cos = clamp(float(a @ b / (na * nb)), -1.0, 1.0)
     return max_speed * ((1.0 + cos) / 2.0) ** 2
 
 
 def desired_velocity(m: UavMotion, s: WorldSettings) -> np.ndarray:
     """The velocity the UAV wants now: toward its waypoint, braking for turns and the end."""
     path = m.path
-    while m.target < len(path) - 1 and np.linalg.norm(path[m.target] - m.position) < PASS_RADIUS:
+    while m.target < len(path) - 1 and norm3(path[m.target] - m.position) < PASS_RADIUS:
         m.target += 1
     if m.target >= len(path):
         return np.zeros(3)
     to = path[m.target] - m.position
-    dist = float(np.linalg.norm(to))
+    dist = norm3(to)
     last = m.target == len(path) - 1
     if last and dist < ARRIVE_EPS:
         return np.zeros(3)
@@ -188,22 +199,22 @@ def limit_velocity(v: np.ndarray, want: np.ndarray, s: WorldSettings) -> np.ndar
     leaving a waypoint does not drift past it (into a floor, a ceiling or a door frame).
     """
     budget = s.max_accel * s.dt
-    speed_want = float(np.linalg.norm(want))
+    speed_want = norm3(want)
     if speed_want < 1e-9:
         dv = -v
-        n = float(np.linalg.norm(dv))
+        n = norm3(dv)
         return v + (dv * (budget / n) if n > budget else dv)
     d = want / speed_want
     par = float(v @ d)
     perp = v - par * d
-    n_perp = float(np.linalg.norm(perp))
+    n_perp = norm3(perp)
     fix = min(n_perp, budget)
     if n_perp > 0:
         perp = perp * (1.0 - fix / n_perp)
     rest = math.sqrt(max(0.0, budget**2 - fix**2))
-    par += float(np.clip(speed_want - par, -rest, rest))
+    par += clamp(speed_want - par, -rest, rest)
     v = par * d + perp
-    speed = float(np.linalg.norm(v))
+    speed = norm3(v)
     return v * (s.max_speed / speed) if speed > s.max_speed else v
 
 
@@ -221,7 +232,7 @@ class Motion:
             m.velocity = np.zeros(3)
             return False
         m.velocity = limit_velocity(m.velocity, desired_velocity(m, self.s), self.s)
-        speed = float(np.linalg.norm(m.velocity))
+        speed = norm3(m.velocity)
         if speed < 1e-9:
             m.velocity = np.zeros(3)
             touching = bool(self.bullet.contacts(m.uav, m.position, CONTACT_EPS))
@@ -234,7 +245,7 @@ class Motion:
             start = m.position
             pos, hit_now = self._resolve(m, start + m.velocity * (self.s.dt / n_sub))
             hit |= hit_now
-            m.distance += float(np.linalg.norm(pos - start))
+            m.distance += norm3(pos - start)
             m.position = pos
         return self._contact_onset(m, hit)
 
