@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import itemgetter
 
 import numpy as np
 
@@ -21,7 +22,11 @@ from worldsim.physics import BulletWorld, pb
 
 MAX_BATCH = 16383
 """rayTestBatch silently returns nothing for 16384 rays or more."""
-RAY_THREADS = 2
+RAY_THREADS = 1
+"""Bullet's threads per batch: a second one cut the wall time of 864 rays by ~13% on a quiet
+machine but cost ~25% more CPU (660 against 520 us), and every process shares the cores."""
+_FRACTION = itemgetter(2)
+"""A hit's fraction of the ray, in pybullet's result tuple."""
 _R2 = 1.32471795724474602596
 """The plastic number: 1/g and 1/g^2 make the 2-D R2 sequence."""
 
@@ -74,7 +79,7 @@ def cast(bullet: BulletWorld, origins: np.ndarray, dirs: np.ndarray, max_range: 
     for i in range(0, len(starts), MAX_BATCH):
         res = pb.rayTestBatch(starts[i:i + MAX_BATCH], ends[i:i + MAX_BATCH],
                               numThreads=RAY_THREADS, physicsClientId=bullet.ray_client)
-        frac[i:i + len(res)] = np.fromiter((r[2] for r in res), dtype=np.float64,
+        frac[i:i + len(res)] = np.fromiter(map(_FRACTION, res), dtype=np.float64,
                                            count=len(res))
     hits = frac < 1.0
     out = starts + (ends - starts) * frac[:, None]
