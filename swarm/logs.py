@@ -20,6 +20,8 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 ANY_OBJECT: dict[str, Any] = {"type": "object"}
+_COMPACT = json.JSONEncoder(separators=(",", ":"))
+"""``json.dumps(obj, separators=(",", ":"))`` without building an encoder per record."""
 
 
 def ns(t: float) -> int:
@@ -100,7 +102,7 @@ class McapLog:
         cid = self.channel(topic, schema_name, schema)
         self._seq += 1
         self._writer.add_message(channel_id=cid, log_time=ns(t), publish_time=ns(t),
-                                 data=json.dumps(obj, separators=(",", ":")).encode(),
+                                 data=_COMPACT.encode(obj).encode(),
                                  sequence=self._seq)
         if t - self._last_flush >= self._flush_every:
             self.flush()
