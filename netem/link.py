@@ -171,8 +171,8 @@ class RangeGate:
     def in_range(self, p_src: Position, p_dst: Position) -> bool:
         if self.glob:
             return True
-        a, b = np.asarray(p_src, dtype=float), np.asarray(p_dst, dtype=float)
-        if float(np.linalg.norm(a - b)) > self.r_c:
+        d = np.asarray(p_src, dtype=float) - np.asarray(p_dst, dtype=float)
+        if math.sqrt(d.dot(d)) > self.r_c:  # np.linalg.norm's own sum, without its wrapper
             return False
         return self.los is None or bool(self.los(p_src, p_dst))
 
