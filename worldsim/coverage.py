@@ -113,7 +113,6 @@ def _mark_rays(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, tra
     zero = np.float32(0.0)
     for i in range(o.shape[0]):
         bit = np.uint64(1) << np.uint64(owners[i])
-        last = -1
         for j in range(t.size):
             tj = min(t[j], stop[i])
             flat = 0
@@ -122,17 +121,23 @@ def _mark_rays(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, tra
                 if clip:
                     f = min(max(f, zero), hi[c])
                 flat += int(f) * strides[c]
-            if flat != last:  # a repeat changes nothing
-                last = flat
-                if unseen[flat]:
-                    unseen[flat] = False
-                    new += 1
-                if track:
-                    prev = np.uint64(seen_by[flat])
-                    if prev & bit == 0:
-                        if prev != 0 and prev & (prev - np.uint64(1)) == 0:
-                            multi += 1
-                        seen_by[flat] = prev | bit
+            # A sample repeating the voxel before it finds it seen (and its bit set), so it
+            # changes nothing; testing for repeats first cost more than it saved: whether a
+            # sample crosses into a new voxel is a coin toss the branch predictor loses.
+            if track:
+                # A voxel holding this ray's bit is seen (bits are set as voxels are seen;
+                # non-free voxels hold every bit): one read decides the common case.
+                prev = np.uint64(seen_by[flat])
+                if prev & bit == 0:
+                    if unseen[flat]:
+                        unseen[flat] = False
+                        new += 1
+                    if prev != 0 and prev & (prev - np.uint64(1)) == 0:
+                        multi += 1
+                    seen_by[flat] = prev | bit
+            elif unseen[flat]:
+                unseen[flat] = False
+                new += 1
             if t[j] >= stop[i]:
                 break  # every later sample is this one again
     return new, multi
