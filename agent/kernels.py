@@ -22,21 +22,23 @@ def _heap_before(d1: float, i1: int, d2: float, i2: int) -> bool:
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _sift_up(hd, hi, k, d, i):
-    """Place (d, i) at slot ``k`` of the heap or above it."""
+def _sift_up(hd, hi, slot, k, d, i):
+    """Place (d, i) at slot ``k`` of the heap or above it; ``slot`` follows each node."""
     while k > 0:
         parent = (k - 1) >> 1
         if not _heap_before(d, i, hd[parent], hi[parent]):
             break
         hd[k] = hd[parent]
         hi[k] = hi[parent]
+        slot[hi[k]] = k
         k = parent
     hd[k] = d
     hi[k] = i
+    slot[i] = k
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _sift_down(hd, hi, size, d, i):
+def _sift_down(hd, hi, slot, size, d, i):
     """Place (d, i) at the root of a heap of ``size`` entries or below it."""
     k = 0
     while True:
@@ -49,9 +51,11 @@ def _sift_down(hd, hi, size, d, i):
             break
         hd[k] = hd[c]
         hi[k] = hi[c]
+        slot[hi[k]] = k
         k = c
     hd[k] = d
     hi[k] = i
+    slot[i] = k
 
 
 @njit(cache=True, nogil=True)
@@ -67,21 +71,22 @@ def window_dijkstra(where, ids, offsets, weights, source, limit):
     n = where.size
     dist = np.full(n, np.inf)
     pred = np.full(n, NO_PRED, np.int32)
-    # Each node is scanned once and queues at most one entry per neighbour: the queue never
-    # outgrows 1 + 26 n (fixed arrays: growing them in the loop costs numba refcounting).
-    hd = np.empty(1 + offsets.size * n, np.float64)
-    hi = np.empty(1 + offsets.size * n, np.int64)
+    # One entry per queued node, moved up when the node gets nearer (scipy queues a new one
+    # and skips the stale): the queue's order is a total one, so the pops are the same.
+    hd = np.empty(n, np.float64)
+    hi = np.empty(n, np.int32)
+    slot = np.full(n, -1, np.int32)  # each queued node's heap slot, -1 when not queued
     dist[source] = 0.0
     hd[0] = 0.0
     hi[0] = source
+    slot[source] = 0
     size = 1
     while size > 0:
         d, v = hd[0], hi[0]
+        slot[v] = -1
         size -= 1
         if size > 0:
-            _sift_down(hd, hi, size, hd[size], hi[size])
-        if dist[v] < d:
-            continue  # a stale entry: v was reached nearer after this was queued
+            _sift_down(hd, hi, slot, size, hd[size], hi[size])
         base = where[v]
         for j in range(offsets.size):
             u = ids[base + offsets[j]]
@@ -91,8 +96,11 @@ def window_dijkstra(where, ids, offsets, weights, source, limit):
             if nxt <= limit and dist[u] > nxt:
                 dist[u] = nxt
                 pred[u] = v
-                _sift_up(hd, hi, size, nxt, u)
-                size += 1
+                k = slot[u]
+                if k < 0:
+                    k = size
+                    size += 1
+                _sift_up(hd, hi, slot, k, nxt, u)
     return dist, pred
 
 
