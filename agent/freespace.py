@@ -198,6 +198,10 @@ class FreeSpace:
         """The last field computed, with what it was computed from (a caller often asks for
         the same one again within a tick: a view path, then a path into the GES)."""
         self._edge_len = _OFFSET_LEN * self.cell  # the 26 neighbour edges' lengths
+        reach = int(np.ceil(self.params.snap_radius / self.cell)) + 1
+        r = np.arange(-reach, reach + 1)
+        self._snap_offsets = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
+        """The cells ``_snap`` looks at, around the point's own, in the order it tries them."""
         self.rebuild()
 
     # ------------------------------------------------------------------ layout
@@ -238,7 +242,14 @@ class FreeSpace:
         return np.asarray(ijk, np.int64) @ self.strides
 
     def cell_centers(self, flat: np.ndarray) -> np.ndarray:
-        ijk = np.stack(np.unravel_index(np.asarray(flat, np.int64), self.shape), axis=-1)
+        q = np.asarray(flat, np.int64)
+        if q.size and (q.min() < 0 or q.max() >= self.trav.size):
+            raise ValueError("cell index out of range")
+        _, sy, sz = self.shape
+        ijk = np.empty(q.shape + (3,), np.int64)
+        ijk[..., 0] = q // (sy * sz)
+        ijk[..., 1] = q // sz % sy
+        ijk[..., 2] = q % sz
         return self.origin + (ijk + 0.5) * self.cell
 
     def cell_of_points(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -286,14 +297,11 @@ class FreeSpace:
         The radius is generous because a hovering UAV sits in a small unknown bubble: its
         scanner's vertical fan leaves the voxels right above and below it unseen, and the
         inflation of unknown space then keeps its nearest traversable cell about 0.6 m away."""
-        reach = int(np.ceil(self.params.snap_radius / self.cell)) + 1
         base = np.floor((point - self.origin) / self.cell).astype(np.int64)
-        r = np.arange(-reach, reach + 1)
-        offs = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
-        ijk = base + offs
+        ijk = base + self._snap_offsets
         ok = np.all((ijk >= 0) & (ijk < self.shape_arr), axis=1)
         ijk = ijk[ok]
-        ijk = ijk[self.trav[tuple(ijk.T)]]
+        ijk = ijk[self.trav.reshape(-1)[ijk @ self.strides]]
         if ijk.size == 0:
             return -1
         centres = self.origin + (ijk + 0.5) * self.cell

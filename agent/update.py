@@ -122,6 +122,11 @@ class GraphUpdater:
             np.minimum((np.arange(n) * free.cv + free.cv / 2) // vmap.vpg, g - 1).astype(np.int64)
             for n, g in zip(free.shape, vmap.ges_shape, strict=True)
         ]
+        self._ges_first = [np.searchsorted(c, np.arange(g), side="left")
+                           for c, g in zip(self._cell_ges, vmap.ges_shape, strict=True)]
+        self._ges_stop = [np.searchsorted(c, np.arange(g), side="right")
+                          for c, g in zip(self._cell_ges, vmap.ges_shape, strict=True)]
+        """Per axis and GES index: the planning cells whose centre lies in it, [first, stop)."""
         self._half_diag = float(np.sqrt(3.0) * vmap.ges_size / 2)
 
     # ================================================================= public
@@ -258,9 +263,9 @@ class GraphUpdater:
     def _checksum(self, fld: DistanceField) -> int:
         """Sum of trav versions over the GES the window covers: versions only grow, so an
         unchanged sum means no cell in the window changed."""
-        lo = self._ges_of_cells(np.array([self.free.flat_of(fld.lo)]))[0]
-        top = np.maximum(fld.hi - 1, fld.lo)
-        hi = self._ges_of_cells(np.array([self.free.flat_of(top)]))[0] + 1
+        cg, top = self._cell_ges, np.maximum(fld.hi - 1, fld.lo)
+        lo = [int(cg[a][fld.lo[a]]) for a in range(3)]
+        hi = [int(cg[a][top[a]]) + 1 for a in range(3)]
         return int(self._trav_version[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]].sum())
 
     def _edge_length(self, start: np.ndarray, end: np.ndarray, chamfer: float) -> float:
@@ -375,16 +380,15 @@ class GraphUpdater:
     # ============================================================== frontiers
     def _ges_cells(self, ges: Ges) -> np.ndarray:
         """Traversable planning cells whose centre lies in ``ges`` (global flat indices)."""
-        sl = []
-        for a in range(3):
-            lo = int(np.searchsorted(self._cell_ges[a], ges[a], side="left"))
-            hi = int(np.searchsorted(self._cell_ges[a], ges[a], side="right"))
-            sl.append(slice(lo, hi))
-        sub = self.free.trav[sl[0], sl[1], sl[2]]
-        local = np.argwhere(sub)
+        lo = [int(self._ges_first[a][ges[a]]) for a in range(3)]
+        hi = [int(self._ges_stop[a][ges[a]]) for a in range(3)]
+        local = np.flatnonzero(self.free.trav[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]])
         if local.size == 0:
             return np.zeros(0, np.int64)
-        return self.free.flat_of(local + np.array([s.start for s in sl]))
+        sy, sz = hi[1] - lo[1], hi[2] - lo[2]
+        st = self.free.strides
+        return ((local // (sy * sz) + lo[0]) * st[0] + ((local // sz) % sy + lo[1]) * st[1]
+                + local % sz + lo[2])
 
     def _hf_cost(self, fld: DistanceField, ges: Ges) -> tuple[float, int] | None:
         """(weight, entry cell) of the HF edge from the field's source to ``ges``, if any."""
