@@ -90,6 +90,7 @@ class VoxelMap:
         extent = (self.box_max - self.origin) / self.voxel
         nx, ny, nz = (int(np.ceil(e - 1e-6)) for e in extent)
         self.shape = (nx, ny, nz)
+        self._shape_arr = np.asarray(self.shape)
         self.top = self.origin + np.asarray(self.shape) * self.voxel
         """Far corner of the voxel grid (the box's, to within a voxel)."""
         self.grid = np.zeros(self.shape, np.uint8)
@@ -107,6 +108,9 @@ class VoxelMap:
         self._n_occ = np.zeros(self.n_ges, np.int64)
         self._stages = np.zeros(self.ges_shape, np.int8)
         self._stages_flat = self._stages.reshape(-1)
+        self.stage_version = 0
+        """Bumped whenever a GES's stage changes."""
+        self._frontiers: tuple[int, list[Ges]] | None = None  # (stage_version, frontiers())
         self._is_frontier = np.zeros(self.size, bool)
         """Per flat voxel: UNKNOWN with a FREE face neighbour (a frontier voxel of its GES)."""
         self._n_frontier = np.zeros(self.n_ges, np.int64)
@@ -124,9 +128,9 @@ class VoxelMap:
     def voxel_of_points(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Flat voxel index of each point and a mask of the points inside the box."""
         v = np.floor((np.asarray(points, np.float64) - self.origin) / self.voxel).astype(np.int64)
-        inside = np.all((v >= 0) & (v < np.asarray(self.shape)), axis=-1)
-        v = np.where(inside[..., None], v, 0)
-        return np.ravel_multi_index(tuple(np.moveaxis(v, -1, 0)), self.shape), inside
+        inside = np.all((v >= 0) & (v < self._shape_arr), axis=-1)
+        flat = (v[..., 0] * self.shape[1] + v[..., 1]) * self.shape[2] + v[..., 2]
+        return np.where(inside, flat, 0), inside
 
     def ges_of_flat(self, flat: np.ndarray) -> np.ndarray:
         """Flat GES index of flat voxel indices."""
@@ -234,11 +238,11 @@ class VoxelMap:
         )
         new[explored] = EXPLORED
         check = np.flatnonzero((new == FRONTIER) & (self._n_free[touched] > 0))
-        for i in check:
-            if self._sealed(int(touched[i])):
-                new[i] = INFEASIBLE
+        new[check[self._sealed_many(touched[check])]] = INFEASIBLE
         moved = np.flatnonzero(new != st)
-        self._stages_flat[touched[moved]] = new[moved]
+        if moved.size:
+            self._stages_flat[touched[moved]] = new[moved]
+            self.stage_version += 1
         return dict(zip(self._ges_tuples(touched[moved]), new[moved].tolist(), strict=True))
 
     def _sealed(self, g: int) -> bool:
@@ -250,8 +254,12 @@ class VoxelMap:
         already holds FREE voxels, so a GES first seen as a bare wall surface (all its observed
         voxels occupied) is not condemned before anyone has looked into it.
         """
+        return bool(self._sealed_many(np.array([g]))[0])
+
+    def _sealed_many(self, g: np.ndarray) -> np.ndarray:
+        """``_sealed`` of each flat GES index of ``g``."""
         known = self._n_free[g] + self._n_occ[g]
-        return bool(known < self._ges_total[g] and self._n_frontier[g] == 0)
+        return (known < self._ges_total[g]) & (self._n_frontier[g] == 0)
 
     def frontier_voxels(self, ges: Ges) -> np.ndarray:
         """Centres (m, 3) of the unknown voxels of the GES that can still be observed: those
@@ -306,6 +314,7 @@ class VoxelMap:
         if cur in (EXPLORED, INFEASIBLE) or stage <= cur:
             return False
         self._stages[key] = stage
+        self.stage_version += 1
         return True
 
     @property
@@ -325,7 +334,13 @@ class VoxelMap:
         return out
 
     def frontiers(self) -> list[Ges]:
-        return [(int(a), int(b), int(c)) for a, b, c in np.argwhere(self._stages == FRONTIER)]
+        """The FRONTIER GES in index order (a new list: the last one is kept until a stage
+        changes)."""
+        if self._frontiers is None or self._frontiers[0] != self.stage_version:
+            found = np.argwhere(self._stages == FRONTIER)
+            self._frontiers = (self.stage_version,
+                               [(int(a), int(b), int(c)) for a, b, c in found])
+        return list(self._frontiers[1])
 
     def known_fraction(self, ges: Ges) -> float:
         g = self._ges_flat(ges)

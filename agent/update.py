@@ -118,6 +118,7 @@ class GraphUpdater:
         self._attempted: dict[Ges, int] = {}
         self._unlinked: dict[int, int] = {}  # H id -> link version at last attempt (-1 never)
         self._last_stages = vmap.stages().copy()
+        self._last_stage_version = vmap.stage_version
         self._cell_ges = [  # GES index of each planning cell, per axis (by the cell centre)
             np.minimum((np.arange(n) * free.cv + free.cv / 2) // vmap.vpg, g - 1).astype(np.int64)
             for n, g in zip(free.shape, vmap.ges_shape, strict=True)
@@ -202,22 +203,24 @@ class GraphUpdater:
                 closed.append(change.closed)
         return np.concatenate(closed) if closed else np.zeros(0, np.int64)
 
-    def _ges_of_cells(self, cells: np.ndarray) -> np.ndarray:
-        ijk = np.unravel_index(cells, self.free.shape)
-        return np.stack([self._cell_ges[a][ijk[a]] for a in range(3)], axis=1).astype(np.int64)
-
     def _note_change(self, change: FreeChange) -> None:
-        """Bump the versions of GES whose cells changed (and, for linking, their neighbours)."""
+        """Bump the versions of GES whose cells changed (and, for linking, their neighbours);
+        masks over flat GES indices, not np.unique(axis=0): far cheaper."""
         cells = np.concatenate([change.opened, change.closed])
-        shape = self.vmap.ges_shape
-        hit = np.zeros(self.vmap.n_ges, bool)  # a mask, not np.unique(axis=0): far cheaper
-        hit[np.ravel_multi_index(tuple(self._ges_of_cells(cells).T), shape)] = True
+        gx, gy, gz = self.vmap.ges_shape
+        _, sy, sz = self.free.shape
+        cg = self._cell_ges
+        hit = np.zeros(self.vmap.n_ges, bool)
+        hit[(cg[0][cells // (sy * sz)] * gy + cg[1][cells // sz % sy]) * gz
+            + cg[2][cells % sz]] = True
         self._trav_version.reshape(-1)[hit] += 1
-        ges = np.stack(np.unravel_index(np.flatnonzero(hit), shape), axis=1)
-        nb = (ges[:, None, :] + _AROUND[None, :, :]).reshape(-1, 3)
-        nb = nb[np.all((nb >= 0) & (nb < np.asarray(shape)), axis=1)]
+        g = np.flatnonzero(hit)
+        gi = g[:, None] // (gy * gz) + _AROUND[None, :, 0]
+        gj = g[:, None] // gz % gy + _AROUND[None, :, 1]
+        gk = g[:, None] % gz + _AROUND[None, :, 2]
+        ok = (gi >= 0) & (gi < gx) & (gj >= 0) & (gj < gy) & (gk >= 0) & (gk < gz)
         near = np.zeros(self.vmap.n_ges, bool)
-        near[np.ravel_multi_index(tuple(nb.T), shape)] = True
+        near[((gi * gy + gj) * gz + gk)[ok]] = True
         self._link_version.reshape(-1)[near] += 1
 
     def _bump_near(self, point: np.ndarray, radius: float) -> None:
@@ -421,6 +424,9 @@ class GraphUpdater:
 
     def _drop_finished(self, report: StepReport) -> None:
         """Remove F nodes of GES that became EXPLORED or INFEASIBLE; note new frontiers."""
+        if self.vmap.stage_version == self._last_stage_version:
+            return  # no stage moved
+        self._last_stage_version = self.vmap.stage_version
         cur = self.vmap.stages()
         moved = np.argwhere(cur != self._last_stages)
         self._last_stages = cur.copy()
@@ -443,7 +449,7 @@ class GraphUpdater:
         p = self.params
         for ges in self.vmap.frontiers():
             version = int(self._link_version[ges])
-            if self.graph.frontier_of(ges) is not None or self._attempted.get(ges) == version:
+            if self._attempted.get(ges) == version or self.graph.frontier_of(ges) is not None:
                 continue
             self._attempted[ges] = version
             if self._ges_cells(ges).size == 0:
