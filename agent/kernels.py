@@ -292,6 +292,30 @@ def _cell_counts(vgrid, nx, ny, nz, cv, ci, cj, ck):
 
 
 @njit(cache=True, nogil=True)
+def _sorted(a):
+    """``np.sort`` of non-negative int64 ``a`` (a new array): LSD radix, 11-bit digits, several
+    times faster than numba's quicksort on the few thousand voxel keys of a scan."""
+    if a.size < 64:
+        return np.sort(a)
+    out, tmp = a.copy(), np.empty(a.size, np.int64)
+    count = np.empty(2049, np.int64)
+    top, shift = a.max(), 0
+    while (top >> shift) > 0:
+        count[:] = 0
+        for x in out:
+            count[((x >> shift) & 2047) + 1] += 1
+        for b in range(2048):
+            count[b + 1] += count[b]
+        for x in out:
+            d = (x >> shift) & 2047
+            tmp[count[d]] = x
+            count[d] += 1
+        out, tmp = tmp, out
+        shift += 11
+    return out
+
+
+@njit(cache=True, nogil=True)
 def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reach, bad_p,
                 kernel_p, inner_p, mark, trav):
     """``FreeSpace.update`` on flat views of its arrays: recount the planning cells holding the
@@ -308,7 +332,13 @@ def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reac
         v = voxels[i]
         ix, rest = v // (ny * nz), v % (ny * nz)
         cells[i] = ((ix // cv) * cy + (rest // nz) // cv) * cz + (rest % nz) // cv
-    cells = np.unique(cells)
+    cells = _sorted(cells)
+    n_cells = 0
+    for c in cells:  # np.unique's values
+        if n_cells == 0 or cells[n_cells - 1] != c:
+            cells[n_cells] = c
+            n_cells += 1
+    cells = cells[:n_cells]
     changed = np.empty(cells.size, np.int64)  # padded index of cells whose clearness changed
     now_clear = np.empty(cells.size, np.bool_)
     n_changed = 0
@@ -419,7 +449,7 @@ def commit_states(flat, obs, grid, shape, vpg, ges_shape, is_frontier, n_frontie
         if obs[a] > grid[flat[a]]:
             key[n] = flat[a] * 4 + obs[a]
             n += 1
-    key = np.sort(key[:n])
+    key = _sorted(key[:n])
     idx = np.empty(n, np.int64)
     st = np.empty(n, np.uint8)
     m = 0

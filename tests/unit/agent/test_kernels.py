@@ -226,3 +226,18 @@ def test_frontier_voxels_match_the_dilation_while_the_map_grows() -> None:
                 assert vm.frontier_count(ges) == len(want), ges
                 counts.append(len(want))
     assert max(counts) > 0 and min(counts) == 0
+
+
+def test_radix_sort_sorts_like_numpy() -> None:
+    """The commit's and the grid update's sort: every size around the radix threshold, keys of
+    one to five 11-bit digits, repeats and a zero-only array."""
+    from agent.kernels import _sorted
+
+    rng = np.random.default_rng(5)
+    for n in (0, 1, 63, 64, 65, 500, 5000):
+        for top in (1, 2047, 2048, 1 << 26, 1 << 50):
+            a = rng.integers(0, top, n).astype(np.int64)
+            got = _sorted(a)
+            np.testing.assert_array_equal(got, np.sort(a))
+            assert got is not a and got.dtype == np.int64
+    np.testing.assert_array_equal(_sorted(np.zeros(100, np.int64)), np.zeros(100, np.int64))
