@@ -115,6 +115,7 @@ class Explorer(TargetFlight):
         self.target_ges: tuple[int, int, int] | None = None
         self.path = np.zeros((0, 3), np.float32)
         self._flown, self._flown_of, self._held = self.path, self.path, None
+        self._clear_from = None
         self._chosen_from: _Choice | None = None
         self._pending = _Pending()
         self._unreachable: dict[tuple[int, int, int], int] = {}

@@ -67,6 +67,8 @@ class TargetFlight:
     _flown: np.ndarray
     _flown_of: np.ndarray
     _held: np.ndarray | None
+    _clear_from: tuple[np.ndarray, int, int] | None
+    """(commanded path, grid version, first waypoint): that path's rest from there was clear."""
 
     def _changed_ges(self, ges: Ges) -> None:
         """Tell the peers of ``ges``'s new stage through the next batch (the explorer's)."""
@@ -135,13 +137,20 @@ class TargetFlight:
             return True
         pts = flown.astype(np.float64)
         ahead = int(np.argmin(np.linalg.norm(pts - position, axis=1)))
-        rest = pts[max(ahead - 1, 1):]
+        first = max(ahead - 1, 1)
+        rest = pts[first:]
         if len(rest) < 2:
+            return True
+        known = self._clear_from  # each segment is sampled alone: a clear rest stays clear
+        if known is not None and known[0] is flown and known[1] == self.free.version \
+                and first >= known[2]:
             return True
         seg = np.diff(rest, axis=0)
         n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / PATH_CHECK_STEP).astype(np.int64), 1)
-        return polyline_traversable(np.ascontiguousarray(rest), n, self.free.origin,
-                                    float(self.free.cell), self.free.trav)
+        clear = polyline_traversable(np.ascontiguousarray(rest), n, self.free.origin,
+                                     float(self.free.cell), self.free.trav)
+        self._clear_from = (flown, self.free.version, first) if clear else None
+        return clear
 
     def _plan(self, position: np.ndarray) -> bool:
         """Path toward the target GES; False when there is none.
