@@ -14,50 +14,6 @@ NO_PRED = -9999
 """Predecessor of the source and of unreached nodes (scipy.sparse.csgraph's value)."""
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _heap_before(d1: float, i1: int, d2: float, i2: int) -> bool:
-    """Pop order of the queue: nearer first, and among equal distances the higher node index
-    first (scipy's dijkstra pops the largest (-distance, index) pair of a max-heap)."""
-    return d1 < d2 or (d1 == d2 and i1 > i2)
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _sift_up(hd, hi, slot, k, d, i):
-    """Place (d, i) at slot ``k`` of the heap or above it; ``slot`` follows each node."""
-    while k > 0:
-        parent = (k - 1) >> 1
-        if not _heap_before(d, i, hd[parent], hi[parent]):
-            break
-        hd[k] = hd[parent]
-        hi[k] = hi[parent]
-        slot[hi[k]] = k
-        k = parent
-    hd[k] = d
-    hi[k] = i
-    slot[i] = k
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _sift_down(hd, hi, slot, size, d, i):
-    """Place (d, i) at the root of a heap of ``size`` entries or below it."""
-    k = 0
-    while True:
-        c = 2 * k + 1
-        if c >= size:
-            break
-        if c + 1 < size and _heap_before(hd[c + 1], hi[c + 1], hd[c], hi[c]):
-            c += 1
-        if not _heap_before(hd[c], hi[c], d, i):
-            break
-        hd[k] = hd[c]
-        hi[k] = hi[c]
-        slot[hi[k]] = k
-        k = c
-    hd[k] = d
-    hi[k] = i
-    slot[i] = k
-
-
 @njit(cache=True, nogil=True)
 def window_dijkstra(where, ids, offsets, weights, source, limit):
     """Single-source shortest paths over the traversable cells of a padded window.
@@ -66,41 +22,80 @@ def window_dijkstra(where, ids, offsets, weights, source, limit):
     (-1 where none); ``offsets``/``weights``: the 26 neighbour offsets in the padded layout and
     their lengths, in the order the sparse graph listed them. Same result as scipy's
     ``dijkstra(..., limit=limit, return_predecessors=True)`` on that graph: the same queue
-    order, so the same predecessors wherever shortest paths tie.
+    order (nearer first, among equal distances the higher node index first: scipy pops the
+    largest (-distance, index) pair of a max-heap), so the same predecessors wherever shortest
+    paths tie.
+
+    The queue is one FIFO per distinct edge length, not a heap: the distances popped never
+    decrease, so what enters a FIFO over edges of one length never decreases either, and the
+    nearest entry is at one of the FIFOs' heads. All entries at that distance are taken at
+    once (relaxing them queues only farther ones) and scanned by node index, descending.
+    Stale entries (the node got nearer since) are skipped, as scipy skips them.
     """
     n = where.size
     dist = np.full(n, np.inf)
     pred = np.full(n, NO_PRED, np.int32)
-    # One entry per queued node, moved up when the node gets nearer (scipy queues a new one
-    # and skips the stale): the queue's order is a total one, so the pops are the same.
-    hd = np.empty(n, np.float64)
-    hi = np.empty(n, np.int32)
-    slot = np.full(n, -1, np.int32)  # each queued node's heap slot, -1 when not queued
+    m = offsets.size
+    lengths = np.unique(weights)
+    nq = lengths.size
+    fifo = np.zeros(m, np.int64)  # the FIFO of each neighbour offset
+    head = np.zeros(nq, np.int64)  # first each FIFO's size, then its head in qd / qi
+    for j in range(m):
+        for q in range(nq):
+            if weights[j] == lengths[q]:
+                fifo[j] = q
+                head[q] += n  # a node enters FIFO q at most once per neighbour of its length
+    qd = np.empty(1 + head.sum(), np.float64)
+    qi = np.empty(1 + head.sum(), np.int32)
+    start = 0
+    for q in range(nq):
+        start, head[q] = start + head[q], start
+    tail = head.copy()
+    group = np.empty(n, np.int32)
     dist[source] = 0.0
-    hd[0] = 0.0
-    hi[0] = source
-    slot[source] = 0
-    size = 1
-    while size > 0:
-        d, v = hd[0], hi[0]
-        slot[v] = -1
-        size -= 1
-        if size > 0:
-            _sift_down(hd, hi, slot, size, hd[size], hi[size])
-        base = where[v]
-        for j in range(offsets.size):
-            u = ids[base + offsets[j]]
-            if u < 0:
-                continue
-            nxt = d + weights[j]
-            if nxt <= limit and dist[u] > nxt:
-                dist[u] = nxt
-                pred[u] = v
-                k = slot[u]
-                if k < 0:
-                    k = size
-                    size += 1
-                _sift_up(hd, hi, slot, k, nxt, u)
+    qd[tail[0]] = 0.0
+    qi[tail[0]] = source
+    tail[0] += 1
+    while True:
+        d = np.inf
+        for q in range(nq):
+            if head[q] < tail[q] and qd[head[q]] < d:
+                d = qd[head[q]]
+        if d == np.inf:
+            break
+        g = 0
+        for q in range(nq):
+            h = head[q]
+            while h < tail[q] and qd[h] == d:
+                if dist[qi[h]] == d:  # else stale
+                    group[g] = qi[h]
+                    g += 1
+                h += 1
+            head[q] = h
+        if g > 32:
+            group[:g] = np.sort(group[:g])[::-1]
+        else:
+            for a in range(1, g):  # insertion sort, descending
+                u, k = group[a], a
+                while k > 0 and group[k - 1] < u:
+                    group[k] = group[k - 1]
+                    k -= 1
+                group[k] = u
+        for a in range(g):
+            v = group[a]
+            base = where[v]
+            for j in range(m):
+                u = ids[base + offsets[j]]
+                if u < 0:
+                    continue
+                nxt = d + weights[j]
+                if dist[u] > nxt and nxt <= limit:
+                    dist[u] = nxt
+                    pred[u] = v
+                    q = fifo[j]
+                    qd[tail[q]] = nxt
+                    qi[tail[q]] = u
+                    tail[q] += 1
     return dist, pred
 
 

@@ -164,6 +164,27 @@ def test_window_dijkstra_matches_scipy_on_the_sparse_graph() -> None:
     assert checked > 50000
 
 
+
+def test_window_dijkstra_matches_scipy_in_open_space() -> None:
+    """A solid block of traversable cells: distances tie in large groups (the kernel takes
+    them together, ordered by node index), with and without a limit, pillars included."""
+    fs = FreeSpace(VoxelMap(MAZE.map), MAZE.free)
+    fs.trav[4:44, 4:44, 2:9] = True
+    fs.trav[10:12, 10:30, 2:9] = False  # a wall to go round
+    fs.trav[20, 20, :] = False
+    start = fs.cell_centers(np.array([int(fs.flat_of(np.array([24, 24, 5])))]))[0]
+    source = fs._snap(start)
+    assert source >= 0
+    for limit in (2.0, 6.0, np.inf):
+        lo, hi = (fs._window(start[None, :], limit) if np.isfinite(limit)
+                  else (np.zeros(3, np.int64), fs.shape_arr.copy()))
+        got = fs._compute_field(start, lo, hi, limit)
+        cells, dist, pred = window_field(fs, source, lo, hi, limit)
+        np.testing.assert_array_equal(got.cells, cells)
+        np.testing.assert_array_equal(got.dist, dist.astype(np.float32))
+        np.testing.assert_array_equal(got.pred, pred)
+        assert np.isfinite(dist).sum() > 1000
+
 def test_traversal_lists_the_voxels_the_numpy_traversal_listed() -> None:
     """Same voxels in the same order, for rays of every length and direction, rays leaving the
     box, rays along voxel faces and axes, and an origin outside the box."""
