@@ -202,6 +202,7 @@ class FreeSpace:
         r = np.arange(-reach, reach + 1)
         self._snap_offsets = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
         """The cells ``_snap`` looks at, around the point's own, in the order it tries them."""
+        self._snap_flat = self._snap_offsets @ self.strides
         self.rebuild()
 
     # ------------------------------------------------------------------ layout
@@ -298,10 +299,14 @@ class FreeSpace:
         scanner's vertical fan leaves the voxels right above and below it unseen, and the
         inflation of unknown space then keeps its nearest traversable cell about 0.6 m away."""
         base = np.floor((point - self.origin) / self.cell).astype(np.int64)
-        ijk = base + self._snap_offsets
-        ok = np.all((ijk >= 0) & (ijk < self.shape_arr), axis=1)
-        ijk = ijk[ok]
-        ijk = ijk[self.trav.reshape(-1)[ijk @ self.strides]]
+        reach = self._snap_offsets[-1]
+        if np.all(base - reach >= 0) and np.all(base + reach < self.shape_arr):  # inside
+            ijk = base + self._snap_offsets[
+                self.trav.reshape(-1)[int(base @ self.strides) + self._snap_flat]]
+        else:
+            ijk = base + self._snap_offsets
+            ijk = ijk[np.all((ijk >= 0) & (ijk < self.shape_arr), axis=1)]
+            ijk = ijk[self.trav.reshape(-1)[ijk @ self.strides]]
         if ijk.size == 0:
             return -1
         centres = self.origin + (ijk + 0.5) * self.cell

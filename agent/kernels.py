@@ -112,12 +112,14 @@ def window_nodes(trav, lo, hi, strides):
     n = 0
     for i in range(sx):
         for j in range(sy):
+            row = trav[lo[0] + i, lo[1] + j]
+            p = ((i + 1) * py + j + 1) * pz + 1  # the padded index of (i, j, 0)
+            c = (lo[0] + i) * strides[0] + (lo[1] + j) * strides[1] + lo[2]
             for k in range(sz):
-                if trav[lo[0] + i, lo[1] + j, lo[2] + k]:
-                    p = ((i + 1) * py + j + 1) * pz + k + 1
-                    ids[p] = n
-                    where[n] = p
-                    cells[n] = (lo[0] + i) * strides[0] + (lo[1] + j) * strides[1] + lo[2] + k
+                if row[lo[2] + k]:
+                    ids[p + k] = n
+                    where[n] = p + k
+                    cells[n] = c + k
                     n += 1
     return where[:n], ids, cells[:n]
 

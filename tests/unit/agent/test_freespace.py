@@ -295,3 +295,42 @@ def test_a_field_asked_again_is_reused_until_the_map_changes() -> None:
             vm.apply(np.array([vm.size - 1]), np.array([OCCUPIED], np.uint8))
             assert fs.shortest_paths(origin, 3.0) is not before
     assert np.isfinite(first.dist).sum() > 10
+
+
+def _reference_snap(fs: FreeSpace, point: np.ndarray) -> int:
+    """``FreeSpace._snap`` as it was: the offsets built, bounds-tested and looked up per call."""
+    reach = int(np.ceil(fs.params.snap_radius / fs.cell)) + 1
+    base = np.floor((point - fs.origin) / fs.cell).astype(np.int64)
+    r = np.arange(-reach, reach + 1)
+    ijk = base + np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
+    ijk = ijk[np.all((ijk >= 0) & (ijk < fs.shape_arr), axis=1)]
+    ijk = ijk[fs.trav[tuple(ijk.T)]]
+    if ijk.size == 0:
+        return -1
+    centres = fs.origin + (ijk + 0.5) * fs.cell
+    d = np.linalg.norm(centres - point, axis=1)
+    for i in np.argsort(d, kind="stable")[:12]:
+        if d[i] > fs.params.snap_radius + 1e-9:
+            break
+        if d[i] <= fs.cell or not fs._hop_blocked(point, centres[i]):
+            return int(fs.flat_of(ijk[i]))
+    return -1
+
+
+def test_snap_is_the_reference_snap_inside_and_at_the_grid_edges() -> None:
+    from agent.synthetic_maze import BOX_MAX, BOX_MIN
+
+    vm, fs = planning(explorer_params(BOX_MIN, BOX_MAX))  # tall enough for a whole snap cube
+    rng = np.random.default_rng(3)
+    fs.trav[...] = rng.random(fs.shape) < 0.05
+    vm.grid[...] = np.where(rng.random(vm.shape) < 0.02, OCCUPIED, FREE)
+    lo, hi = fs.origin, fs.origin + fs.shape_arr * fs.cell
+    points = np.vstack([rng.uniform(lo, hi, (150, 3)),  # anywhere, so some near a face
+                        rng.uniform(lo, lo + 0.6, (50, 3)), rng.uniform(hi - 0.6, hi, (50, 3))])
+    got = [fs._snap(p) for p in points]
+    assert got == [_reference_snap(fs, p) for p in points]
+    assert sum(g >= 0 for g in got) > 50 and -1 in got
+    reach = fs._snap_offsets[-1]
+    base = np.floor((points - fs.origin) / fs.cell)
+    inside = np.all((base - reach >= 0) & (base + reach < fs.shape_arr), axis=1)
+    assert inside.sum() > 30 and (~inside).sum() > 30  # both ways of listing the cube
