@@ -411,3 +411,26 @@ def test_a_uav_that_must_dwell_comes_back_to_its_viewpoint():
     assert len(flown) == 2 and np.allclose(flown[0], beyond) and np.allclose(flown[1], viewpoint)
     ex._hold(beyond)
     assert ex._commanded() is flown  # held once: no run-on again, no new path
+
+
+def test_the_path_check_sees_cells_closed_after_it_found_the_path_clear():
+    """``_path_clear`` keeps that a path's rest was clear while the path and the grid stay the
+    same: a rest further on is then clear too; a grid change or a UAV back behind makes it look
+    again."""
+    ex = explorer()
+    fs = ex.free
+    fs.trav[2:38, 2:38, 3:7] = True
+    fs.version += 1
+    ex.path = np.array([[1.0, 1.0, Z], [3.0, 1.0, Z], [5.0, 1.0, Z], [7.0, 1.0, Z]], np.float32)
+    assert ex._path_clear(np.array([1.0, 1.0, Z]))
+    assert ex._path_clear(np.array([5.0, 1.0, Z]))  # further on: clear again
+    fs.trav[30, 5, 5] = False  # the last segment, cell (6.0-6.2, 1.0-1.2)
+    fs.version += 1
+    assert not ex._path_clear(np.array([5.0, 1.0, Z]))
+    fs.trav[30, 5, 5] = True
+    fs.version += 1
+    assert ex._path_clear(np.array([5.0, 1.0, Z]))
+    fs.trav[20, 5, 5] = False  # the 3-5 m segment: behind a UAV at 7 m (checked from 5 m on)
+    fs.version += 1
+    assert ex._path_clear(np.array([7.0, 1.0, Z]))
+    assert not ex._path_clear(np.array([3.0, 1.0, Z]))  # back behind it: looked at again
