@@ -14,46 +14,6 @@ NO_PRED = -9999
 """Predecessor of the source and of unreached nodes (scipy.sparse.csgraph's value)."""
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _heap_before(d1: float, i1: int, d2: float, i2: int) -> bool:
-    """Pop order of the queue: nearer first, and among equal distances the higher node index
-    first (scipy's dijkstra pops the largest (-distance, index) pair of a max-heap)."""
-    return d1 < d2 or (d1 == d2 and i1 > i2)
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _sift_up(hd, hi, k, d, i):
-    """Place (d, i) at slot ``k`` of the heap or above it."""
-    while k > 0:
-        parent = (k - 1) >> 1
-        if not _heap_before(d, i, hd[parent], hi[parent]):
-            break
-        hd[k] = hd[parent]
-        hi[k] = hi[parent]
-        k = parent
-    hd[k] = d
-    hi[k] = i
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _sift_down(hd, hi, size, d, i):
-    """Place (d, i) at the root of a heap of ``size`` entries or below it."""
-    k = 0
-    while True:
-        c = 2 * k + 1
-        if c >= size:
-            break
-        if c + 1 < size and _heap_before(hd[c + 1], hi[c + 1], hd[c], hi[c]):
-            c += 1
-        if not _heap_before(hd[c], hi[c], d, i):
-            break
-        hd[k] = hd[c]
-        hi[k] = hi[c]
-        k = c
-    hd[k] = d
-    hi[k] = i
-
-
 @njit(cache=True, nogil=True)
 def window_dijkstra(where, ids, offsets, weights, source, limit):
     """Single-source shortest paths over the traversable cells of a padded window.
@@ -62,37 +22,80 @@ def window_dijkstra(where, ids, offsets, weights, source, limit):
     (-1 where none); ``offsets``/``weights``: the 26 neighbour offsets in the padded layout and
     their lengths, in the order the sparse graph listed them. Same result as scipy's
     ``dijkstra(..., limit=limit, return_predecessors=True)`` on that graph: the same queue
-    order, so the same predecessors wherever shortest paths tie.
+    order (nearer first, among equal distances the higher node index first: scipy pops the
+    largest (-distance, index) pair of a max-heap), so the same predecessors wherever shortest
+    paths tie.
+
+    The queue is one FIFO per distinct edge length, not a heap: the distances popped never
+    decrease, so what enters a FIFO over edges of one length never decreases either, and the
+    nearest entry is at one of the FIFOs' heads. All entries at that distance are taken at
+    once (relaxing them queues only farther ones) and scanned by node index, descending.
+    Stale entries (the node got nearer since) are skipped, as scipy skips them.
     """
     n = where.size
     dist = np.full(n, np.inf)
     pred = np.full(n, NO_PRED, np.int32)
-    # Each node is scanned once and queues at most one entry per neighbour: the queue never
-    # outgrows 1 + 26 n (fixed arrays: growing them in the loop costs numba refcounting).
-    hd = np.empty(1 + offsets.size * n, np.float64)
-    hi = np.empty(1 + offsets.size * n, np.int64)
+    m = offsets.size
+    lengths = np.unique(weights)
+    nq = lengths.size
+    fifo = np.zeros(m, np.int64)  # the FIFO of each neighbour offset
+    head = np.zeros(nq, np.int64)  # first each FIFO's size, then its head in qd / qi
+    for j in range(m):
+        for q in range(nq):
+            if weights[j] == lengths[q]:
+                fifo[j] = q
+                head[q] += n  # a node enters FIFO q at most once per neighbour of its length
+    qd = np.empty(1 + head.sum(), np.float64)
+    qi = np.empty(1 + head.sum(), np.int32)
+    start = 0
+    for q in range(nq):
+        start, head[q] = start + head[q], start
+    tail = head.copy()
+    group = np.empty(n, np.int32)
     dist[source] = 0.0
-    hd[0] = 0.0
-    hi[0] = source
-    size = 1
-    while size > 0:
-        d, v = hd[0], hi[0]
-        size -= 1
-        if size > 0:
-            _sift_down(hd, hi, size, hd[size], hi[size])
-        if dist[v] < d:
-            continue  # a stale entry: v was reached nearer after this was queued
-        base = where[v]
-        for j in range(offsets.size):
-            u = ids[base + offsets[j]]
-            if u < 0:
-                continue
-            nxt = d + weights[j]
-            if nxt <= limit and dist[u] > nxt:
-                dist[u] = nxt
-                pred[u] = v
-                _sift_up(hd, hi, size, nxt, u)
-                size += 1
+    qd[tail[0]] = 0.0
+    qi[tail[0]] = source
+    tail[0] += 1
+    while True:
+        d = np.inf
+        for q in range(nq):
+            if head[q] < tail[q] and qd[head[q]] < d:
+                d = qd[head[q]]
+        if d == np.inf:
+            break
+        g = 0
+        for q in range(nq):
+            h = head[q]
+            while h < tail[q] and qd[h] == d:
+                if dist[qi[h]] == d:  # else stale
+                    group[g] = qi[h]
+                    g += 1
+                h += 1
+            head[q] = h
+        if g > 32:
+            group[:g] = np.sort(group[:g])[::-1]
+        else:
+            for a in range(1, g):  # insertion sort, descending
+                u, k = group[a], a
+                while k > 0 and group[k - 1] < u:
+                    group[k] = group[k - 1]
+                    k -= 1
+                group[k] = u
+        for a in range(g):
+            v = group[a]
+            base = where[v]
+            for j in range(m):
+                u = ids[base + offsets[j]]
+                if u < 0:
+                    continue
+                nxt = d + weights[j]
+                if dist[u] > nxt and nxt <= limit:
+                    dist[u] = nxt
+                    pred[u] = v
+                    q = fifo[j]
+                    qd[tail[q]] = nxt
+                    qi[tail[q]] = u
+                    tail[q] += 1
     return dist, pred
 
 
@@ -109,12 +112,14 @@ def window_nodes(trav, lo, hi, strides):
     n = 0
     for i in range(sx):
         for j in range(sy):
+            row = trav[lo[0] + i, lo[1] + j]
+            p = ((i + 1) * py + j + 1) * pz + 1  # the padded index of (i, j, 0)
+            c = (lo[0] + i) * strides[0] + (lo[1] + j) * strides[1] + lo[2]
             for k in range(sz):
-                if trav[lo[0] + i, lo[1] + j, lo[2] + k]:
-                    p = ((i + 1) * py + j + 1) * pz + k + 1
-                    ids[p] = n
-                    where[n] = p
-                    cells[n] = (lo[0] + i) * strides[0] + (lo[1] + j) * strides[1] + lo[2] + k
+                if row[lo[2] + k]:
+                    ids[p + k] = n
+                    where[n] = p + k
+                    cells[n] = c + k
                     n += 1
     return where[:n], ids, cells[:n]
 
@@ -284,6 +289,30 @@ def _cell_counts(vgrid, nx, ny, nz, cv, ci, cj, ck):
 
 
 @njit(cache=True, nogil=True)
+def _sorted(a):
+    """``np.sort`` of non-negative int64 ``a`` (a new array): LSD radix, 11-bit digits, several
+    times faster than numba's quicksort on the few thousand voxel keys of a scan."""
+    if a.size < 64:
+        return np.sort(a)
+    out, tmp = a.copy(), np.empty(a.size, np.int64)
+    count = np.empty(2049, np.int64)
+    top, shift = a.max(), 0
+    while (top >> shift) > 0:
+        count[:] = 0
+        for x in out:
+            count[((x >> shift) & 2047) + 1] += 1
+        for b in range(2048):
+            count[b + 1] += count[b]
+        for x in out:
+            d = (x >> shift) & 2047
+            tmp[count[d]] = x
+            count[d] += 1
+        out, tmp = tmp, out
+        shift += 11
+    return out
+
+
+@njit(cache=True, nogil=True)
 def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reach, bad_p,
                 kernel_p, inner_p, mark, trav):
     """``FreeSpace.update`` on flat views of its arrays: recount the planning cells holding the
@@ -300,7 +329,13 @@ def grid_update(voxels, vshape, cv, min_free, vgrid, n_free, n_occ, cshape, reac
         v = voxels[i]
         ix, rest = v // (ny * nz), v % (ny * nz)
         cells[i] = ((ix // cv) * cy + (rest // nz) // cv) * cz + (rest % nz) // cv
-    cells = np.unique(cells)
+    cells = _sorted(cells)
+    n_cells = 0
+    for c in cells:  # np.unique's values
+        if n_cells == 0 or cells[n_cells - 1] != c:
+            cells[n_cells] = c
+            n_cells += 1
+    cells = cells[:n_cells]
     changed = np.empty(cells.size, np.int64)  # padded index of cells whose clearness changed
     now_clear = np.empty(cells.size, np.bool_)
     n_changed = 0
@@ -411,7 +446,7 @@ def commit_states(flat, obs, grid, shape, vpg, ges_shape, is_frontier, n_frontie
         if obs[a] > grid[flat[a]]:
             key[n] = flat[a] * 4 + obs[a]
             n += 1
-    key = np.sort(key[:n])
+    key = _sorted(key[:n])
     idx = np.empty(n, np.int64)
     st = np.empty(n, np.uint8)
     m = 0

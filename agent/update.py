@@ -118,10 +118,16 @@ class GraphUpdater:
         self._attempted: dict[Ges, int] = {}
         self._unlinked: dict[int, int] = {}  # H id -> link version at last attempt (-1 never)
         self._last_stages = vmap.stages().copy()
+        self._last_stage_version = vmap.stage_version
         self._cell_ges = [  # GES index of each planning cell, per axis (by the cell centre)
             np.minimum((np.arange(n) * free.cv + free.cv / 2) // vmap.vpg, g - 1).astype(np.int64)
             for n, g in zip(free.shape, vmap.ges_shape, strict=True)
         ]
+        self._ges_first = [np.searchsorted(c, np.arange(g), side="left")
+                           for c, g in zip(self._cell_ges, vmap.ges_shape, strict=True)]
+        self._ges_stop = [np.searchsorted(c, np.arange(g), side="right")
+                          for c, g in zip(self._cell_ges, vmap.ges_shape, strict=True)]
+        """Per axis and GES index: the planning cells whose centre lies in it, [first, stop)."""
         self._half_diag = float(np.sqrt(3.0) * vmap.ges_size / 2)
 
     # ================================================================= public
@@ -197,22 +203,24 @@ class GraphUpdater:
                 closed.append(change.closed)
         return np.concatenate(closed) if closed else np.zeros(0, np.int64)
 
-    def _ges_of_cells(self, cells: np.ndarray) -> np.ndarray:
-        ijk = np.unravel_index(cells, self.free.shape)
-        return np.stack([self._cell_ges[a][ijk[a]] for a in range(3)], axis=1).astype(np.int64)
-
     def _note_change(self, change: FreeChange) -> None:
-        """Bump the versions of GES whose cells changed (and, for linking, their neighbours)."""
+        """Bump the versions of GES whose cells changed (and, for linking, their neighbours);
+        masks over flat GES indices, not np.unique(axis=0): far cheaper."""
         cells = np.concatenate([change.opened, change.closed])
-        shape = self.vmap.ges_shape
-        hit = np.zeros(self.vmap.n_ges, bool)  # a mask, not np.unique(axis=0): far cheaper
-        hit[np.ravel_multi_index(tuple(self._ges_of_cells(cells).T), shape)] = True
+        gx, gy, gz = self.vmap.ges_shape
+        _, sy, sz = self.free.shape
+        cg = self._cell_ges
+        hit = np.zeros(self.vmap.n_ges, bool)
+        hit[(cg[0][cells // (sy * sz)] * gy + cg[1][cells // sz % sy]) * gz
+            + cg[2][cells % sz]] = True
         self._trav_version.reshape(-1)[hit] += 1
-        ges = np.stack(np.unravel_index(np.flatnonzero(hit), shape), axis=1)
-        nb = (ges[:, None, :] + _AROUND[None, :, :]).reshape(-1, 3)
-        nb = nb[np.all((nb >= 0) & (nb < np.asarray(shape)), axis=1)]
+        g = np.flatnonzero(hit)
+        gi = g[:, None] // (gy * gz) + _AROUND[None, :, 0]
+        gj = g[:, None] // gz % gy + _AROUND[None, :, 1]
+        gk = g[:, None] % gz + _AROUND[None, :, 2]
+        ok = (gi >= 0) & (gi < gx) & (gj >= 0) & (gj < gy) & (gk >= 0) & (gk < gz)
         near = np.zeros(self.vmap.n_ges, bool)
-        near[np.ravel_multi_index(tuple(nb.T), shape)] = True
+        near[((gi * gy + gj) * gz + gk)[ok]] = True
         self._link_version.reshape(-1)[near] += 1
 
     def _bump_near(self, point: np.ndarray, radius: float) -> None:
@@ -258,9 +266,9 @@ class GraphUpdater:
     def _checksum(self, fld: DistanceField) -> int:
         """Sum of trav versions over the GES the window covers: versions only grow, so an
         unchanged sum means no cell in the window changed."""
-        lo = self._ges_of_cells(np.array([self.free.flat_of(fld.lo)]))[0]
-        top = np.maximum(fld.hi - 1, fld.lo)
-        hi = self._ges_of_cells(np.array([self.free.flat_of(top)]))[0] + 1
+        cg, top = self._cell_ges, np.maximum(fld.hi - 1, fld.lo)
+        lo = [int(cg[a][fld.lo[a]]) for a in range(3)]
+        hi = [int(cg[a][top[a]]) + 1 for a in range(3)]
         return int(self._trav_version[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]].sum())
 
     def _edge_length(self, start: np.ndarray, end: np.ndarray, chamfer: float) -> float:
@@ -375,16 +383,15 @@ class GraphUpdater:
     # ============================================================== frontiers
     def _ges_cells(self, ges: Ges) -> np.ndarray:
         """Traversable planning cells whose centre lies in ``ges`` (global flat indices)."""
-        sl = []
-        for a in range(3):
-            lo = int(np.searchsorted(self._cell_ges[a], ges[a], side="left"))
-            hi = int(np.searchsorted(self._cell_ges[a], ges[a], side="right"))
-            sl.append(slice(lo, hi))
-        sub = self.free.trav[sl[0], sl[1], sl[2]]
-        local = np.argwhere(sub)
+        lo = [int(self._ges_first[a][ges[a]]) for a in range(3)]
+        hi = [int(self._ges_stop[a][ges[a]]) for a in range(3)]
+        local = np.flatnonzero(self.free.trav[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]])
         if local.size == 0:
             return np.zeros(0, np.int64)
-        return self.free.flat_of(local + np.array([s.start for s in sl]))
+        sy, sz = hi[1] - lo[1], hi[2] - lo[2]
+        st = self.free.strides
+        return ((local // (sy * sz) + lo[0]) * st[0] + ((local // sz) % sy + lo[1]) * st[1]
+                + local % sz + lo[2])
 
     def _hf_cost(self, fld: DistanceField, ges: Ges) -> tuple[float, int] | None:
         """(weight, entry cell) of the HF edge from the field's source to ``ges``, if any."""
@@ -417,6 +424,9 @@ class GraphUpdater:
 
     def _drop_finished(self, report: StepReport) -> None:
         """Remove F nodes of GES that became EXPLORED or INFEASIBLE; note new frontiers."""
+        if self.vmap.stage_version == self._last_stage_version:
+            return  # no stage moved
+        self._last_stage_version = self.vmap.stage_version
         cur = self.vmap.stages()
         moved = np.argwhere(cur != self._last_stages)
         self._last_stages = cur.copy()
@@ -439,7 +449,7 @@ class GraphUpdater:
         p = self.params
         for ges in self.vmap.frontiers():
             version = int(self._link_version[ges])
-            if self.graph.frontier_of(ges) is not None or self._attempted.get(ges) == version:
+            if self._attempted.get(ges) == version or self.graph.frontier_of(ges) is not None:
                 continue
             self._attempted[ges] = version
             if self._ges_cells(ges).size == 0:

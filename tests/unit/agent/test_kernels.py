@@ -164,6 +164,27 @@ def test_window_dijkstra_matches_scipy_on_the_sparse_graph() -> None:
     assert checked > 50000
 
 
+
+def test_window_dijkstra_matches_scipy_in_open_space() -> None:
+    """A solid block of traversable cells: distances tie in large groups (the kernel takes
+    them together, ordered by node index), with and without a limit, pillars included."""
+    fs = FreeSpace(VoxelMap(MAZE.map), MAZE.free)
+    fs.trav[4:44, 4:44, 2:9] = True
+    fs.trav[10:12, 10:30, 2:9] = False  # a wall to go round
+    fs.trav[20, 20, :] = False
+    start = fs.cell_centers(np.array([int(fs.flat_of(np.array([24, 24, 5])))]))[0]
+    source = fs._snap(start)
+    assert source >= 0
+    for limit in (2.0, 6.0, np.inf):
+        lo, hi = (fs._window(start[None, :], limit) if np.isfinite(limit)
+                  else (np.zeros(3, np.int64), fs.shape_arr.copy()))
+        got = fs._compute_field(start, lo, hi, limit)
+        cells, dist, pred = window_field(fs, source, lo, hi, limit)
+        np.testing.assert_array_equal(got.cells, cells)
+        np.testing.assert_array_equal(got.dist, dist.astype(np.float32))
+        np.testing.assert_array_equal(got.pred, pred)
+        assert np.isfinite(dist).sum() > 1000
+
 def test_traversal_lists_the_voxels_the_numpy_traversal_listed() -> None:
     """Same voxels in the same order, for rays of every length and direction, rays leaving the
     box, rays along voxel faces and axes, and an origin outside the box."""
@@ -226,3 +247,18 @@ def test_frontier_voxels_match_the_dilation_while_the_map_grows() -> None:
                 assert vm.frontier_count(ges) == len(want), ges
                 counts.append(len(want))
     assert max(counts) > 0 and min(counts) == 0
+
+
+def test_radix_sort_sorts_like_numpy() -> None:
+    """The commit's and the grid update's sort: every size around the radix threshold, keys of
+    one to five 11-bit digits, repeats and a zero-only array."""
+    from agent.kernels import _sorted
+
+    rng = np.random.default_rng(5)
+    for n in (0, 1, 63, 64, 65, 500, 5000):
+        for top in (1, 2047, 2048, 1 << 26, 1 << 50):
+            a = rng.integers(0, top, n).astype(np.int64)
+            got = _sorted(a)
+            np.testing.assert_array_equal(got, np.sort(a))
+            assert got is not a and got.dtype == np.int64
+    np.testing.assert_array_equal(_sorted(np.zeros(100, np.int64)), np.zeros(100, np.int64))
