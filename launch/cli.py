@@ -7,7 +7,6 @@ the JSON output of benchmarks stay clean and fast.
 from __future__ import annotations
 
 import sys
-import threading
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +26,7 @@ import netem.cli
 import worldsim.cli
 from launch import evaluate, secure, viewer
 from launch.benchmarks import cli as benchmarks
+from launch.router import router
 from swarm import config
 from swarm.cliutil import (
     PLUGIN_HELP,
@@ -86,40 +86,7 @@ evaluate.register(app, bench_app)  # report, plot, bench paper (the grid)
 benchmarks.register(bench_app)  # bench tau, map, world, netem, speed
 secure.register(app)  # secure init
 viewer.register(app)  # view
-
-
-@app.command()
-def router(
-    listen: list[str] = typer.Option(
-        None, "--listen", help="Endpoint(s) to listen on, e.g. tcp/0.0.0.0:7447 "
-        "(default: the --config file's, else tcp/127.0.0.1:7447)."
-    ),
-    config_file: str = typer.Option(
-        None, "--config", help="Router JSON5 config (access control, auth, TLS), e.g. the "
-        "router.json5 of `swarm secure init`."
-    ),
-) -> None:
-    """Run the Zenoh router every other process of a swarm connects to."""
-    from pathlib import Path
-
-    from swarm.process import stop_on_signals
-    from swarm.transport import TransportError, run_router
-
-    if config_file is not None and not Path(config_file).is_file():
-        fail(f"--config: no such file {config_file!r}")
-    if not listen and config_file is None:
-        listen = ["tcp/127.0.0.1:7447"]
-    import zenoh
-
-    zenoh.init_log_from_env_or("error")  # RUST_LOG=...access_control=debug shows denials
-    stop: threading.Event = stop_on_signals()
-    where = ", ".join(listen or []) or f"the endpoints of {config_file}"
-    try:
-        run_router(tuple(listen or ()), stop, config_file=config_file,
-                   on_ready=lambda: typer.echo(f"zenoh router listening on {where}", err=True))
-    except TransportError as exc:
-        flag = "--listen" if listen else "--config"
-        fail(f"{flag}: cannot start the router: {exc}")
+app.command()(router)
 
 
 @scenario_app.command("show")

@@ -14,6 +14,7 @@ reports them as lost).
 from __future__ import annotations
 
 import json
+import os
 import secrets
 import socket
 import threading
@@ -28,6 +29,10 @@ from swarm import config, plugins, security, wire
 from swarm.config import Scenario
 from swarm.keys import Keys
 from swarm.transport import Bus, free_port, loopback
+
+CHILD_ENV = {name: os.environ.get(name, "1") for name in ("OPENBLAS_NUM_THREADS",)}
+"""numpy's BLAS in one thread in every child (unless the user set it): each OpenBLAS thread
+costs at import, and the processes of a run already share the machine's cores."""
 
 VIEWER = "view"
 """The child serving the run to Foxglove (``--view``): its death is no failure of the run."""
@@ -101,9 +106,12 @@ class Launch:
         """Agents and netem that died while the run went on (keep_going), in order."""
         self.drops: dict[str, int] = {}
         """Frames the launcher's own session refused, by reason (set by ``finish``)."""
+        self.phases: dict[str, float] = {}
+        """Wall seconds from the start of ``start`` to each of its steps (bench speed)."""
 
     # ------------------------------------------------------------------ processes
     def start(self) -> None:
+        began = time.monotonic()
         kernel_cache.warm()  # compile once here, not in every process at once
         self.run_dir.mkdir(parents=True, exist_ok=True)
         cfg = self.run_dir / "config.toml"
@@ -116,20 +124,25 @@ class Launch:
         self.sup.start("router", swarm_command("router", *router))
         if not wait_for_port(self.port):
             raise RuntimeError(f"the Zenoh router did not open {self.endpoint}")
+        self.phases["router_up"] = time.monotonic() - began
+        if self.view is not None:  # before the others: it sees the run from its first tick
+            self.sup.start(VIEWER, swarm_command(
+                "view", "--scenario", str(cfg), "--view-port", str(self.view.port),
+                "--view-host", self.view.host), env=CHILD_ENV)
+        common = ["--scenario", str(cfg), "--out", str(self.run_dir)]
+        self.sup.start("netem", swarm_command("netem", *common), env=CHILD_ENV)
+        for i in range(self.scenario.run.agents):
+            self.sup.start(f"agent-{i}", swarm_command("agent", "--id", str(i), *common),
+                           env=CHILD_ENV)
+        self.sup.start("world", swarm_command("world", *common), env=CHILD_ENV)
+        self.started = time.monotonic()
+        self.phases["children_started"] = self.started - began
+        # the launcher's own session while the children import: it only watches
         self.bus = Bus(self.scenario.zenoh, self.keys, "launch")
         self.bus.subscribe(self.keys.coverage, self._on_coverage, expect=wire.Coverage)
         self.bus.subscribe(self.keys.poses, self._on_poses, expect=wire.Poses)
         self.bus.subscribe(self.keys.stop, self._on_stop, expect=wire.Stop)
-        if self.view is not None:  # before the others: it sees the run from its first tick
-            self.sup.start(VIEWER, swarm_command(
-                "view", "--scenario", str(cfg), "--view-port", str(self.view.port),
-                "--view-host", self.view.host))
-        common = ["--scenario", str(cfg), "--out", str(self.run_dir)]
-        self.sup.start("netem", swarm_command("netem", *common))
-        for i in range(self.scenario.run.agents):
-            self.sup.start(f"agent-{i}", swarm_command("agent", "--id", str(i), *common))
-        self.sup.start("world", swarm_command("world", *common))
-        self.started = time.monotonic()
+        self.phases["launcher_session"] = time.monotonic() - began
 
     def _on_coverage(self, _key: str, msg: wire.Coverage) -> None:
         with self._lock:

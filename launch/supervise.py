@@ -28,8 +28,13 @@ def _die_with_parent() -> None:  # runs in the child between fork and exec
 
 
 def swarm_command(*args: str) -> list[str]:
-    """argv running a ``swarm`` subcommand with this very interpreter (no PATH needed)."""
-    return [sys.executable, "-m", "launch.cli", *args]
+    """argv running a ``swarm`` subcommand with this very interpreter (no PATH needed); the
+    launcher's children (router, netem, agent, world, view) through launch/child.py, which
+    starts them without building the whole ``swarm`` app."""
+    from launch.child import ROLES
+
+    entry = "launch.child" if args and args[0] in ROLES else "launch.cli"
+    return [sys.executable, "-m", entry, *args]
 
 
 @dataclass

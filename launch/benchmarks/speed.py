@@ -2,8 +2,11 @@
 
 CPU per process is split at the first tick the launcher hears of (the world's first coverage
 report): what came before it is start-up (imports, Zenoh sessions, the kernels' cache loaded),
-the rest is the run. ``--cold-cache`` points numba at an empty cache directory, so the launcher's
-warm-up compiles every kernel first (its wall time is shown apart: no process runs meanwhile).
+the rest is the run. The start-up's wall runs from the launcher's ``start`` (after the kernel
+warm-up) to that tick, with the launcher's own steps on the way (the router listening, every
+child started, its own session open). ``--cold-cache`` points numba at an empty cache
+directory, so the launcher's warm-up compiles every kernel first (its wall time is shown apart:
+no process runs meanwhile).
 """
 
 from __future__ import annotations
@@ -56,11 +59,12 @@ def _timed_run(run: Launch) -> dict:
     startup: dict[str, float] = {}
     first_tick_wall: list[float] = []
 
-    def on_progress(p: Progress, wall: float) -> None:
+    def on_progress(p: Progress, _wall: float) -> None:
         if not first_tick_wall and p.t > 0:
-            first_tick_wall.append(wall)
+            first_tick_wall.append(time.monotonic() - began)
             startup.update({c.name: c.cpu for c in run.sup.children})
 
+    began = time.monotonic()
     run.start()
     try:
         reason, failed = run.watch(on_progress)
@@ -80,6 +84,7 @@ def _timed_run(run: Launch) -> dict:
         "total_cpu_ms_per_sim_s": sum(per_sim_s.values()),
         "startup_cpu_s": startup,
         "startup_wall_s": first_tick_wall[0] if first_tick_wall else None,
+        "startup_phases_s": dict(run.phases),
         "kernel_warm_wall_s": warm_wall,
         "run_cpu_ms_per_sim_s": after,
     }
@@ -100,7 +105,9 @@ def _print(result: dict) -> None:
     start = result["startup_wall_s"]
     typer.echo(f"kernel warm-up {result['kernel_warm_wall_s']:.1f} s wall "
                f"({'cold' if result['cold_cache'] else 'warm'} cache); first tick after "
-               + ("-" if start is None else f"{start:.1f} s") + " wall")
+               + ("-" if start is None else f"{start:.2f} s") + " wall: "
+               + ", ".join(f"{name.replace('_', ' ')} {s:.2f}"
+                           for name, s in result["startup_phases_s"].items()))
     typer.echo(f"{'process':<10} {'CPU ms per sim s':>18} {'start-up CPU s':>15} "
                f"{'after it, ms/sim s':>19}")
     for name, ms in result["cpu_ms_per_sim_s"].items():

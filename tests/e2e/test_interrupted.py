@@ -47,8 +47,9 @@ def children(pid: int) -> dict[str, int]:
             argv = (entry / "cmdline").read_bytes().decode().split("\0")
         except (OSError, IndexError, ValueError):
             continue
-        if ppid == pid and "launch.cli" in argv:
-            role = argv[argv.index("launch.cli") + 1]
+        entry = next((e for e in ("launch.child", "launch.cli") if e in argv), None)
+        if ppid == pid and entry is not None:
+            role = argv[argv.index(entry) + 1]
             out[f"agent-{argv[argv.index('--id') + 1]}" if role == "agent" else role] = \
                 int(entry.name)
     return out
