@@ -47,9 +47,9 @@ def children(pid: int) -> dict[str, int]:
             argv = (entry / "cmdline").read_bytes().decode().split("\0")
         except (OSError, IndexError, ValueError):
             continue
-        entry = next((e for e in ("launch.child", "launch.cli") if e in argv), None)
-        if ppid == pid and entry is not None:
-            role = argv[argv.index(entry) + 1]
+        module = next((m for m in ("launch.child", "launch.cli") if m in argv), None)
+        if ppid == pid and module is not None:
+            role = argv[argv.index(module) + 1]
             out[f"agent-{argv[argv.index('--id') + 1]}" if role == "agent" else role] = \
                 int(entry.name)
     return out
