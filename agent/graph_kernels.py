@@ -19,64 +19,78 @@ from scipy.sparse import csr_matrix
 
 
 @njit(cache=True, nogil=True)
-def _one_source(indptr, indices, data, source, dist, delta, heads, slot, nxt, prv):
+def _one_source(indptr, indices, data, source, dist, delta, heads, slot, enode, enext):
     """Fill ``dist`` (all inf on entry) with the distances from ``source``.
 
     A bucket queue of width ``delta`` (delta-stepping): a node is (re)scanned whenever its
     distance drops, so nothing depends on the order inside a bucket, and the result is the
-    fixpoint above, whatever ``delta`` is. The queue (`_queue`, left empty): a doubly linked
-    list of nodes per bucket (``heads``; ``slot``: a node's bucket, -1 when not queued;
-    ``nxt`` / ``prv``: its neighbours in the list), circular over the buckets one edge spans.
+    fixpoint above, whatever ``delta`` is. The queue (`_queue`, left empty): per bucket a
+    stack of entries (``heads``; ``enode`` / ``enext``: an entry's node and the next entry),
+    circular over the buckets one edge spans. A node whose distance drops into another
+    bucket gets a new entry there (``slot``: the bucket of its newest entry, -1 when it has
+    none); the entry it leaves behind is stale and skipped when popped. Popped entries are
+    reused, so a node holds at most one entry per bucket.
     """
     n_buckets = heads.size
+    inv = 1.0 / delta
     dist[source] = 0.0
-    nxt[source] = -1
-    prv[source] = -1
-    heads[0] = source
+    enode[0] = source
+    enext[0] = -1
+    heads[0] = 0
     slot[source] = 0
-    pending = 1
-    k = 0
-    while pending > 0:
-        b = k % n_buckets
-        while heads[b] >= 0:
-            v = heads[b]
-            heads[b] = nxt[v]
-            if nxt[v] >= 0:
-                prv[nxt[v]] = -1
-            slot[v] = -1
-            pending -= 1
-            d = dist[v]
-            for j in range(indptr[v], indptr[v + 1]):
-                u = indices[j]
-                nd = d + data[j]
-                if nd < dist[u]:
-                    dist[u] = nd
-                    if slot[u] >= 0:  # unlink u from the bucket of its old distance
-                        if prv[u] >= 0:
-                            nxt[prv[u]] = nxt[u]
-                        else:
-                            heads[slot[u]] = nxt[u]
-                        if nxt[u] >= 0:
-                            prv[nxt[u]] = prv[u]
-                    else:
-                        pending += 1
-                    t = np.int64(nd / delta) % n_buckets
-                    head = heads[t]
-                    nxt[u] = head
-                    prv[u] = -1
-                    if head >= 0:
-                        prv[head] = u
-                    heads[t] = u
-                    slot[u] = t
+    used = 1  # entries ever taken; then the popped ones are reused (a free list)
+    free = -1
+    live = 1
+    k = 0  # the current bucket, counted from the source's
+    b = 0  # and its place in the ring
+    while live > 0:
+        e = heads[b]
+        while e >= 0:
+            heads[b] = enext[e]
+            v = enode[e]
+            enext[e] = free
+            free = e
+            live -= 1
+            if slot[v] == b:  # else stale: v has a newer entry in an earlier bucket
+                slot[v] = -1
+                d = dist[v]
+                for j in range(indptr[v], indptr[v + 1]):
+                    u = indices[j]
+                    nd = d + data[j]
+                    if nd < dist[u]:
+                        dist[u] = nd
+                        t = b + (np.int64(nd * inv) - k)
+                        if t >= n_buckets:
+                            t -= n_buckets
+                        elif t < 0:
+                            t += n_buckets
+                        if slot[u] != t:
+                            if free >= 0:
+                                f = free
+                                free = enext[f]
+                            else:
+                                f = used
+                                used += 1
+                            enode[f] = u
+                            enext[f] = heads[t]
+                            heads[t] = f
+                            slot[u] = t
+                            live += 1
+            e = heads[b]
         k += 1
+        b += 1
+        if b == n_buckets:
+            b = 0
 
 
 @njit(cache=True, nogil=True)
 def _queue(n, delta, max_len):
-    """An empty bucket queue over ``n`` nodes for `_one_source`: heads, per node its bucket
-    (-1: not queued) and its neighbours in the bucket's list."""
-    heads = np.full(int(max_len / delta) + 3, -1, np.int64)
-    return heads, np.full(n, -1, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
+    """An empty bucket queue over ``n`` nodes for `_one_source`: bucket heads, per node the
+    bucket of its newest entry (-1: none), and room for one entry per node and bucket."""
+    n_buckets = int(max_len / delta) + 3
+    cap = n * n_buckets + 1
+    return (np.full(n_buckets, -1, np.int64), np.full(n, -1, np.int64),
+            np.empty(cap, np.int64), np.empty(cap, np.int64))
 
 
 @njit(cache=True, nogil=True)
@@ -84,55 +98,55 @@ def dijkstra_rows(indptr, indices, data, delta, max_len, sources):
     """Distances (len(sources), n) from each source over the CSR graph; inf: unreachable."""
     n = indptr.size - 1
     out = np.full((sources.size, n), np.inf)
-    heads, slot, nxt, prv = _queue(n, delta, max_len)
+    heads, slot, enode, enext = _queue(n, delta, max_len)
     for r in range(sources.size):
-        _one_source(indptr, indices, data, sources[r], out[r], delta, heads, slot, nxt, prv)
+        _one_source(indptr, indices, data, sources[r], out[r], delta, heads, slot, enode, enext)
     return out
 
 
 @njit(cache=True, nogil=True)
-def _landmark_bounds(lt, a, w, const, lq, alive, n_alive, bound, scratch):
-    """Raise bound[i] to sum_j w[j] |lt[a, j] - lq[a, i]| + const for the candidates
-    ``alive[:n_alive]`` (landmark a).
+def _landmark_bounds(lt, a, w, const, at, alive, n_alive, bound, scratch):
+    """Raise bound[i] to sum_j w[j] |lt[a, j] - lt[a, at[i]]| + const for the candidates
+    ``alive[:n_alive]`` (landmark a; candidate i is target at[i]).
 
     The targets' values are sorted once; a candidate's sum is then q (2 W_below - W) + X -
-    2 X_below from prefix sums of w and w x over the values below q.
+    2 X_below from prefix sums of w and w x over the values below q, whose count is where the
+    run of values equal to q starts in the sorted order (no search: q is a target's value).
     """
-    xs, cw, cx = scratch
+    xs, cw, cx, below = scratch
     vals = lt[a]
     m = vals.size
     order = np.argsort(vals)
+    start = 0
     for r in range(m):
         j = order[r]
         xs[r] = vals[j]
         cw[r + 1] = cw[r] + w[j]
         cx[r + 1] = cx[r] + w[j] * xs[r]
+        if r > 0 and xs[r] != xs[r - 1]:
+            start = r
+        below[j] = start
     for t in range(n_alive):
         i = alive[t]
-        x = lq[a, i]
-        lo, hi = 0, m  # lo: the number of values below x
-        while lo < hi:
-            mid = (lo + hi) >> 1
-            if xs[mid] < x:
-                lo = mid + 1
-            else:
-                hi = mid
+        x = vals[at[i]]
+        lo = below[at[i]]
         s = x * (2.0 * cw[lo] - cw[m]) + cx[m] - 2.0 * cx[lo] + const
         if s > bound[i]:
             bound[i] = s
 
 
 @njit(cache=True, nogil=True)
-def _pair_bound(lt, n_land, w, const, lq, i, best):
-    """sum_j w[j] max_a |lt[a, j] - lq[a, i]| + const over the first ``n_land`` (>= 1)
-    landmarks: the best landmark for every target (``best``: scratch, one per target)."""
+def _pair_bound(lt, n_land, w, const, ti, best):
+    """sum_j w[j] max_a |lt[a, j] - lt[a, ti]| + const over the first ``n_land`` (>= 1)
+    landmarks, for the candidate that is target ``ti``: the best landmark for every target
+    (``best``: scratch, one per target)."""
     m = lt.shape[1]
-    q = lq[0, i]
+    q = lt[0, ti]
     row = lt[0]
     for j in range(m):
         best[j] = abs(row[j] - q)
     for a in range(1, n_land):
-        q = lq[a, i]
+        q = lt[a, ti]
         row = lt[a]
         for j in range(m):
             best[j] = max(best[j], abs(row[j] - q))  # elementwise: vectorizes
@@ -157,16 +171,16 @@ _EXTRA_LANDMARKS = 32  # exact rows a search also uses as landmarks (they lie am
 
 
 @njit(cache=True, nogil=True)
-def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, bound, land_t,
-                land_q, best_sum, rtol, atol):
+def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, at, bound,
+                land_t, best_sum, rtol, atol):
     """Best-first exact search of the smallest S(v) = sum_j w[j] d(v, targets[j]) + const.
 
-    ``cand``: candidate nodes (CSR rows); ``bound``: a valid lower bound on each one's S
-    (raised in place: on return it holds each exact S evaluated, or the bound that pruned it);
-    ``land_t`` (landmarks, targets) / ``land_q`` (landmarks, candidates): landmark rows at the
-    targets and at the candidates, all finite at the targets. Bounds grow cheapest first: one
-    landmark for the whole sum, then the best landmark per target; the lowest bound is then
-    evaluated exactly (a Dijkstra row, which becomes a landmark too), until every bound
+    ``cand``: candidate nodes (CSR rows), each a target too (``targets[at[i]] == cand[i]``);
+    ``bound``: a valid lower bound on each one's S (raised in place: on return it holds each
+    exact S evaluated, or the bound that pruned it); ``land_t`` (landmarks, targets):
+    landmark rows at the targets, all finite. Bounds grow cheapest first: one landmark for
+    the whole sum, then the best landmark per target; the lowest bound is then evaluated
+    exactly (a Dijkstra row, which becomes a landmark too), until every bound
     exceeds the best sum with the tie slack ``rtol`` / ``atol``. Returns the evaluated
     candidates' indices into ``cand`` and their rows (for the caller's cache).
     """
@@ -176,9 +190,7 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
     cap = n_given + _EXTRA_LANDMARKS
     lt = np.empty((cap, m))  # per landmark: its values at the targets
     lt[:n_given] = land_t
-    lq = np.empty((cap, k))  # and at the candidates
-    lq[:n_given] = land_q
-    scratch = (np.empty(m), np.zeros(m + 1), np.zeros(m + 1))
+    scratch = (np.empty(m), np.zeros(m + 1), np.zeros(m + 1), np.empty(m, np.int64))
     best = np.empty(m)
     alive = np.arange(k)
     n_alive = k
@@ -188,11 +200,11 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
     n_done = 0
     applied = 0  # given landmarks applied so far (the first, then the rest once a sum is known)
     n_cols = n_given  # landmark columns: the given ones, then exact rows
-    heads, slot, nxt, prv = _queue(n, delta, max_len)
+    heads, slot, enode, enext = _queue(n, delta, max_len)
     while True:
         n_alive = _prune(alive, n_alive, bound, best_sum * (1.0 + rtol) + atol)
         if applied < n_given and (applied == 0 or best_sum < np.inf):
-            _landmark_bounds(lt, applied, w, const, lq, alive, n_alive, bound, scratch)
+            _landmark_bounds(lt, applied, w, const, at, alive, n_alive, bound, scratch)
             applied += 1
             continue
         i = -1
@@ -203,7 +215,7 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
         if i < 0:
             break
         if best_sum < np.inf and applied == n_given and used[i] < n_cols:
-            b = _pair_bound(lt, n_cols, w, const, lq, i, best)
+            b = _pair_bound(lt, n_cols, w, const, at[i], best)
             if b > bound[i]:
                 bound[i] = b
             used[i] = n_cols
@@ -215,7 +227,7 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
             rows = grown
         row = rows[n_done]
         row[:] = np.inf
-        _one_source(indptr, indices, data, cand[i], row, delta, heads, slot, nxt, prv)
+        _one_source(indptr, indices, data, cand[i], row, delta, heads, slot, enode, enext)
         s = 0.0
         finite = True
         for j in range(m):
@@ -230,10 +242,8 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
         if finite and n_cols < cap:
             for j in range(m):
                 lt[n_cols, j] = row[targets[j]]
-            for c in range(k):
-                lq[n_cols, c] = row[cand[c]]
             n_alive = _prune(alive, n_alive, bound, best_sum * (1.0 + rtol) + atol)
-            _landmark_bounds(lt, n_cols, w, const, lq, alive, n_alive, bound, scratch)
+            _landmark_bounds(lt, n_cols, w, const, at, alive, n_alive, bound, scratch)
             n_cols += 1
     return done[:n_done].copy(), rows[:n_done].copy()
 
@@ -507,4 +517,4 @@ def warm_kernels() -> None:
     candidate_cells.compile((i8[:, ::1], i8[::1], i8[:, ::1]))
     parent_sets_connected.compile((i8[::1], i4[::1], t.boolean[::1], i8[::1], i8[::1]))
     core_search.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1], f8[::1], f8, i8[::1],
-                         f8[::1], f8[:, ::1], f8[:, ::1], f8, f8, f8))
+                         i8[::1], f8[::1], f8[:, ::1], f8, f8, f8))

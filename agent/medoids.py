@@ -266,10 +266,10 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
         best_sum = min((float(x.min()) for x in sums if len(x)), default=np.inf)
         local = pend.core_local[cand]
         arrays = cr.arrays
+        at = np.searchsorted(targets, local)  # a core member is its own root: a target
         done, rows = core_search(
             arrays.indptr, arrays.indices, arrays.data, arrays.delta, arrays.max_len,
-            targets, w, const, local, bound,
-            land[:, targets], land[:, local],
+            targets, w, const, local, at, bound, np.ascontiguousarray(land[:, targets]),
             best_sum, _TIE_RTOL, _TIE_ATOL,
         )
         cr.put(local[done], rows)

@@ -286,24 +286,26 @@ def test_fast_equals_reference_on_bench_shaped_graphs(ext: str) -> None:
 
 def test_landmark_bounds_are_exact_sums_and_valid_lower_bounds() -> None:
     """The compiled search's bounds: one landmark's sum of |L(t) - L(v)| exactly, and the
-    per-target best landmark, on values below, inside and above the targets' and on ties."""
+    per-target best landmark, for candidates that are targets (the lowest, the highest, ties:
+    values are rounded so that many repeat)."""
     rng = np.random.default_rng(8)
     for trial in range(200):
         a, m, k = (int(x) for x in rng.integers(1, (6, 40, 9)))
-        vals = np.round(rng.random((a, m)) * 20, 1)
-        q = np.round(rng.random((a, k)) * 30 - 5, 1)
+        vals = np.round(rng.random((a, m)) * (20 if trial % 2 else 2), 1)
+        at = rng.integers(0, m, k)
         if trial % 3 == 0:
-            q[:, 0] = vals[:, 0]  # exact ties
+            at[0], at[-1] = np.argmin(vals[0]), np.argmax(vals[0])
+        q = vals[:, at]
         w = rng.integers(1, 4, m).astype(float)
         const = float(rng.random())
         per_landmark = (w * np.abs(vals[:, None, :] - q[:, :, None])).sum(axis=2) + const
-        scratch = (np.empty(m), np.zeros(m + 1), np.zeros(m + 1))
+        scratch = (np.empty(m), np.zeros(m + 1), np.zeros(m + 1), np.empty(m, np.int64))
         for lm in range(a):
             bound = np.full(k, -np.inf)
-            _landmark_bounds(vals, lm, w, const, q, np.arange(k), k, bound, scratch)
+            _landmark_bounds(vals, lm, w, const, at, np.arange(k), k, bound, scratch)
             assert np.allclose(bound, per_landmark[lm], rtol=1e-12, atol=1e-9)
         per_pair = (w * np.abs(vals[:, None, :] - q[:, :, None]).max(axis=0)).sum(axis=1) + const
-        got = [_pair_bound(vals, a, w, const, q, i, np.empty(m)) for i in range(k)]
+        got = [_pair_bound(vals, a, w, const, int(at[i]), np.empty(m)) for i in range(k)]
         assert np.allclose(got, per_pair, rtol=1e-12, atol=1e-9)
         assert np.all(per_pair >= per_landmark.max(axis=0) - 1e-9)
 
