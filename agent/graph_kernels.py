@@ -105,18 +105,17 @@ def dijkstra_rows(indptr, indices, data, delta, max_len, sources):
 
 
 @njit(cache=True, nogil=True)
-def _landmark_bounds(lt, a, w, const, at, alive, n_alive, bound, scratch):
+def _landmark_bounds(lt, a, order, w, const, at, alive, n_alive, bound, scratch):
     """Raise bound[i] to sum_j w[j] |lt[a, j] - lt[a, at[i]]| + const for the candidates
-    ``alive[:n_alive]`` (landmark a; candidate i is target at[i]).
+    ``alive[:n_alive]`` (landmark a; candidate i is target at[i]; ``order`` sorts lt[a]).
 
-    The targets' values are sorted once; a candidate's sum is then q (2 W_below - W) + X -
+    With the targets' values in sorted order, a candidate's sum is q (2 W_below - W) + X -
     2 X_below from prefix sums of w and w x over the values below q, whose count is where the
     run of values equal to q starts in the sorted order (no search: q is a target's value).
     """
     xs, cw, cx, below = scratch
     vals = lt[a]
     m = vals.size
-    order = np.argsort(vals)
     start = 0
     for r in range(m):
         j = order[r]
@@ -172,13 +171,14 @@ _EXTRA_LANDMARKS = 32  # exact rows a search also uses as landmarks (they lie am
 
 @njit(cache=True, nogil=True)
 def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, at, bound,
-                land_t, best_sum, rtol, atol):
+                land_t, land_order, best_sum, rtol, atol):
     """Best-first exact search of the smallest S(v) = sum_j w[j] d(v, targets[j]) + const.
 
     ``cand``: candidate nodes (CSR rows), each a target too (``targets[at[i]] == cand[i]``);
     ``bound``: a valid lower bound on each one's S (raised in place: on return it holds each
     exact S evaluated, or the bound that pruned it); ``land_t`` (landmarks, targets):
-    landmark rows at the targets, all finite. Bounds grow cheapest first: one landmark for
+    landmark rows at the targets, all finite, and ``land_order`` the argsort of each (numpy's
+    sort is faster than the compiled one). Bounds grow cheapest first: one landmark for
     the whole sum, then the best landmark per target; the lowest bound is then evaluated
     exactly (a Dijkstra row, which becomes a landmark too), until every bound
     exceeds the best sum with the tie slack ``rtol`` / ``atol``. Returns the evaluated
@@ -204,7 +204,8 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
     while True:
         n_alive = _prune(alive, n_alive, bound, best_sum * (1.0 + rtol) + atol)
         if applied < n_given and (applied == 0 or best_sum < np.inf):
-            _landmark_bounds(lt, applied, w, const, at, alive, n_alive, bound, scratch)
+            _landmark_bounds(lt, applied, land_order[applied], w, const, at, alive, n_alive,
+                             bound, scratch)
             applied += 1
             continue
         i = -1
@@ -243,7 +244,8 @@ def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, 
             for j in range(m):
                 lt[n_cols, j] = row[targets[j]]
             n_alive = _prune(alive, n_alive, bound, best_sum * (1.0 + rtol) + atol)
-            _landmark_bounds(lt, n_cols, w, const, at, alive, n_alive, bound, scratch)
+            _landmark_bounds(lt, n_cols, np.argsort(lt[n_cols]), w, const, at, alive, n_alive,
+                             bound, scratch)
             n_cols += 1
     return done[:n_done].copy(), rows[:n_done].copy()
 
@@ -517,4 +519,4 @@ def warm_kernels() -> None:
     candidate_cells.compile((i8[:, ::1], i8[::1], i8[:, ::1]))
     parent_sets_connected.compile((i8[::1], i4[::1], t.boolean[::1], i8[::1], i8[::1]))
     core_search.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1], f8[::1], f8, i8[::1],
-                         i8[::1], f8[::1], f8[:, ::1], f8, f8, f8))
+                         i8[::1], f8[::1], f8[:, ::1], i8[:, ::1], f8, f8, f8))

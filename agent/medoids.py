@@ -267,9 +267,10 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
         local = pend.core_local[cand]
         arrays = cr.arrays
         at = np.searchsorted(targets, local)  # a core member is its own root: a target
+        land_t = np.ascontiguousarray(land[:, targets])
         done, rows = core_search(
             arrays.indptr, arrays.indices, arrays.data, arrays.delta, arrays.max_len,
-            targets, w, const, local, at, bound, np.ascontiguousarray(land[:, targets]),
+            targets, w, const, local, at, bound, land_t, np.argsort(land_t, axis=1),
             best_sum, _TIE_RTOL, _TIE_ATOL,
         )
         cr.put(local[done], rows)

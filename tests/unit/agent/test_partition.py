@@ -302,7 +302,8 @@ def test_landmark_bounds_are_exact_sums_and_valid_lower_bounds() -> None:
         scratch = (np.empty(m), np.zeros(m + 1), np.zeros(m + 1), np.empty(m, np.int64))
         for lm in range(a):
             bound = np.full(k, -np.inf)
-            _landmark_bounds(vals, lm, w, const, at, np.arange(k), k, bound, scratch)
+            _landmark_bounds(vals, lm, np.argsort(vals[lm]), w, const, at, np.arange(k), k,
+                             bound, scratch)
             assert np.allclose(bound, per_landmark[lm], rtol=1e-12, atol=1e-9)
         per_pair = (w * np.abs(vals[:, None, :] - q[:, :, None]).max(axis=0)).sum(axis=1) + const
         got = [_pair_bound(vals, a, w, const, int(at[i]), np.empty(m)) for i in range(k)]
