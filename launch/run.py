@@ -121,7 +121,7 @@ class Launch:
             sc = self.scenario
             bundle = security.write_bundle(self.secure_dir, sc.run.id, sc.run.agents)
             router += ["--config", str(bundle.router)]
-        self.sup.start("router", swarm_command("router", *router))
+        self.sup.start("router", swarm_command("router", *router), env=CHILD_ENV)
         if not wait_for_port(self.port):
             raise RuntimeError(f"the Zenoh router did not open {self.endpoint}")
         self.phases["router_up"] = time.monotonic() - began

@@ -258,7 +258,7 @@ def test_a_killed_world_stops_agents_and_netem_and_launch_names_it(tmp_path: Pat
                 world_log.exists() and "coverage" in world_log.read_text()):
             time.sleep(0.1)
         time.sleep(1.0)
-        pids = pids_of(f"launch.cli world --scenario {out}/config.toml")
+        pids = pids_of(f"launch.child world --scenario {out}/config.toml")
         assert pids, "no world process"
         os.kill(pids[0], signal.SIGKILL)
         killed = time.monotonic()
