@@ -34,13 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agent.kernels import (
-    grid_rebuild,
-    grid_update,
-    segments_clear,
-    window_dijkstra,
-    window_nodes,
-)
+from agent.field_kernels import window_dijkstra, window_nodes
+from agent.kernels import grid_rebuild, grid_update, segments_clear
 from agent.mapping import OCCUPIED, ScanDelta, VoxelMap
 
 _OFFSETS = np.array(

@@ -11,25 +11,25 @@ import textwrap
 from launch import kernel_cache
 
 RUN_AFTER_WARM = textwrap.dedent("""
+    import importlib
+
     import numpy as np
-    from agent import graph_kernels, kernels, view_kernels
     from agent.explorer import Explorer
     from agent.params import ExplorerParams
     from swarm import config
     from swarm.cliutil import shipped_scenario
-    from worldsim import coverage
+    from launch import kernel_cache
     from worldsim.sim import Simulation
     from worldsim.worlds import load_world
 
     from numba.core.registry import CPUDispatcher
 
-    KERNELS = [f for m in (kernels, graph_kernels, view_kernels, coverage) for f in vars(m).values()
+    modules = [importlib.import_module(name) for name in kernel_cache.KERNEL_MODULES]
+    KERNELS = [f for m in modules for f in vars(m).values()
                if isinstance(f, CPUDispatcher) and f.py_func.__module__ == m.__name__
                and f.targetoptions.get("inline") != "always"]
-    kernels.warm_kernels()
-    graph_kernels.warm_kernels()
-    view_kernels.warm_kernels()
-    coverage.warm_kernels()
+    for m in modules:
+        m.warm_kernels()
     warmed = [set(f.signatures) for f in KERNELS]
     scenario = config.load(shipped_scenario("small"))
     world = load_world("small", scenario.world)

@@ -1,0 +1,135 @@
+"""Compiled distance fields on the planning grid: a window's traversable cells as a graph,
+and Dijkstra over it (numba, cached on disk; launch/kernel_cache.py warms it).
+
+The field is scipy.sparse.csgraph's Dijkstra on the same graph, value for value and
+predecessor for predecessor (tests/unit/agent/test_kernels.py compares them); its own module
+so agent/kernels.py stays a readable size (numba's cache keys a kernel on its own file, so
+each file holds its kernels and the helpers they call).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+NO_PRED = -9999
+"""Predecessor of the source and of unreached nodes (scipy.sparse.csgraph's value)."""
+
+
+@njit(cache=True, nogil=True)
+def window_dijkstra(where, ids, offsets, weights, source, limit):
+    """Single-source shortest paths over the traversable cells of a padded window.
+
+    ``where``: padded flat index of each node (ascending); ``ids``: node of each padded cell
+    (-1 where none); ``offsets``/``weights``: the 26 neighbour offsets in the padded layout and
+    their lengths, in the order the sparse graph listed them. Same result as scipy's
+    ``dijkstra(..., limit=limit, return_predecessors=True)`` on that graph: the same queue
+    order (nearer first, among equal distances the higher node index first: scipy pops the
+    largest (-distance, index) pair of a max-heap), so the same predecessors wherever shortest
+    paths tie.
+
+    The queue is one FIFO per distinct edge length, not a heap: the distances popped never
+    decrease, so what enters a FIFO over edges of one length never decreases either, and the
+    nearest entry is at one of the FIFOs' heads. All entries at that distance are taken at
+    once (relaxing them queues only farther ones) and scanned by node index, descending.
+    Stale entries (the node got nearer since) are skipped, as scipy skips them.
+    """
+    n = where.size
+    dist = np.full(n, np.inf)
+    pred = np.full(n, NO_PRED, np.int32)
+    m = offsets.size
+    lengths = np.unique(weights)
+    nq = lengths.size
+    fifo = np.zeros(m, np.int64)  # the FIFO of each neighbour offset
+    head = np.zeros(nq, np.int64)  # first each FIFO's size, then its head in qd / qi
+    for j in range(m):
+        for q in range(nq):
+            if weights[j] == lengths[q]:
+                fifo[j] = q
+                head[q] += n  # a node enters FIFO q at most once per neighbour of its length
+    qd = np.empty(1 + head.sum(), np.float64)
+    qi = np.empty(1 + head.sum(), np.int32)
+    start = 0
+    for q in range(nq):
+        start, head[q] = start + head[q], start
+    tail = head.copy()
+    group = np.empty(n, np.int32)
+    dist[source] = 0.0
+    qd[tail[0]] = 0.0
+    qi[tail[0]] = source
+    tail[0] += 1
+    while True:
+        d = np.inf
+        for q in range(nq):
+            if head[q] < tail[q] and qd[head[q]] < d:
+                d = qd[head[q]]
+        if d == np.inf:
+            break
+        g = 0
+        for q in range(nq):
+            h = head[q]
+            while h < tail[q] and qd[h] == d:
+                if dist[qi[h]] == d:  # else stale
+                    group[g] = qi[h]
+                    g += 1
+                h += 1
+            head[q] = h
+        if g > 32:
+            group[:g] = np.sort(group[:g])[::-1]
+        else:
+            for a in range(1, g):  # insertion sort, descending
+                u, k = group[a], a
+                while k > 0 and group[k - 1] < u:
+                    group[k] = group[k - 1]
+                    k -= 1
+                group[k] = u
+        for a in range(g):
+            v = group[a]
+            base = where[v]
+            for j in range(m):
+                u = ids[base + offsets[j]]
+                if u < 0:
+                    continue
+                nxt = d + weights[j]
+                if dist[u] > nxt and nxt <= limit:
+                    dist[u] = nxt
+                    pred[u] = v
+                    q = fifo[j]
+                    qd[tail[q]] = nxt
+                    qi[tail[q]] = u
+                    tail[q] += 1
+    return dist, pred
+
+
+@njit(cache=True, nogil=True)
+def window_nodes(trav, lo, hi, strides):
+    """Nodes of the window ``[lo, hi)`` of the boolean grid ``trav``: its traversable cells in
+    row-major order, as padded flat indices (``where``; the window padded by one cell), the
+    node of each padded cell (``ids``, -1 where none) and the global flat cells (``cells``)."""
+    sx, sy, sz = hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]
+    py, pz = sy + 2, sz + 2
+    ids = np.full((sx + 2) * py * pz, -1, np.int32)
+    where = np.empty(sx * sy * sz, np.int64)
+    cells = np.empty(sx * sy * sz, np.int64)
+    n = 0
+    for i in range(sx):
+        for j in range(sy):
+            row = trav[lo[0] + i, lo[1] + j]
+            p = ((i + 1) * py + j + 1) * pz + 1  # the padded index of (i, j, 0)
+            c = (lo[0] + i) * strides[0] + (lo[1] + j) * strides[1] + lo[2]
+            for k in range(sz):
+                if row[lo[2] + k]:
+                    ids[p + k] = n
+                    where[n] = p + k
+                    cells[n] = c + k
+                    n += 1
+    return where[:n], ids, cells[:n]
+
+
+def warm_kernels() -> None:
+    """Compile (or load from the cache) the kernels for the argument types FreeSpace passes."""
+    from numba import types as t
+
+    f8, i8, i4, b1 = t.float64, t.int64, t.int32, t.boolean
+    window_dijkstra.compile((i8[::1], i4[::1], i8[::1], f8[::1], i8, f8))
+    window_nodes.compile((t.Array(b1, 3, "C"), i8[::1], i8[::1], i8[::1]))
