@@ -353,8 +353,32 @@ def record_session(out_dir: Path, started: float, jobs: int, cluster: str | None
     info = read_grid_file(out_dir)
     info.setdefault("sessions", []).append({
         "started": round(started, 1), "wall": round(time.time() - started, 1), "jobs": jobs,
-        "cluster": cluster, "runs": len(outcomes), "ok": sum(o.ok for o in outcomes)})
+        "cluster": cluster, "runs": len(outcomes), "ok": sum(o.ok for o in outcomes),
+        "code": code_version()})
     _write_json(out_dir / "grid.json", info)
+
+
+CODE_PATHS = ("swarm", "agent", "worldsim", "netem", "launch", "pyproject.toml")
+"""What a run's behaviour depends on (a grid's own results in docs/ do not make it dirty)."""
+
+
+def code_version() -> str:
+    """The commit the runs' code is at (``+dirty`` with uncommitted changes), else the
+    installed version: which code made a session's runs."""
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "-C", str(here), "rev-parse", "--short=12", "HEAD"],
+                              capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
+                                *CODE_PATHS], cwd=here.parent, capture_output=True, text=True,
+                               timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        head = None
+    if head is None or head.returncode != 0:
+        from importlib import metadata
+
+        return f"swarm-explore {metadata.version('swarm-explore')}"
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
 def _write_json(path: Path, info: dict[str, Any]) -> None:
