@@ -146,3 +146,23 @@ def test_cli_bad_world_fails_clearly(tmp_path) -> None:
     assert "no such file" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     r = subprocess.run([*SWARM, "worlds", "list"], capture_output=True, text=True, check=True)
     assert {"maze", "subt", "small"} <= {line.split()[0] for line in r.stdout.splitlines()}
+
+
+def test_the_free_grid_keeps_the_starts_components_and_drops_enclosed_pockets() -> None:
+    from worldsim.geometry import Box, World
+
+    # A 6 x 2 x 1 m box cut in three rooms by two walls; starts in rooms 0 and 2, room 1 sealed.
+    walls = (Box((2.0, 1.0, 0.5), (0.2, 2.0, 1.0)), Box((4.0, 1.0, 0.5), (0.2, 2.0, 1.0)))
+    w = World("rooms", np.zeros(3), np.array([6.0, 2.0, 1.0]), walls,
+              np.array([[1.0, 1.0, 0.5], [5.0, 1.0, 0.5]]))
+    free = w.free_grid(0.1)
+    x = (np.arange(60) + 0.5) * 0.1
+    assert free[x < 1.85].all() and free[x > 4.15].all()  # both start rooms, whole
+    assert not free[(x > 2.15) & (x < 3.85)].any()  # the sealed middle room: never seen
+    one = World("rooms", np.zeros(3), np.array([6.0, 2.0, 1.0]), walls,
+                np.array([[1.0, 1.0, 0.5]]))
+    assert one.free_grid(0.1).sum() == free[x < 2.0].sum()
+    inside = World("rooms", np.zeros(3), np.array([6.0, 2.0, 1.0]), walls,
+                   np.array([[2.0, 1.0, 0.5]]))  # a start inside a wall
+    with pytest.raises(WorldError, match="no start position lies in free space"):
+        inside.free_grid(0.1)
