@@ -81,7 +81,7 @@ def run_with_progress(scenario: Scenario, *, out: str | None, keep_going: bool,
                       view: ViewOptions | None = None) -> int:
     """Run, show progress, write metrics.json; exit code 0 only if the goal was reached."""
     launch = Launch(scenario, Path(out) if out else None, keep_going=keep_going,
-                    wall_limit=wall_limit, view=view)
+                    wall_limit=wall_limit, view=view, watch_progress=not quiet)
     reported: list[str] = []
 
     def report_lost() -> None:

@@ -84,7 +84,7 @@ class Launch:
 
     def __init__(self, scenario: Scenario, run_dir: Path | None = None, *,
                  keep_going: bool = True, wall_limit: float | None = None,
-                 view: ViewOptions | None = None) -> None:
+                 view: ViewOptions | None = None, watch_progress: bool = True) -> None:
         self.port = free_port()
         self.endpoint = loopback(self.port)
         self.scenario = resolve(scenario, self.endpoint)
@@ -96,6 +96,9 @@ class Launch:
         self.keep_going = keep_going
         self.wall_limit = wall_limit
         self.view = view
+        self.watch_progress = watch_progress
+        """Follow coverage and poses (for a display); without, the launcher hears only stops
+        and Zenoh routes it nothing each tick (a quiet run, a grid's)."""
         self.keys = Keys(self.scenario.run.id)
         self.progress = Progress()
         self.sup = Supervisor(self.run_dir / "logs")
@@ -139,8 +142,9 @@ class Launch:
         self.phases["children_started"] = self.started - began
         # the launcher's own session while the children import: it only watches
         self.bus = Bus(self.scenario.zenoh, self.keys, "launch")
-        self.bus.subscribe(self.keys.coverage, self._on_coverage, expect=wire.Coverage)
-        self.bus.subscribe(self.keys.poses, self._on_poses, expect=wire.Poses)
+        if self.watch_progress:
+            self.bus.subscribe(self.keys.coverage, self._on_coverage, expect=wire.Coverage)
+            self.bus.subscribe(self.keys.poses, self._on_poses, expect=wire.Poses)
         self.bus.subscribe(self.keys.stop, self._on_stop, expect=wire.Stop)
         self.phases["launcher_session"] = time.monotonic() - began
 

@@ -120,3 +120,19 @@ def test_bad_flags_name_the_field(tmp_path: Path) -> None:
     assert proc.returncode == 2
     assert "agent.method" in proc.stderr and "voronoi, kmedoids" in proc.stderr
     assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.parametrize("watching", [True, False], ids=["watching", "quiet"])
+def test_a_quiet_launcher_hears_only_the_stop(tmp_path: Path, watching: bool) -> None:
+    from launch.run import Launch
+    from swarm import config
+
+    sc = config.load(SCENARIOS / "small.toml", {"run.agents": 2, "run.max_time": 4.0})
+    run = Launch(sc, tmp_path / "run", watch_progress=watching)
+    reason, failed, _ = run.run_to_end()
+    assert not failed and reason == run.progress.stop_reason != ""  # the Stop still comes
+    heard = run.snapshot()
+    if watching:
+        assert heard.k > 0 and set(heard.distance) == {0, 1}
+    else:  # no coverage or poses routed to it, tick after tick
+        assert (heard.k, heard.coverage, heard.distance) == (0, 0.0, {})
