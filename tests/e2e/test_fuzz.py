@@ -61,10 +61,11 @@ def key_types(keys: Keys) -> dict[str, type]:
 
 def subscribers(keys: Keys) -> dict[str, list[str]]:
     """Who subscribes to each key (from worldsim/server.py, netem/broker.py, agent/node.py
-    and launch/run.py); the status keys have no subscriber in a run."""
+    and launch/run.py); the status keys have no subscriber in a run, and a quiet launcher
+    (this test's) hears only the Stop, not coverage and poses."""
     agents = [f"agent-{i}" for i in range(AGENTS)]
-    out = {keys.clock: ["netem"], keys.poses: ["netem", "launch"],
-           keys.coverage: ["launch"], keys.net_done: ["world"],
+    out = {keys.clock: ["netem"], keys.poses: ["netem"],
+           keys.coverage: [], keys.net_done: ["world"],
            keys.stop: ["world", "netem", *agents, "launch"], keys.world_info: agents}
     for i in range(AGENTS):
         out |= {keys.tick(i): [f"agent-{i}"], keys.answer(i): ["world", "netem"],
