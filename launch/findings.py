@@ -246,7 +246,7 @@ def motion_table(rows: list[dict[str, Any]]) -> list[str]:
         for key in ("T_tot", "D_avg", *MOTION_COLUMNS):
             got = [v for r in group if (v := value(r, key)) is not None]
             share = key in ("slow_share", "safety_net_share")
-            mean = float(np.mean(got)) if got else None
+            mean = _mean(got)
             cells.append("--" if mean is None else f"{mean:.1%}" if share else _num(mean))
         lines.append(f"| {config} | {len(group)} | " + " | ".join(cells) + " |")
     return lines
