@@ -267,11 +267,13 @@ def runs_summary(rows: list[dict[str, Any]], jobs: int | None = None,
     missed = [r for r in rows if r.get("T_tot") is None]
     where = "; ".join(f"{r['config']} seed {r['seed']} at "
                       f"{100 * float(r['coverage_final'] or 0):.1f}%" for r in missed)
-    collisions = sum(int(r.get("collisions") or 0) for r in rows)
+    collided = [r for r in rows if int(r.get("collisions") or 0)]
+    collisions = sum(int(r["collisions"]) for r in collided)
+    hit = "; ".join(f"{r['config']} seed {r['seed']}: {r['collisions']}" for r in collided)
     lines = [f"- {len(rows)} runs of {len(per_config)} configurations, "
              f"{lo if lo == hi else f'{lo}-{hi}'} seeds each: {len(rows) - len(missed)} reached "
              f"the goal, {len(missed)} stopped before it{f' ({where})' if where else ''}; "
-             f"{collisions} collisions in all."]
+             f"{collisions} collisions in all{f' ({hit})' if hit else ''}."]
     walls = {w: [float(r["wall_time"]) for r in rows if r["world"] == w
                  and r.get("wall_time") is not None] for w in sorted({r["world"] for r in rows})}
     at_once = f" ({jobs} at once)" if jobs else ""

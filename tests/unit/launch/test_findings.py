@@ -105,7 +105,8 @@ def test_the_summary_counts_missed_goals_and_turns_run_walls_into_grid_time() ->
     text = "\n".join(runs_summary(rows, jobs=2))
     # 12 configurations x 5 seeds; seed 4 of the 4 Samp configurations missed at 93%
     assert "60 runs of 12 configurations, 5 seeds each: 56 reached the goal, 4 stopped" in text
-    assert text.count("seed 4 at 93.0%") == 4 and "2 collisions in all" in text
+    assert text.count("seed 4 at 93.0%") == 4
+    assert f"2 collisions in all ({rows[0]['config']} seed {rows[0]['seed']}: 2)" in text
     # walls 100..104 s, 60 of them: 6120 s, 2 at once -> 0.85 h; 20 seeds -> 12*20*102/2 s
     assert "median 102 s, range 100-104 s" in text
     assert "1.7 h of run wall time, about 0.8 h at 2 at once" in text
