@@ -223,8 +223,36 @@ def findings_markdown(rows: list[dict[str, Any]], grid_info: dict[str, Any] | No
     subt = [r for r in rows if r["world"] == "subt" and r.get("metric", "geodesic") == "geodesic"]
     if subt:
         lines += ["", *_beside_paper(subt), "", *paper_ratios(subt)]
-    lines += ["", *motion_table(rows)]
+    lines += ["", *unchanged_twins(rows), "", *motion_table(rows)]
     return "\n".join(lines) + "\n"
+
+
+TWIN_KEYS = ("T_tot", "D_avg", "D_std", "B_tot")
+
+
+def unchanged_twins(rows: list[dict[str, Any]]) -> list[str]:
+    """Per world, method and scope: of the seeds run with both, how many Ext (Samp) runs end
+    exactly as their Std twin (T_tot, D_avg, D_std, B_tot equal), i.e. where the extension
+    changed no decision of the run at all."""
+    lines = ["## Runs the extension left unchanged", "",
+             "Seeds whose Ext (Samp) run ends exactly as the Std run of the same seed "
+             "(T_tot, D_avg, D_std and B_tot all equal to the last digit): runs are "
+             "deterministic, so there the extension changed nothing the UAVs did.", "",
+             "| world | method | scope | Ext = Std | Samp = Std |", "|---|---|---|---|---|"]
+    by_key = {(r["world"], r["method"], r.get("metric", "geodesic"), r["comm"], r["ext"],
+               r["seed"]): r for r in rows}
+    for world, method, metric, comm in sorted({k[:4] for k in by_key}):
+        cells = []
+        for ext in ("ext", "samp"):
+            pairs = [(by_key[(world, method, metric, comm, "std", seed)], r)
+                     for (w, m, mt, c, e, seed), r in by_key.items()
+                     if (w, m, mt, c, e) == (world, method, metric, comm, ext)
+                     and (world, method, metric, comm, "std", seed) in by_key]
+            same = sum(all(a.get(k) == b.get(k) for k in TWIN_KEYS) for a, b in pairs)
+            cells.append(f"{same} of {len(pairs)}" if pairs else "--")
+        label = METHOD_LABEL.get(method, method) + ("" if metric == "geodesic" else f" ({metric})")
+        lines.append(f"| {world} | {label} | {comm.capitalize()} | " + " | ".join(cells) + " |")
+    return lines
 
 
 MOTION_COLUMNS = ("mean_speed", "slow_share", "safety_net_share")

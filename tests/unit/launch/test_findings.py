@@ -186,3 +186,18 @@ def test_ratios_against_the_paper_divide_our_subt_means_by_its_table() -> None:
     # T_tot doubled, D_avg 300 against the paper's 291.1 (glob) and 352.7 (loc)
     assert std_voronoi.startswith("| Std | Voronoi | 2.00 | 1.03 | 2.00 | 0.85 |")
     assert "T_tot: ours / the paper's 2.00-2.00, mean 2.00." in "\n".join(lines)
+
+
+def test_the_twin_table_counts_extension_runs_that_end_as_their_std_twin() -> None:
+    from launch.findings import unchanged_twins
+
+    # Ext changes T_tot of seeds 0 and 1 under Loc only; Samp never changes a run.
+    rows = grid_rows("maze", t_tot=lambda c, e, m, s: 300.0 - (5 if (e, c) == ("ext", "loc")
+                                                                and s < 2 else 0),
+                     d_std=lambda *a: 5.0)
+    lines = unchanged_twins(rows)
+    assert "| maze | Voronoi | Loc | 3 of 5 | 5 of 5 |" in lines
+    assert "| maze | K-medoid | Glob | 5 of 5 | 5 of 5 |" in lines
+    # a seed run without its Std twin is not counted
+    rows = [r for r in rows if not (r["ext"] == "std" and r["seed"] == 4)]
+    assert "| maze | Voronoi | Loc | 2 of 4 | 4 of 4 |" in unchanged_twins(rows)
