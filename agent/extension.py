@@ -83,12 +83,10 @@ def candidate_arrays(
     Candidate i has the sorted F parents `parents[offsets[i]:offsets[i + 1]]`. All frontier x
     offset pairs at once (compiled), `undiscovered` asked once per distinct GES.
     """
-    frontiers = graph.frontier_ges()
+    ges, fids = graph.frontier_arrays()
     none = (np.empty((0, 3), dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty(0, np.int64))
-    if not frontiers:
+    if not len(fids):
         return none
-    ges = np.array(list(frontiers), dtype=np.int64)
-    fids = np.fromiter(frontiers.values(), dtype=np.int64, count=len(frontiers))
     cells, sizes, parent = candidate_cells(ges, fids, _OFFSETS_18)
     ok = ask_undiscovered(undiscovered, cells)
     if not ok.any():
@@ -106,7 +104,7 @@ def connected_parent_sets(
     """
     ids, csr, _ = graph.to_csr()
     is_f = np.zeros(len(ids), dtype=bool)
-    is_f[graph.rows_of(list(graph.frontier_ges().values()))] = True
+    is_f[graph.rows_of(graph.frontier_arrays()[1])] = True
     return parent_sets_connected(
         np.ascontiguousarray(csr.indptr, dtype=np.int64),
         np.ascontiguousarray(csr.indices, dtype=np.int32), is_f,

@@ -160,12 +160,12 @@ class ExplorationGraph:
             raise ValueError("a GES is given twice or already has a node")
         first = self._next_id
         ids = list(range(first, first + len(keys)))
-        for nid, key, p in zip(ids, keys, map(tuple, pos.tolist()), strict=True):
-            self._kind[nid] = "F"
-            self._pos[nid] = p
-            self._adj[nid] = {}
-            self._ges_to_id[key] = nid
-            self._id_to_ges[nid] = key
+        # bulk dict updates (same insertion order as one node at a time, no Python loop)
+        self._kind.update(dict.fromkeys(ids, "F"))
+        self._pos.update(zip(ids, map(tuple, pos.tolist()), strict=True))
+        self._adj.update(zip(ids, ({} for _ in ids), strict=True))
+        self._ges_to_id.update(zip(keys, ids, strict=True))
+        self._id_to_ges.update(zip(ids, keys, strict=True))
         if extension:
             self._extension.update(ids)
         self._next_id = first + len(keys)
@@ -378,6 +378,14 @@ class ExplorationGraph:
         """Copy of the GES -> F node map."""
         return dict(self._ges_to_id)
 
+    def frontier_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(GES (k, 3) int64, F node ids (k,)) in `frontier_ges()` order, without the dict
+        copy and the per-tuple array conversion."""
+        k = len(self._ges_to_id)
+        ges = np.fromiter(itertools.chain.from_iterable(self._ges_to_id), dtype=np.int64,
+                          count=3 * k).reshape(k, 3)
+        return ges, np.fromiter(self._ges_to_id.values(), dtype=np.int64, count=k)
+
     def uav_node(self, uav: int) -> int | None:
         return self._uav_to_id.get(int(uav))
 
@@ -475,7 +483,9 @@ class ExplorationGraph:
     def coords(self) -> np.ndarray:
         """(n, 3) node positions, rows aligned with `to_csr()` ids; cached, read-only."""
         if self._coords is None:
-            arr = np.array(list(self._pos.values()), dtype=float).reshape(-1, 3)
+            n = len(self._pos)
+            arr = np.fromiter(itertools.chain.from_iterable(self._pos.values()), dtype=float,
+                              count=3 * n).reshape(n, 3)
             arr.setflags(write=False)
             self._coords = arr
         return self._coords
