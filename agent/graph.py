@@ -83,6 +83,9 @@ class ExplorationGraph:
         self._kind: dict[int, str] = {}
         self._pos: dict[int, tuple[float, float, float]] = {}
         self._adj: dict[int, dict[int, float]] = {}
+        # Nodes whose neighbour dict is this graph's own; None: all are. `copy` shares the
+        # dicts (copy-on-write): an edit first copies a dict not in the set (`_own`).
+        self._owned: set[int] | None = None
         self._ges_to_id: dict[GES, int] = {}
         self._id_to_ges: dict[int, GES] = {}
         self._uav_to_id: dict[int, int] = {}
@@ -107,6 +110,8 @@ class ExplorationGraph:
         self._kind[node_id] = kind
         self._pos[node_id] = p
         self._adj[node_id] = {}
+        if self._owned is not None:
+            self._owned.add(node_id)
         self._next_id = max(self._next_id, node_id + 1)
         self._touch(topology=True)
         return node_id
@@ -166,6 +171,8 @@ class ExplorationGraph:
         self._adj.update(zip(ids, ({} for _ in ids), strict=True))
         self._ges_to_id.update(zip(keys, ids, strict=True))
         self._id_to_ges.update(zip(ids, keys, strict=True))
+        if self._owned is not None:
+            self._owned.update(ids)
         if extension:
             self._extension.update(ids)
         self._next_id = first + len(keys)
@@ -182,6 +189,7 @@ class ExplorationGraph:
         for a, b, _ in edges:
             if a == b or a not in adj or b not in adj:
                 raise ValueError(f"edge {a}-{b}: self-loop or unknown node")
+        self._own(itertools.chain.from_iterable((a, b) for a, b, _ in edges))
         for (a, b, _), w in zip(edges, lengths.tolist(), strict=True):
             adj[a][b] = w
             adj[b][a] = w
@@ -220,6 +228,7 @@ class ExplorationGraph:
         ids = self.add_frontiers(ges, positions, extension=extension)
         self._lut = None
         new = np.asarray(ids, dtype=np.int64)[child]
+        self._own(par.tolist())
         for a, b, x in zip(new.tolist(), par.tolist(), w.tolist(), strict=True):
             adj[a][b] = x
             adj[b][a] = x
@@ -285,19 +294,25 @@ class ExplorationGraph:
         length = float(length)
         if not math.isfinite(length) or length < 0.0:
             raise ValueError(f"edge {a}-{b}: length must be finite and >= 0, got {length}")
+        self._own((a, b))
         self._adj[a][b] = length
         self._adj[b][a] = length
         self._touch(topology=True, coords=False)
 
     def remove_edge(self, a: int, b: int) -> None:
         """Remove the edge a-b (KeyError if absent)."""
+        self._own((a, b))
         del self._adj[a][b]
         del self._adj[b][a]
         self._touch(topology=True, coords=False)
 
     def remove_node(self, node: int) -> None:
         """Remove a node, its edges and its GES / UAV bookkeeping."""
-        for other in self._adj.pop(node):
+        nbrs = self._adj.pop(node)
+        if self._owned is not None:
+            self._owned.discard(node)
+        self._own(nbrs)
+        for other in nbrs:
             del self._adj[other][node]
         del self._kind[node]
         del self._pos[node]
@@ -309,6 +324,16 @@ class ExplorationGraph:
             del self._uav_to_id[uav]
         self._extension.discard(node)
         self._touch(topology=True)
+
+    def _own(self, nodes: Iterable[int]) -> None:
+        """Make the neighbour dicts of `nodes` this graph's own before editing them."""
+        owned = self._owned
+        if owned is None:
+            return
+        adj = self._adj
+        for n in set(nodes).difference(owned):
+            adj[n] = dict(adj[n])
+            owned.add(n)
 
     def set_position(self, node: int, pos: npt.ArrayLike) -> None:
         """Move a node (UAV nodes move every tick); edge lengths are the caller's business."""
@@ -413,11 +438,14 @@ class ExplorationGraph:
         return iter(list(self._kind))
 
     def copy(self) -> ExplorationGraph:
-        """Independent copy (same ids); the CSR cache is shared until either side changes."""
+        """Independent copy (same ids); the CSR cache is shared until either side changes,
+        the neighbour dicts until either side edits them (copy-on-write, `_own`)."""
         g = ExplorationGraph.__new__(ExplorationGraph)
         g._kind = dict(self._kind)
         g._pos = dict(self._pos)
-        g._adj = {n: dict(nbrs) for n, nbrs in self._adj.items()}
+        g._adj = dict(self._adj)
+        self._owned = set()
+        g._owned = set()
         g._ges_to_id = dict(self._ges_to_id)
         g._id_to_ges = dict(self._id_to_ges)
         g._uav_to_id = dict(self._uav_to_id)

@@ -93,6 +93,22 @@ def test_copy_is_independent() -> None:
     assert c.revision() != g.revision()
 
 
+def test_copies_share_neighbour_dicts_until_an_edit_on_either_side() -> None:
+    g, h1, h2, f, m = small()
+    before = [list(g.iter_neighbors(n)) for n in g.nodes()]
+    c = g.copy()
+    d = c.copy()
+    c.add_linked_frontiers(np.array([[0, 0, 0]]), [[0.0, 0.0, 0.0]], [2], [h1, f], [1.0, 2.0])
+    d.add_edges([(h1, f, 3.0)])
+    d.remove_edge(h1, h2)
+    assert [list(g.iter_neighbors(n)) for n in g.nodes()] == before  # neither copy leaks back
+    assert c.neighbors(h1) == {h2: 4.0, m: 0.5, 4: 1.0} and c.neighbors(f) == {h2: 2.5, 4: 2.0}
+    assert d.neighbors(h1) == {m: 0.5, f: 3.0} and not d.has_node(4)
+    g.remove_node(h2)  # the original edits after copying: the copies keep their edges
+    assert c.neighbors(f) == {h2: 2.5, 4: 2.0} and d.neighbors(f) == {h2: 2.5, h1: 3.0}
+    assert g.neighbors(h1) == {m: 0.5} and g.neighbors(f) == {}
+
+
 def test_ges_helpers() -> None:
     assert ges_of_position((3.9, -0.1, 0.0), 2.0) == (1, -1, 0)
     assert ges_of_position((3.0, 3.0, 3.0), 2.0, origin=(1.0, 1.0, 1.0)) == (1, 1, 1)
