@@ -17,7 +17,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 
 from agent.graph import ExplorationGraph
-from agent.graph_kernels import CsrArrays, dominated_rows
+from agent.graph_kernels import CsrArrays, dominated_rows, peel_pendants
 
 
 @dataclass(frozen=True)
@@ -193,59 +193,33 @@ class Pendants:
     delta: np.ndarray  # per row: tree-path length to that core node (0 in the core)
     core_local: np.ndarray  # per row: core-local index, -1 when peeled
     core_csr: csr_matrix  # the graph induced by the core (same distances among core nodes)
+    order: np.ndarray  # peeled rows round after round (children before their parents)
 
     @staticmethod
     def of(csr: csr_matrix) -> Pendants:
-        """Peel all current leaves at once, round by round (numpy, no loop over nodes).
+        """Peel all current leaves at once, round by round (compiled, `peel_pendants`).
 
         Two adjacent leaves (a one-edge tree left over) would peel each other: the larger
         row stays, as the smaller one is peeled first.
         """
         n = csr.shape[0]
-        indptr, indices, data = csr.indptr, csr.indices.astype(np.int64), csr.data
-        deg = np.diff(indptr).astype(np.int64)
-        alive = np.ones(n, dtype=bool)
-        parent = np.full(n, -1, dtype=np.int64)
-        length = np.zeros(n)
-        rounds: list[np.ndarray] = []
-        leaves = np.flatnonzero(deg == 1)
-        leaf = np.zeros(n, dtype=bool)
-        while len(leaves):
-            span = indptr[leaves + 1] - indptr[leaves]
-            pos = np.repeat(indptr[leaves] - np.cumsum(span) + span, span) + np.arange(span.sum())
-            owner = np.repeat(leaves, span)
-            live = alive[indices[pos]]
-            pos, owner = pos[live], owner[live]  # one live neighbour per leaf
-            nb = indices[pos]
-            leaf[leaves] = True
-            go = ~(leaf[nb] & (nb < owner))
-            leaf[leaves] = False
-            x, y = owner[go], nb[go]
-            alive[x] = False
-            parent[x], length[x] = y, data[pos[go]]
-            np.subtract.at(deg, y, 1)
-            deg[x] = 0
-            rounds.append(x)
-            cand = np.unique(y)
-            leaves = cand[alive[cand] & (deg[cand] == 1)]
-        is_peeled = ~np.asarray(alive, dtype=bool)
+        order, ends, parent, length, root, delta = peel_pendants(
+            np.ascontiguousarray(csr.indptr, dtype=np.int64),
+            np.ascontiguousarray(csr.indices, dtype=np.int32),
+            np.ascontiguousarray(csr.data, dtype=np.float64),
+        )
+        rounds = np.split(order, ends[:-1]) if len(ends) else []
+        is_peeled = np.zeros(n, dtype=bool)
+        is_peeled[order] = True
         core = np.flatnonzero(~is_peeled)
         core_local = np.full(n, -1, dtype=np.int64)
         core_local[core] = np.arange(len(core))
-        root = np.arange(n)
-        delta = np.zeros(n)
-        for r in reversed(rounds):  # parents were peeled later, or are in the core
-            root[r] = root[parent[r]]
-            delta[r] = delta[parent[r]] + length[r]
         core_csr = csr[core][:, core] if len(core) < n else csr
         return Pendants(
-            rounds, parent, length, is_peeled, core_local[root], delta, core_local, core_csr
+            rounds, parent, length, is_peeled, core_local[root], delta, core_local, core_csr,
+            order,
         )
 
-    @functools.cached_property
-    def order(self) -> np.ndarray:
-        """Peeled rows round after round (children before their parents)."""
-        return np.concatenate(self.rounds) if self.rounds else np.empty(0, dtype=np.int64)
 
     def dominated(self, member_mask: np.ndarray, m: int) -> np.ndarray:
         """Per row: True when the rule above proves it is not the medoid of the members."""

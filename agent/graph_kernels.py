@@ -450,6 +450,80 @@ def parent_sets_connected(indptr, indices, is_f, offsets, frow):
 
 
 @njit(cache=True, nogil=True)
+def peel_pendants(indptr, indices, data):
+    """`distances.Pendants.of`: every current leaf peeled at once, round by round.
+
+    Returns (order: peeled rows round after round, each round ascending; ends: where each
+    round ends in ``order``; parent, length: the neighbour each peeled row hung from and the
+    edge's length, -1 / 0 in the core; root, delta: per row the core row its tree hangs from
+    and the tree-path length to it). Every decision of a round is taken on the state at its
+    start; of two adjacent leaves the larger row stays.
+    """
+    n = indptr.size - 1
+    deg = np.empty(n, np.int64)
+    for v in range(n):
+        deg[v] = indptr[v + 1] - indptr[v]
+    alive = np.ones(n, np.bool_)
+    leaf = np.zeros(n, np.bool_)
+    parent = np.full(n, -1, np.int64)
+    length = np.zeros(n)
+    order = np.empty(n, np.int64)
+    ends = np.empty(n + 1, np.int64)
+    leaves = np.empty(n, np.int64)
+    nb = np.empty(n, np.int64)
+    at = np.empty(n, np.int64)
+    n_leaves = 0
+    for v in range(n):
+        if deg[v] == 1:
+            leaves[n_leaves] = v
+            n_leaves += 1
+    done = 0
+    n_rounds = 0
+    while n_leaves > 0:
+        for t in range(n_leaves):
+            x = leaves[t]
+            leaf[x] = True
+            nb[t] = -1
+            for j in range(indptr[x], indptr[x + 1]):
+                if alive[indices[j]]:  # the one live neighbour
+                    nb[t] = indices[j]
+                    at[t] = j
+                    break
+        start = done
+        for t in range(n_leaves):
+            x = leaves[t]
+            if nb[t] >= 0 and not (leaf[nb[t]] and nb[t] < x):
+                order[done] = x
+                nb[done - start] = nb[t]
+                at[done - start] = at[t]
+                done += 1
+        for t in range(n_leaves):
+            leaf[leaves[t]] = False
+        for t in range(done - start):
+            x = order[start + t]
+            alive[x] = False
+            parent[x] = nb[t]
+            length[x] = data[at[t]]
+            deg[nb[t]] -= 1
+            deg[x] = 0
+        ends[n_rounds] = done
+        n_rounds += 1
+        cand = np.unique(nb[: done - start])
+        n_leaves = 0
+        for y in cand:
+            if alive[y] and deg[y] == 1:
+                leaves[n_leaves] = y
+                n_leaves += 1
+    root = np.arange(n)
+    delta = np.zeros(n)
+    for t in range(done - 1, -1, -1):  # parents were peeled in later rounds, or are core
+        x = order[t]
+        root[x] = root[parent[x]]
+        delta[x] = delta[parent[x]] + length[x]
+    return order[:done].copy(), ends[:n_rounds].copy(), parent, length, root, delta
+
+
+@njit(cache=True, nogil=True)
 def dominated_rows(order, parent, length, peeled, member_mask, m):
     """`distances.Pendants.dominated`: members counted up each pendant tree (children before
     parents in ``order``), then the rule applied from the core outwards."""
@@ -515,6 +589,7 @@ def warm_kernels() -> None:
     dijkstra_rows.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1]))
     euclidean_search.compile((f8[:, ::1], i8, f8, f8))
     farthest_points.compile((f8[:, ::1], f8[:, ::1], i8))
+    peel_pendants.compile((i8[::1], i4[::1], f8[::1]))
     dominated_rows.compile((i8[::1], i8[::1], f8[::1], t.boolean[::1], t.boolean[::1], i8))
     candidate_cells.compile((i8[:, ::1], i8[::1], i8[:, ::1]))
     parent_sets_connected.compile((i8[::1], i4[::1], t.boolean[::1], i8[::1], i8[::1]))

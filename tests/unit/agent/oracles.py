@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import numpy as np
+from scipy.sparse import csr_matrix
 
 from agent.distances import Distances, Metric, Pendants, Space
 from agent.extension import NEIGHBOURS_18, Undiscovered, candidate_arrays
@@ -32,6 +33,45 @@ def allocate_reference(graph: ExplorationGraph, method: str, metric: str, *, max
     """`allocate` (same arguments) from an all-pairs matrix and brute-force medoids."""
     return allocate_with(graph, method, metric, FullDistances, brute_medoid,
                          max_iter=max_iter, rng=rng)
+
+
+def reference_peel(csr: csr_matrix) -> tuple[list[np.ndarray], np.ndarray, np.ndarray,
+                                                np.ndarray, np.ndarray]:
+    """`Pendants.of`'s peeling round by round in numpy (what `peel_pendants` replaced):
+    (rounds, parent, length, root, delta)."""
+    n = csr.shape[0]
+    indptr, indices, data = csr.indptr, csr.indices.astype(np.int64), csr.data
+    deg = np.diff(indptr).astype(np.int64)
+    alive = np.ones(n, dtype=bool)
+    parent = np.full(n, -1, dtype=np.int64)
+    length = np.zeros(n)
+    rounds: list[np.ndarray] = []
+    leaves = np.flatnonzero(deg == 1)
+    leaf = np.zeros(n, dtype=bool)
+    while len(leaves):
+        span = indptr[leaves + 1] - indptr[leaves]
+        pos = np.repeat(indptr[leaves] - np.cumsum(span) + span, span) + np.arange(span.sum())
+        owner = np.repeat(leaves, span)
+        live = alive[indices[pos]]
+        pos, owner = pos[live], owner[live]  # one live neighbour per leaf
+        nb = indices[pos]
+        leaf[leaves] = True
+        go = ~(leaf[nb] & (nb < owner))
+        leaf[leaves] = False
+        x, y = owner[go], nb[go]
+        alive[x] = False
+        parent[x], length[x] = y, data[pos[go]]
+        np.subtract.at(deg, y, 1)
+        deg[x] = 0
+        rounds.append(x)
+        cand = np.unique(y)
+        leaves = cand[alive[cand] & (deg[cand] == 1)]
+    root = np.arange(n)
+    delta = np.zeros(n)
+    for r in reversed(rounds):  # parents were peeled later, or are in the core
+        root[r] = root[parent[r]]
+        delta[r] = delta[parent[r]] + length[r]
+    return rounds, parent, length, root, delta
 
 
 def reference_dominated(pend: Pendants, member_mask: np.ndarray, m: int) -> np.ndarray:

@@ -8,12 +8,12 @@ import pytest
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from agent.distances import Space
+from agent.distances import Pendants, Space
 from agent.extension import extend
 from agent.graph_kernels import CsrArrays
 from agent.synthetic_graph import make_exploration_graph
 from swarm.config import AgentSettings
-from tests.unit.agent.oracles import reference_dominated
+from tests.unit.agent.oracles import reference_dominated, reference_peel
 
 RUN = AgentSettings()
 
@@ -87,3 +87,26 @@ def test_dominated_pendants_are_the_round_by_round_ones() -> None:
                 mask = rng.random(len(g)) < rng.uniform(0.05, 0.9)
                 m = int(mask.sum())
                 assert np.array_equal(pend.dominated(mask, m), reference_dominated(pend, mask, m))
+
+
+def _assert_peels_like_the_reference(csr: csr_matrix) -> None:
+    rounds, parent, length, root, delta = reference_peel(csr)
+    pend = Pendants.of(csr)
+    assert [r.tolist() for r in pend.rounds] == [r.tolist() for r in rounds]
+    assert np.array_equal(pend.parent, parent) and np.array_equal(pend.length, length)
+    assert np.array_equal(pend.delta, delta)  # same additions in the same order: to the bit
+    core_local = np.full(csr.shape[0], -1)
+    core_local[~pend.peeled] = np.arange(int((~pend.peeled).sum()))
+    assert np.array_equal(pend.root_local, core_local[root])
+
+
+def test_compiled_peeling_is_the_round_by_round_one() -> None:
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 3, 8, 30, 200):  # sparse random graphs: forests, one-edge trees, cycles
+        for _ in range(10):
+            _assert_peels_like_the_reference(random_csr(rng, n, np.array([0.0, 0.5, 1.25])))
+    for seed in range(3):
+        base, undiscovered = make_exploration_graph(300, 3, np.random.default_rng(seed))
+        for ext in ("std", "ext"):
+            g = extend(base, ext, undiscovered=undiscovered, penalty=RUN.rho_ff)
+            _assert_peels_like_the_reference(g.to_csr()[1])
