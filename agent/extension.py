@@ -133,6 +133,7 @@ def _ext(
     ok = counts == 1  # a lone F parent is adjacent to all of its H parents
     multi = np.flatnonzero(~ok)
     graph.to_csr()  # warm before the copy: the copy splices its export from this one
+    coords = graph.coords()  # and extends these positions
     if len(multi):
         pick = np.flatnonzero(np.repeat(~ok, counts))
         sub = np.r_[0, np.cumsum(counts[multi])]
@@ -145,7 +146,7 @@ def _ext(
     centres = ges_center(cells, ges_size, origin, top=None)  # the cube's: not clipped to the box
     rows = graph.rows_of(parents)
     child = np.repeat(np.arange(len(cells)), counts)
-    lengths = penalty * np.linalg.norm(graph.coords()[rows] - centres[child], axis=1)
+    lengths = penalty * np.linalg.norm(coords[rows] - centres[child], axis=1)
     out.add_linked_frontiers(cells, centres, counts, parents, lengths, extension=True)
     return out
 
