@@ -331,9 +331,10 @@ class ExplorationGraph:
         if owned is None:
             return
         adj = self._adj
-        for n in set(nodes).difference(owned):
-            adj[n] = dict(adj[n])
-            owned.add(n)
+        fresh = set(nodes).difference(owned)
+        # copies under the same keys: each keeps its place in the dict
+        adj.update(zip(fresh, map(dict, map(adj.__getitem__, fresh)), strict=True))
+        owned.update(fresh)
 
     def set_position(self, node: int, pos: npt.ArrayLike) -> None:
         """Move a node (UAV nodes move every tick); edge lengths are the caller's business."""
