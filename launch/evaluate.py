@@ -233,7 +233,8 @@ def bench_paper(
         fail(f"--out: {out} exists and is not a directory")
     try:
         with _stopped_by_signals():
-            outcomes = grid.run_grid(specs, out_dir, jobs=jobs, cluster=cluster)
+            outcomes = grid.run_grid(specs, out_dir, jobs=jobs, cluster=cluster,
+                                     study=chosen.name)
     except KeyboardInterrupt:
         typer.echo("grid interrupted: run the same command again to continue", err=True)
         raise typer.Exit(130) from None

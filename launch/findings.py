@@ -309,7 +309,7 @@ def runs_summary(rows: list[dict[str, Any]], jobs: int | None = None,
               f"{min(wall):.0f}-{max(wall):.0f} s." for world, wall in walls.items() if wall]
     every = [w for wall in walls.values() for w in wall]
     if sessions:
-        lines.append(_measured_time(rows, sessions))
+        lines += measured_times(rows, sessions)
     if every and jobs:
         lines.append(_grid_time(rows, every, jobs, len(per_config)))
     elif every:
@@ -327,13 +327,34 @@ def _grid_time(rows: list[dict[str, Any]], walls: list[float], jobs: int, config
             f"{configs} configurations would take about {full_h:.1f} h.")
 
 
-def _measured_time(rows: list[dict[str, Any]], sessions: list[dict[str, Any]]) -> str:
+def measured_times(rows: list[dict[str, Any]], sessions: list[dict[str, Any]]) -> list[str]:
+    """The measured wall time of the grid, and apart of each study sharing its directory: a
+    session counts for its ``study`` (the paper's when unnamed), over the rows of the
+    configurations it ran (a session that does not name them: the rows no other claims)."""
+    by_study: dict[str, list[dict[str, Any]]] = {}
+    for s in sessions:
+        by_study.setdefault(str(s.get("study") or "paper"), []).append(s)
+    claimed = {c: name for name, group in by_study.items() for s in group
+               for c in s.get("configs") or ()}
+    lines = []
+    for name, group in by_study.items():
+        named = {c for s in group for c in s.get("configs") or ()}
+        unnamed = any(not s.get("configs") for s in group)
+        mine = [r for r in rows if r["config"] in named
+                or (unnamed and r["config"] not in claimed)]
+        label = "The grid's" if name == "paper" else f"The {name} study's"
+        lines.append(_measured_time(label, mine, group))
+    return lines
+
+
+def _measured_time(label: str, rows: list[dict[str, Any]], sessions: list[dict[str, Any]],
+                   ) -> str:
     wall = sum(float(s.get("wall") or 0.0) for s in sessions)
     ran = sum(int(s.get("runs") or 0) for s in sessions)
     jobs = sorted({int(s.get("jobs") or 1) for s in sessions})
     where = sorted({s["cluster"] for s in sessions if s.get("cluster")})
     sim = sum(float(r.get("sim_time") or 0.0) for r in rows)
-    return (f"- The grid's measured wall time: {wall / 3600:.2f} h over {len(sessions)} "
+    return (f"- {label} measured wall time: {wall / 3600:.2f} h over {len(sessions)} "
             f"session{'s' if len(sessions) != 1 else ''} ({ran} runs run, "
             f"{'/'.join(map(str, jobs))} at once"
             f"{' on ' + ', '.join(where) if where else ' on this machine'}); "

@@ -347,14 +347,18 @@ def read_grid_file(out_dir: Path) -> dict[str, Any]:
 
 
 def record_session(out_dir: Path, started: float, jobs: int, cluster: str | None,
-                   outcomes: list[Outcome]) -> None:
+                   outcomes: list[Outcome], study: str = "paper",
+                   configs: list[str] | None = None) -> None:
     """One invocation's measured wall time and runs, appended to grid.json's sessions: the
-    grid's own wall time is their sum, however many sessions it took."""
+    grid's own wall time is their sum, however many sessions it took. ``study`` and its
+    ``configs`` say which runs it was for, so a study sharing the grid's directory (Euclidean)
+    keeps its own wall time."""
     info = read_grid_file(out_dir)
     info.setdefault("sessions", []).append({
         "started": round(started, 1), "wall": round(time.time() - started, 1), "jobs": jobs,
         "cluster": cluster, "runs": len(outcomes), "ok": sum(o.ok for o in outcomes),
-        "code": code_version()})
+        "code": code_version(), "study": study,
+        "configs": sorted(set(configs or (o.spec.config for o in outcomes)))})
     _write_json(out_dir / "grid.json", info)
 
 
@@ -388,7 +392,7 @@ def _write_json(path: Path, info: dict[str, Any]) -> None:
 
 
 def run_grid(specs: list[RunSpec], out_dir: Path, *, jobs: int, cluster: str | None = None,
-             echo: Callable[[str], None] | None = None) -> list[Outcome]:
+             echo: Callable[[str], None] | None = None, study: str = "paper") -> list[Outcome]:
     """Every run not done yet, ``jobs`` at once; returns this session's outcomes."""
     echo = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -404,7 +408,8 @@ def run_grid(specs: list[RunSpec], out_dir: Path, *, jobs: int, cluster: str | N
     try:
         return runner(todo, out_dir, jobs, progress, cluster)
     finally:  # an interrupted session's wall time and runs count too
-        record_session(out_dir, started, jobs, cluster, progress.outcomes)
+        record_session(out_dir, started, jobs, cluster, progress.outcomes, study,
+                       [s.config for s in specs])
 
 
 def _finish(out_dir: Path, outcome: Outcome, progress: Progress) -> Outcome:

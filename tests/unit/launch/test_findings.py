@@ -201,3 +201,22 @@ def test_the_twin_table_counts_extension_runs_that_end_as_their_std_twin() -> No
     # a seed run without its Std twin is not counted
     rows = [r for r in rows if not (r["ext"] == "std" and r["seed"] == 4)]
     assert "| maze | Voronoi | Loc | 2 of 4 | 4 of 4 |" in unchanged_twins(rows)
+
+
+def test_a_study_sharing_the_grids_directory_keeps_its_own_wall_time() -> None:
+    from launch.findings import measured_times
+
+    paper = grid_rows("maze", t_tot=lambda c, e, m, s: 360.0, d_std=lambda *a: 5.0)
+    euclid = [{**r, "metric": "euclidean", "config": r["config"].replace("geodesic", "euclidean"),
+               "sim_time": 180.0} for r in paper if r["comm"] == "loc"]
+    sessions = [{"wall": 3600.0, "runs": 40, "jobs": 2},  # an old session: no study, no configs
+                {"wall": 1800.0, "runs": 20, "jobs": 2, "study": "paper",
+                 "configs": sorted({r["config"] for r in paper})},
+                {"wall": 900.0, "runs": 30, "jobs": 2, "study": "euclidean-loc",
+                 "configs": sorted({r["config"] for r in euclid})}]
+    lines = measured_times(paper + euclid, sessions)
+    # the paper's 60 runs x 360 s in 5400 s; the study's 30 x 180 s in 900 s
+    assert lines[0].startswith("- The grid's measured wall time: 1.50 h over 2 sessions (60 runs")
+    assert lines[0].endswith("4.0x real time in all.")
+    assert lines[1].startswith("- The euclidean-loc study's measured wall time: 0.25 h over 1 "
+                               "session (30 runs") and lines[1].endswith("6.0x real time in all.")

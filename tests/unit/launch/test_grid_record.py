@@ -16,7 +16,8 @@ def test_sessions_accumulate_and_a_study_adds_its_configurations(tmp_path: Path)
     record_session(tmp_path, 1000.0, 2, None, [Outcome(paper[0], True, 0, 10.0)])
     euclid = grid(["maze"], 1, metrics=["euclidean"], methods=["voronoi"], comms=["loc"])
     write_grid_file(tmp_path, euclid, 1, None)
-    record_session(tmp_path, 2000.0, 1, None, [Outcome(euclid[0], False, 1, 5.0)])
+    record_session(tmp_path, 2000.0, 1, None, [Outcome(euclid[0], False, 1, 5.0)],
+                   "euclidean-loc", [s.config for s in euclid])
     info = json.loads((tmp_path / "grid.json").read_text())
     assert info["runs"] == 2 and info["jobs"] == 1
     assert "maze-voronoi-geodesic-loc-ext" in info["configs"]
@@ -24,6 +25,9 @@ def test_sessions_accumulate_and_a_study_adds_its_configurations(tmp_path: Path)
     assert [(s["started"], s["jobs"], s["runs"], s["ok"]) for s in info["sessions"]] == [
         (1000.0, 2, 1, 1), (2000.0, 1, 1, 0)]
     assert all(s["code"] == code_version() for s in info["sessions"])
+    assert [s["study"] for s in info["sessions"]] == ["paper", "euclidean-loc"]
+    assert info["sessions"][0]["configs"] == ["maze-voronoi-geodesic-loc-std"]  # what it ran
+    assert info["sessions"][1]["configs"] == sorted({s.config for s in euclid})
 
 
 def test_the_code_version_is_the_checkouts_commit() -> None:
