@@ -392,6 +392,59 @@ def grid_rebuild(vgrid, vshape, cv, min_free, n_free, n_occ, cshape, reach, bad_
                 trav[(ci * cy + cj) * cz + ck] = bad_p[p] == 0 and inner_p[p]
 
 
+@njit(cache=True, nogil=True)
+def varint_encode(values):
+    """LEB128 of non-negative int64 values, concatenated (a voxel delta's index gaps)."""
+    total = 0
+    for v in values:
+        total += 1
+        while v >= 0x80:
+            v >>= 7
+            total += 1
+    out = np.empty(total, np.uint8)
+    n = 0
+    for v in values:
+        while v >= 0x80:
+            out[n] = (v & 0x7F) | 0x80
+            v >>= 7
+            n += 1
+        out[n] = v
+        n += 1
+    return out
+
+
+VARINT_OK, VARINT_TRUNCATED, VARINT_COUNT, VARINT_LONG = 0, 1, 2, 3
+"""varint_decode's verdicts, in the order the checks apply."""
+
+
+@njit(cache=True, nogil=True)
+def varint_decode(buf, count):
+    """Inverse of ``varint_encode`` for ``count`` values: (values, verdict); the values are
+    only meaningful when the verdict is VARINT_OK. A value may take at most 9 bytes."""
+    out = np.zeros(count, np.int64)
+    if buf.size == 0 or buf[buf.size - 1] >= 0x80:
+        return out, VARINT_TRUNCATED
+    ends, longest, run = 0, 0, 0
+    for b in buf:
+        run += 1
+        if b < 0x80:
+            ends += 1
+            longest = max(longest, run)
+            run = 0
+    if ends != count:
+        return out, VARINT_COUNT
+    if longest > 9:
+        return out, VARINT_LONG
+    i, shift, acc = 0, 0, 0
+    for b in buf:
+        acc |= np.int64(b & 0x7F) << shift
+        shift += 7
+        if b < 0x80:
+            out[i] = acc
+            i, shift, acc = i + 1, 0, 0
+    return out, VARINT_OK
+
+
 def warm_kernels() -> None:
     """Compile (or load from the cache) every kernel for the argument types the mapping core
     passes (launch/kernel_cache.py runs this once per install)."""
@@ -412,3 +465,5 @@ def warm_kernels() -> None:
                           i8[::1], b1[::1], b1[::1]))
     grid_update.compile((i8[::1], t.UniTuple(i8, 3), i8, i8, u1, u1, u1, t.UniTuple(i8, 3), i8,
                          u2, i8[::1], b1[::1], u1, b1[::1]))
+    varint_encode.compile((i8[::1],))
+    varint_decode.compile((t.Array(t.uint8, 1, "C", readonly=True), i8))  # np.frombuffer

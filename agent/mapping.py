@@ -20,7 +20,17 @@ from typing import Final
 import numpy as np
 
 from agent.graph import ges_center
-from agent.kernels import commit_states, frontier_cells, traverse
+from agent.kernels import (
+    VARINT_COUNT,
+    VARINT_LONG,
+    VARINT_OK,
+    VARINT_TRUNCATED,
+    commit_states,
+    frontier_cells,
+    traverse,
+    varint_decode,
+    varint_encode,
+)
 
 UNKNOWN: Final = 0
 FREE: Final = 1
@@ -391,20 +401,8 @@ MAX_DELTA_VOXELS: Final = 1 << 26
 
 
 def _varint_encode(values: np.ndarray) -> np.ndarray:
-    """LEB128 of non-negative int64 values, vectorized over values."""
-    v = values.astype(np.uint64)
-    nbytes = np.ones(v.size, np.int64)
-    for j in range(1, 10):
-        nbytes += v >= np.uint64(1) << np.uint64(7 * j)
-    ends = np.cumsum(nbytes)
-    starts = ends - nbytes
-    out = np.zeros(int(ends[-1]) if v.size else 0, np.uint8)
-    for j in range(int(nbytes.max()) if v.size else 0):
-        sel = nbytes > j
-        byte = (v[sel] >> np.uint64(7 * j)) & np.uint64(0x7F)
-        more = (nbytes[sel] - 1 > j).astype(np.uint64) << np.uint64(7)
-        out[starts[sel] + j] = (byte | more).astype(np.uint8)
-    return out
+    """LEB128 of non-negative int64 values (compiled: ``agent.kernels.varint_encode``)."""
+    return varint_encode(np.ascontiguousarray(values, np.int64))
 
 
 def _varint_decode(buf: np.ndarray, count: int) -> np.ndarray:
@@ -412,19 +410,14 @@ def _varint_decode(buf: np.ndarray, count: int) -> np.ndarray:
         if count:
             raise ValueError("varint stream too short")
         return np.zeros(0, np.int64)
-    last = buf < 0x80
-    if not last[-1]:
-        raise ValueError("truncated varint")
-    ends = np.flatnonzero(last)
-    if ends.size != count:
-        raise ValueError("varint count mismatch")
-    starts = np.concatenate([[0], ends[:-1] + 1])
-    if np.any(ends - starts >= 9):
-        raise ValueError("varint too long")
-    group = np.repeat(np.arange(count), ends - starts + 1)
-    pos = np.arange(buf.size) - starts[group]
-    parts = (buf & 0x7F).astype(np.uint64) << (7 * pos).astype(np.uint64)
-    return np.bitwise_or.reduceat(parts, starts).astype(np.int64)
+    values, verdict = varint_decode(np.ascontiguousarray(buf, np.uint8), count)
+    if verdict != VARINT_OK:
+        raise ValueError(_VARINT_ERRORS[verdict])
+    return values
+
+
+_VARINT_ERRORS: Final = {VARINT_TRUNCATED: "truncated varint",
+                         VARINT_COUNT: "varint count mismatch", VARINT_LONG: "varint too long"}
 
 
 def encode_delta(indices: np.ndarray, states: np.ndarray) -> bytes:

@@ -198,3 +198,41 @@ def reference_frontier_voxels(vm: VoxelMap, ges: tuple[int, int, int]) -> np.nda
     beside_free = ndimage.binary_dilation(window, structure=faces)[1:-1, 1:-1, 1:-1]
     local = np.argwhere(beside_free & (vm.grid[sl] == UNKNOWN))
     return vm.origin + (local + lo + 1.5) * vm.voxel
+
+
+def reference_varint_encode(values: np.ndarray) -> np.ndarray:
+    """``mapping._varint_encode`` as it was: LEB128 vectorized over values, byte by byte."""
+    v = values.astype(np.uint64)
+    nbytes = np.ones(v.size, np.int64)
+    for j in range(1, 10):
+        nbytes += v >= np.uint64(1) << np.uint64(7 * j)
+    ends = np.cumsum(nbytes)
+    starts = ends - nbytes
+    out = np.zeros(int(ends[-1]) if v.size else 0, np.uint8)
+    for j in range(int(nbytes.max()) if v.size else 0):
+        sel = nbytes > j
+        byte = (v[sel] >> np.uint64(7 * j)) & np.uint64(0x7F)
+        more = (nbytes[sel] - 1 > j).astype(np.uint64) << np.uint64(7)
+        out[starts[sel] + j] = (byte | more).astype(np.uint8)
+    return out
+
+
+def reference_varint_decode(buf: np.ndarray, count: int) -> np.ndarray:
+    """``mapping._varint_decode`` as it was (the same errors, in the same order)."""
+    if buf.size == 0:
+        if count:
+            raise ValueError("varint stream too short")
+        return np.zeros(0, np.int64)
+    last = buf < 0x80
+    if not last[-1]:
+        raise ValueError("truncated varint")
+    ends = np.flatnonzero(last)
+    if ends.size != count:
+        raise ValueError("varint count mismatch")
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    if np.any(ends - starts >= 9):
+        raise ValueError("varint too long")
+    group = np.repeat(np.arange(count), ends - starts + 1)
+    pos = np.arange(buf.size) - starts[group]
+    parts = (buf & 0x7F).astype(np.uint64) << (7 * pos).astype(np.uint64)
+    return np.bitwise_or.reduceat(parts, starts).astype(np.int64)

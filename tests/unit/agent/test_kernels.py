@@ -16,6 +16,8 @@ from tests.unit.agent.kernel_oracles import (
     reference_lines_of_sight,
     reference_sealed,
     reference_traverse,
+    reference_varint_decode,
+    reference_varint_encode,
     window_field,
 )
 from tests.unit.agent.scenario import explorer_params
@@ -262,3 +264,42 @@ def test_radix_sort_sorts_like_numpy() -> None:
             np.testing.assert_array_equal(got, np.sort(a))
             assert got is not a and got.dtype == np.int64
     np.testing.assert_array_equal(_sorted(np.zeros(100, np.int64)), np.zeros(100, np.int64))
+
+
+def _varint_cases(rng: np.random.Generator) -> list[np.ndarray]:
+    """Gaps of every byte length, LEB128's boundaries, empty and one-value streams."""
+    edges = np.array([0, 1, 127, 128, 16383, 16384, (1 << 56) - 1, 1 << 56, (1 << 63) - 1])
+    cases = [np.zeros(0, np.int64), edges, edges[::-1].copy()]
+    for n in (1, 7, 1000):
+        for top in (2, 128, 1 << 21, 1 << 40, 1 << 62):
+            cases.append(rng.integers(0, top, n).astype(np.int64))
+    return cases
+
+
+def test_varint_codec_writes_and_reads_what_the_numpy_codec_did() -> None:
+    from agent.mapping import _varint_decode, _varint_encode
+
+    rng = np.random.default_rng(9)
+    for values in _varint_cases(rng):
+        buf = _varint_encode(values)
+        np.testing.assert_array_equal(buf, reference_varint_encode(values))
+        assert buf.dtype == np.uint8
+        ro = np.frombuffer(buf.tobytes(), np.uint8)  # read-only, as decode_delta passes it
+        np.testing.assert_array_equal(_varint_decode(ro, values.size), values)
+
+
+def test_varint_decoder_refuses_what_the_numpy_decoder_refused() -> None:
+    from agent.mapping import _varint_decode
+
+    good = reference_varint_encode(np.array([5, 300, 1 << 40]))
+    cases = [(np.zeros(0, np.uint8), 1), (good[:-1], 3), (good, 2), (good, 4),
+             (np.array([0x80] * 9 + [1], np.uint8), 1), (np.array([0x80] * 8 + [1], np.uint8), 1),
+             (np.array([0x80, 0x80], np.uint8), 0), (np.array([1, 0x80], np.uint8), 1)]
+    for buf, count in cases:
+        try:
+            want = reference_varint_decode(buf, count)
+        except ValueError as exc:
+            with pytest.raises(ValueError, match=str(exc)):
+                _varint_decode(buf, count)
+        else:
+            np.testing.assert_array_equal(_varint_decode(buf, count), want)

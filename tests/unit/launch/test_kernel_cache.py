@@ -45,6 +45,8 @@ RUN_AFTER_WARM = textwrap.dedent("""
         sim.command(0, d.path)
         sim.step()
     sim.close()
+    from agent.mapping import decode_delta
+    decode_delta(ex.knowledge.batches[ex.knowledge.stream][1].map_delta)  # a peer's batch
     extra = [f.__name__ for f, w in zip(KERNELS, warmed) if set(f.signatures) != w]
     print("extra:", extra)
 """)
