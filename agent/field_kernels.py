@@ -126,6 +126,24 @@ def window_nodes(trav, lo, hi, strides):
     return where[:n], ids, cells[:n]
 
 
+@njit(cache=True, nogil=True)
+def cell_centres(flat, sy, sz, size, origin, cell):
+    """Centres (n, 3) of the planning cells ``flat`` (global flat indices) of a grid of
+    ``size`` cells, ``(sy, sz)`` its last two dimensions: ``origin + (ijk + 0.5) * cell``, as
+    numpy computed it; and whether every index was in the grid (else the centres are junk)."""
+    out = np.empty((flat.size, 3), np.float64)
+    ok = True
+    for a in range(flat.size):
+        q = flat[a]
+        if q < 0 or q >= size:
+            ok = False
+            continue
+        out[a, 0] = origin[0] + (q // (sy * sz) + 0.5) * cell
+        out[a, 1] = origin[1] + (q // sz % sy + 0.5) * cell
+        out[a, 2] = origin[2] + (q % sz + 0.5) * cell
+    return out, ok
+
+
 def warm_kernels() -> None:
     """Compile (or load from the cache) the kernels for the argument types FreeSpace passes."""
     from numba import types as t
@@ -133,3 +151,4 @@ def warm_kernels() -> None:
     f8, i8, i4, b1 = t.float64, t.int64, t.int32, t.boolean
     window_dijkstra.compile((i8[::1], i4[::1], i8[::1], f8[::1], i8, f8))
     window_nodes.compile((t.Array(b1, 3, "C"), i8[::1], i8[::1], i8[::1]))
+    cell_centres.compile((i8[::1], i8, i8, i8, f8[::1], f8))

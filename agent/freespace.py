@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agent.field_kernels import window_dijkstra, window_nodes
+from agent.field_kernels import cell_centres, window_dijkstra, window_nodes
 from agent.kernels import grid_rebuild, grid_update, segments_clear
 from agent.mapping import OCCUPIED, ScanDelta, VoxelMap
 
@@ -170,6 +170,8 @@ class FreeSpace:
         self.cv = cv
         self.cell = vmap.voxel * cv
         self.origin = vmap.origin
+        self._origin_f8 = np.ascontiguousarray(self.origin, np.float64)  # cell_centres' types
+        self._cell_f8 = float(self.cell)
         sx, sy, sz = (-(-n // cv) for n in vmap.shape)
         self.shape = (sx, sy, sz)
         self.shape_arr = np.asarray(self.shape, np.int64)
@@ -238,15 +240,15 @@ class FreeSpace:
         return np.asarray(ijk, np.int64) @ self.strides
 
     def cell_centers(self, flat: np.ndarray) -> np.ndarray:
+        """Centres of cells (global flat indices, any shape): (..., 3) (compiled:
+        ``agent.field_kernels.cell_centres``)."""
         q = np.asarray(flat, np.int64)
-        if q.size and (q.min() < 0 or q.max() >= self.trav.size):
-            raise ValueError("cell index out of range")
         _, sy, sz = self.shape
-        ijk = np.empty(q.shape + (3,), np.int64)
-        ijk[..., 0] = q // (sy * sz)
-        ijk[..., 1] = q // sz % sy
-        ijk[..., 2] = q % sz
-        return self.origin + (ijk + 0.5) * self.cell
+        out, ok = cell_centres(np.ascontiguousarray(q.reshape(-1)), sy, sz, self.trav.size,
+                               self._origin_f8, self._cell_f8)
+        if not ok:
+            raise ValueError("cell index out of range")
+        return out.reshape(q.shape + (3,))
 
     def cell_of_points(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Global flat cell of each point and an in-grid mask."""

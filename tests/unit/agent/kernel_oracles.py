@@ -236,3 +236,16 @@ def reference_varint_decode(buf: np.ndarray, count: int) -> np.ndarray:
     pos = np.arange(buf.size) - starts[group]
     parts = (buf & 0x7F).astype(np.uint64) << (7 * pos).astype(np.uint64)
     return np.bitwise_or.reduceat(parts, starts).astype(np.int64)
+
+
+def reference_cell_centers(fs: FreeSpace, flat: np.ndarray) -> np.ndarray:
+    """``FreeSpace.cell_centers`` as it was: numpy over an (..., 3) index array."""
+    q = np.asarray(flat, np.int64)
+    if q.size and (q.min() < 0 or q.max() >= fs.trav.size):
+        raise ValueError("cell index out of range")
+    _, sy, sz = fs.shape
+    ijk = np.empty(q.shape + (3,), np.int64)
+    ijk[..., 0] = q // (sy * sz)
+    ijk[..., 1] = q // sz % sy
+    ijk[..., 2] = q % sz
+    return fs.origin + (ijk + 0.5) * fs.cell

@@ -12,6 +12,7 @@ from agent.params import ExplorerParams
 from agent.synthetic_maze import BOX_MAX, BOX_MIN, cast, maze_route, maze_truth, sensor_pattern
 from tests.unit.agent.kernel_oracles import (
     ReferenceGrid,
+    reference_cell_centers,
     reference_frontier_voxels,
     reference_lines_of_sight,
     reference_sealed,
@@ -303,3 +304,19 @@ def test_varint_decoder_refuses_what_the_numpy_decoder_refused() -> None:
                 _varint_decode(buf, count)
         else:
             np.testing.assert_array_equal(_varint_decode(buf, count), want)
+
+
+def test_cell_centres_are_the_numpy_centres_bit_for_bit() -> None:
+    """Every cell of the maze's grid, a few index shapes, and out-of-range indices refused."""
+    fs = FreeSpace(VoxelMap(MAZE.map), MAZE.free)
+    every = np.arange(fs.trav.size)
+    np.testing.assert_array_equal(fs.cell_centers(every), reference_cell_centers(fs, every))
+    rng = np.random.default_rng(4)
+    for shape in ((), (0,), (1,), (7, 2), (3, 1, 4)):
+        q = rng.integers(0, fs.trav.size, shape)
+        got = fs.cell_centers(q)
+        assert got.shape == np.shape(q) + (3,)
+        np.testing.assert_array_equal(got, reference_cell_centers(fs, q))
+    for bad in ([-1], [fs.trav.size], [0, fs.trav.size + 5]):
+        with pytest.raises(ValueError, match="out of range"):
+            fs.cell_centers(np.array(bad))
