@@ -1,5 +1,6 @@
 """Compiled distance fields on the planning grid: a window's traversable cells as a graph,
-and Dijkstra over it (numba, cached on disk; launch/kernel_cache.py warms it).
+and Dijkstra over it; and the small per-tick chores around the grid (cell centres, the GES
+versions a grid change bumps). Numba, cached on disk; launch/kernel_cache.py warms it.
 
 The field is scipy.sparse.csgraph's Dijkstra on the same graph, value for value and
 predecessor for predecessor (tests/unit/agent/test_kernels.py compares them); its own module
@@ -144,6 +145,47 @@ def cell_centres(flat, sy, sz, size, origin, cell):
     return out, ok
 
 
+@njit(cache=True, nogil=True)
+def bump_versions(opened, closed, cell_ges_x, cell_ges_y, cell_ges_z, cshape, ges_shape,
+                  trav_version, link_version, mark):
+    """``GraphUpdater._note_change`` on flat views: +1 to the traversability version of every
+    GES holding a cell of ``opened`` or ``closed`` (global flat cells of a grid of shape
+    ``cshape``; ``cell_ges_*``: the GES index of each cell row, per axis), and +1 to the link
+    version of those GES and their neighbours (26, within the grid); each GES at most once.
+    ``mark`` (one byte per GES, all zero: bit 1 hit, bit 2 near) is left all zero."""
+    _, sy, sz = cshape
+    gx, gy, gz = ges_shape
+    hit = np.empty(opened.size + closed.size, np.int64)
+    n_hit = 0
+    for part in (opened, closed):
+        for c in part:
+            g = (cell_ges_x[c // (sy * sz)] * gy + cell_ges_y[c // sz % sy]) * gz \
+                + cell_ges_z[c % sz]
+            if not mark[g] & 1:
+                mark[g] |= 1
+                hit[n_hit] = g
+                n_hit += 1
+    near = np.empty(27 * n_hit, np.int64)
+    n_near = 0
+    for a in range(n_hit):
+        g = hit[a]
+        trav_version[g] += 1
+        gi, gj, gk = g // (gy * gz), g // gz % gy, g % gz
+        for i in range(max(gi - 1, 0), min(gi + 2, gx)):
+            for j in range(max(gj - 1, 0), min(gj + 2, gy)):
+                for k in range(max(gk - 1, 0), min(gk + 2, gz)):
+                    h = (i * gy + j) * gz + k
+                    if not mark[h] & 2:
+                        mark[h] |= 2
+                        near[n_near] = h
+                        n_near += 1
+    for a in range(n_near):
+        link_version[near[a]] += 1
+        mark[near[a]] = 0
+    for a in range(n_hit):
+        mark[hit[a]] = 0
+
+
 def warm_kernels() -> None:
     """Compile (or load from the cache) the kernels for the argument types FreeSpace passes."""
     from numba import types as t
@@ -152,3 +194,5 @@ def warm_kernels() -> None:
     window_dijkstra.compile((i8[::1], i4[::1], i8[::1], f8[::1], i8, f8))
     window_nodes.compile((t.Array(b1, 3, "C"), i8[::1], i8[::1], i8[::1]))
     cell_centres.compile((i8[::1], i8, i8, i8, f8[::1], f8))
+    bump_versions.compile((i8[::1], i8[::1], i8[::1], i8[::1], i8[::1], t.UniTuple(i8, 3),
+                           t.UniTuple(i8, 3), i8[::1], i8[::1], t.uint8[::1]))

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from agent.field_kernels import bump_versions
 from agent.freespace import DistanceField, FreeChange, FreeSpace
 from agent.graph import ExplorationGraph
 from agent.mapping import EXPLORED, FRONTIER, INFEASIBLE, Ges, ScanDelta, VoxelMap
@@ -83,9 +84,6 @@ class StepReport:
     dropped_edges: int = 0
 
 
-_AROUND = np.array(list(np.ndindex(3, 3, 3)), np.int64) - 1
-
-
 def _key(a: int, b: int) -> tuple[int, int]:
     return (a, b) if a < b else (b, a)
 
@@ -115,6 +113,7 @@ class GraphUpdater:
         self._fields: OrderedDict[int, tuple[DistanceField, int]] = OrderedDict()
         self._trav_version = np.zeros(vmap.ges_shape, np.int64)
         self._link_version = np.zeros(vmap.ges_shape, np.int64)
+        self._ges_mark = np.zeros(vmap.n_ges, np.uint8)  # bump_versions' scratch
         self._attempted: dict[Ges, int] = {}
         self._unlinked: dict[int, int] = {}  # H id -> link version at last attempt (-1 never)
         self._last_stages = vmap.stages().copy()
@@ -204,24 +203,13 @@ class GraphUpdater:
         return np.concatenate(closed) if closed else np.zeros(0, np.int64)
 
     def _note_change(self, change: FreeChange) -> None:
-        """Bump the versions of GES whose cells changed (and, for linking, their neighbours);
-        masks over flat GES indices, not np.unique(axis=0): far cheaper."""
-        cells = np.concatenate([change.opened, change.closed])
-        gx, gy, gz = self.vmap.ges_shape
-        _, sy, sz = self.free.shape
+        """Bump the versions of GES whose cells changed (and, for linking, their neighbours),
+        each once (compiled: ``agent.field_kernels.bump_versions``)."""
         cg = self._cell_ges
-        hit = np.zeros(self.vmap.n_ges, bool)
-        hit[(cg[0][cells // (sy * sz)] * gy + cg[1][cells // sz % sy]) * gz
-            + cg[2][cells % sz]] = True
-        self._trav_version.reshape(-1)[hit] += 1
-        g = np.flatnonzero(hit)
-        gi = g[:, None] // (gy * gz) + _AROUND[None, :, 0]
-        gj = g[:, None] // gz % gy + _AROUND[None, :, 1]
-        gk = g[:, None] % gz + _AROUND[None, :, 2]
-        ok = (gi >= 0) & (gi < gx) & (gj >= 0) & (gj < gy) & (gk >= 0) & (gk < gz)
-        near = np.zeros(self.vmap.n_ges, bool)
-        near[((gi * gy + gj) * gz + gk)[ok]] = True
-        self._link_version.reshape(-1)[near] += 1
+        bump_versions(np.ascontiguousarray(change.opened, np.int64),
+                      np.ascontiguousarray(change.closed, np.int64), cg[0], cg[1], cg[2],
+                      self.free.shape, self.vmap.ges_shape, self._trav_version.reshape(-1),
+                      self._link_version.reshape(-1), self._ges_mark)
 
     def _bump_near(self, point: np.ndarray, radius: float) -> None:
         """Mark GES whose centre lies within ``radius`` of ``point`` for re-linking."""

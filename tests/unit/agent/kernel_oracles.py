@@ -14,6 +14,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from agent.freespace import _OFFSET_LEN, _OFFSETS, FreeChange, FreeSpace
 from agent.mapping import FREE, OCCUPIED, UNKNOWN, ScanDelta, VoxelMap
+from agent.update import GraphUpdater
 
 
 class ReferenceGrid:
@@ -249,3 +250,26 @@ def reference_cell_centers(fs: FreeSpace, flat: np.ndarray) -> np.ndarray:
     ijk[..., 1] = q // sz % sy
     ijk[..., 2] = q % sz
     return fs.origin + (ijk + 0.5) * fs.cell
+
+
+def reference_note_change(up: GraphUpdater, change: FreeChange) -> tuple[np.ndarray, np.ndarray]:
+    """``GraphUpdater._note_change`` as it was (masks over flat GES indices), on copies: the
+    traversability and link versions it leaves."""
+    trav, link = up._trav_version.copy(), up._link_version.copy()
+    cells = np.concatenate([change.opened, change.closed])
+    gx, gy, gz = up.vmap.ges_shape
+    _, sy, sz = up.free.shape
+    cg = up._cell_ges
+    hit = np.zeros(up.vmap.n_ges, bool)
+    hit[(cg[0][cells // (sy * sz)] * gy + cg[1][cells // sz % sy]) * gz + cg[2][cells % sz]] = True
+    trav.reshape(-1)[hit] += 1
+    around = np.array(list(np.ndindex(3, 3, 3)), np.int64) - 1
+    g = np.flatnonzero(hit)
+    gi = g[:, None] // (gy * gz) + around[None, :, 0]
+    gj = g[:, None] // gz % gy + around[None, :, 1]
+    gk = g[:, None] % gz + around[None, :, 2]
+    ok = (gi >= 0) & (gi < gx) & (gj >= 0) & (gj < gy) & (gk >= 0) & (gk < gz)
+    near = np.zeros(up.vmap.n_ges, bool)
+    near[((gi * gy + gj) * gz + gk)[ok]] = True
+    link.reshape(-1)[near] += 1
+    return trav, link

@@ -15,6 +15,7 @@ from tests.unit.agent.kernel_oracles import (
     reference_cell_centers,
     reference_frontier_voxels,
     reference_lines_of_sight,
+    reference_note_change,
     reference_sealed,
     reference_traverse,
     reference_varint_decode,
@@ -320,3 +321,26 @@ def test_cell_centres_are_the_numpy_centres_bit_for_bit() -> None:
     for bad in ([-1], [fs.trav.size], [0, fs.trav.size + 5]):
         with pytest.raises(ValueError, match="out of range"):
             fs.cell_centers(np.array(bad))
+
+
+def test_grid_changes_bump_the_ges_versions_the_numpy_masks_bumped() -> None:
+    """Cells anywhere (corners and faces of the GES grid included), repeats, one side empty."""
+    from agent.freespace import FreeChange
+    from agent.graph import ExplorationGraph
+    from agent.update import GraphUpdater
+
+    vm = VoxelMap(MAZE.map)
+    fs = FreeSpace(vm, MAZE.free)
+    up = GraphUpdater(ExplorationGraph(), vm, fs, 0, MAZE.update)
+    rng = np.random.default_rng(11)
+    corners = np.array([0, fs.trav.size - 1], np.int64)
+    none = np.zeros(0, np.int64)
+    for opened, closed in [(corners, none), (none, corners), (none, none)] + [
+            (rng.integers(0, fs.trav.size, n), rng.integers(0, fs.trav.size, m))
+            for n, m in ((1, 0), (5, 5), (300, 40), (2000, 2000))]:
+        change = FreeChange(opened.astype(np.int64), closed.astype(np.int64))
+        want_trav, want_link = reference_note_change(up, change)
+        up._note_change(change)
+        np.testing.assert_array_equal(up._trav_version, want_trav)
+        np.testing.assert_array_equal(up._link_version, want_link)
+        assert not up._ges_mark.any()
