@@ -14,6 +14,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from agent.freespace import _OFFSET_LEN, _OFFSETS, FreeChange, FreeSpace
 from agent.mapping import FREE, OCCUPIED, UNKNOWN, ScanDelta, VoxelMap
+from agent.update import GraphUpdater
 
 
 class ReferenceGrid:
@@ -198,3 +199,77 @@ def reference_frontier_voxels(vm: VoxelMap, ges: tuple[int, int, int]) -> np.nda
     beside_free = ndimage.binary_dilation(window, structure=faces)[1:-1, 1:-1, 1:-1]
     local = np.argwhere(beside_free & (vm.grid[sl] == UNKNOWN))
     return vm.origin + (local + lo + 1.5) * vm.voxel
+
+
+def reference_varint_encode(values: np.ndarray) -> np.ndarray:
+    """``mapping._varint_encode`` as it was: LEB128 vectorized over values, byte by byte."""
+    v = values.astype(np.uint64)
+    nbytes = np.ones(v.size, np.int64)
+    for j in range(1, 10):
+        nbytes += v >= np.uint64(1) << np.uint64(7 * j)
+    ends = np.cumsum(nbytes)
+    starts = ends - nbytes
+    out = np.zeros(int(ends[-1]) if v.size else 0, np.uint8)
+    for j in range(int(nbytes.max()) if v.size else 0):
+        sel = nbytes > j
+        byte = (v[sel] >> np.uint64(7 * j)) & np.uint64(0x7F)
+        more = (nbytes[sel] - 1 > j).astype(np.uint64) << np.uint64(7)
+        out[starts[sel] + j] = (byte | more).astype(np.uint8)
+    return out
+
+
+def reference_varint_decode(buf: np.ndarray, count: int) -> np.ndarray:
+    """``mapping._varint_decode`` as it was (the same errors, in the same order)."""
+    if buf.size == 0:
+        if count:
+            raise ValueError("varint stream too short")
+        return np.zeros(0, np.int64)
+    last = buf < 0x80
+    if not last[-1]:
+        raise ValueError("truncated varint")
+    ends = np.flatnonzero(last)
+    if ends.size != count:
+        raise ValueError("varint count mismatch")
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    if np.any(ends - starts >= 9):
+        raise ValueError("varint too long")
+    group = np.repeat(np.arange(count), ends - starts + 1)
+    pos = np.arange(buf.size) - starts[group]
+    parts = (buf & 0x7F).astype(np.uint64) << (7 * pos).astype(np.uint64)
+    return np.bitwise_or.reduceat(parts, starts).astype(np.int64)
+
+
+def reference_cell_centers(fs: FreeSpace, flat: np.ndarray) -> np.ndarray:
+    """``FreeSpace.cell_centers`` as it was: numpy over an (..., 3) index array."""
+    q = np.asarray(flat, np.int64)
+    if q.size and (q.min() < 0 or q.max() >= fs.trav.size):
+        raise ValueError("cell index out of range")
+    _, sy, sz = fs.shape
+    ijk = np.empty(q.shape + (3,), np.int64)
+    ijk[..., 0] = q // (sy * sz)
+    ijk[..., 1] = q // sz % sy
+    ijk[..., 2] = q % sz
+    return fs.origin + (ijk + 0.5) * fs.cell
+
+
+def reference_note_change(up: GraphUpdater, change: FreeChange) -> tuple[np.ndarray, np.ndarray]:
+    """``GraphUpdater._note_change`` as it was (masks over flat GES indices), on copies: the
+    traversability and link versions it leaves."""
+    trav, link = up._trav_version.copy(), up._link_version.copy()
+    cells = np.concatenate([change.opened, change.closed])
+    gx, gy, gz = up.vmap.ges_shape
+    _, sy, sz = up.free.shape
+    cg = up._cell_ges
+    hit = np.zeros(up.vmap.n_ges, bool)
+    hit[(cg[0][cells // (sy * sz)] * gy + cg[1][cells // sz % sy]) * gz + cg[2][cells % sz]] = True
+    trav.reshape(-1)[hit] += 1
+    around = np.array(list(np.ndindex(3, 3, 3)), np.int64) - 1
+    g = np.flatnonzero(hit)
+    gi = g[:, None] // (gy * gz) + around[None, :, 0]
+    gj = g[:, None] // gz % gy + around[None, :, 1]
+    gk = g[:, None] % gz + around[None, :, 2]
+    ok = (gi >= 0) & (gi < gx) & (gj >= 0) & (gj < gy) & (gk >= 0) & (gk < gz)
+    near = np.zeros(up.vmap.n_ges, bool)
+    near[((gi * gy + gj) * gz + gk)[ok]] = True
+    link.reshape(-1)[near] += 1
+    return trav, link

@@ -12,10 +12,14 @@ from agent.params import ExplorerParams
 from agent.synthetic_maze import BOX_MAX, BOX_MIN, cast, maze_route, maze_truth, sensor_pattern
 from tests.unit.agent.kernel_oracles import (
     ReferenceGrid,
+    reference_cell_centers,
     reference_frontier_voxels,
     reference_lines_of_sight,
+    reference_note_change,
     reference_sealed,
     reference_traverse,
+    reference_varint_decode,
+    reference_varint_encode,
     window_field,
 )
 from tests.unit.agent.scenario import explorer_params
@@ -262,3 +266,81 @@ def test_radix_sort_sorts_like_numpy() -> None:
             np.testing.assert_array_equal(got, np.sort(a))
             assert got is not a and got.dtype == np.int64
     np.testing.assert_array_equal(_sorted(np.zeros(100, np.int64)), np.zeros(100, np.int64))
+
+
+def _varint_cases(rng: np.random.Generator) -> list[np.ndarray]:
+    """Gaps of every byte length, LEB128's boundaries, empty and one-value streams."""
+    edges = np.array([0, 1, 127, 128, 16383, 16384, (1 << 56) - 1, 1 << 56, (1 << 63) - 1])
+    cases = [np.zeros(0, np.int64), edges, edges[::-1].copy()]
+    for n in (1, 7, 1000):
+        for top in (2, 128, 1 << 21, 1 << 40, 1 << 62):
+            cases.append(rng.integers(0, top, n).astype(np.int64))
+    return cases
+
+
+def test_varint_codec_writes_and_reads_what_the_numpy_codec_did() -> None:
+    from agent.mapping import _varint_decode, _varint_encode
+
+    rng = np.random.default_rng(9)
+    for values in _varint_cases(rng):
+        buf = _varint_encode(values)
+        np.testing.assert_array_equal(buf, reference_varint_encode(values))
+        assert buf.dtype == np.uint8
+        ro = np.frombuffer(buf.tobytes(), np.uint8)  # read-only, as decode_delta passes it
+        np.testing.assert_array_equal(_varint_decode(ro, values.size), values)
+
+
+def test_varint_decoder_refuses_what_the_numpy_decoder_refused() -> None:
+    from agent.mapping import _varint_decode
+
+    good = reference_varint_encode(np.array([5, 300, 1 << 40]))
+    cases = [(np.zeros(0, np.uint8), 1), (good[:-1], 3), (good, 2), (good, 4),
+             (np.array([0x80] * 9 + [1], np.uint8), 1), (np.array([0x80] * 8 + [1], np.uint8), 1),
+             (np.array([0x80, 0x80], np.uint8), 0), (np.array([1, 0x80], np.uint8), 1)]
+    for buf, count in cases:
+        try:
+            want = reference_varint_decode(buf, count)
+        except ValueError as exc:
+            with pytest.raises(ValueError, match=str(exc)):
+                _varint_decode(buf, count)
+        else:
+            np.testing.assert_array_equal(_varint_decode(buf, count), want)
+
+
+def test_cell_centres_are_the_numpy_centres_bit_for_bit() -> None:
+    """Every cell of the maze's grid, a few index shapes, and out-of-range indices refused."""
+    fs = FreeSpace(VoxelMap(MAZE.map), MAZE.free)
+    every = np.arange(fs.trav.size)
+    np.testing.assert_array_equal(fs.cell_centers(every), reference_cell_centers(fs, every))
+    rng = np.random.default_rng(4)
+    for shape in ((), (0,), (1,), (7, 2), (3, 1, 4)):
+        q = rng.integers(0, fs.trav.size, shape)
+        got = fs.cell_centers(q)
+        assert got.shape == np.shape(q) + (3,)
+        np.testing.assert_array_equal(got, reference_cell_centers(fs, q))
+    for bad in ([-1], [fs.trav.size], [0, fs.trav.size + 5]):
+        with pytest.raises(ValueError, match="out of range"):
+            fs.cell_centers(np.array(bad))
+
+
+def test_grid_changes_bump_the_ges_versions_the_numpy_masks_bumped() -> None:
+    """Cells anywhere (corners and faces of the GES grid included), repeats, one side empty."""
+    from agent.freespace import FreeChange
+    from agent.graph import ExplorationGraph
+    from agent.update import GraphUpdater
+
+    vm = VoxelMap(MAZE.map)
+    fs = FreeSpace(vm, MAZE.free)
+    up = GraphUpdater(ExplorationGraph(), vm, fs, 0, MAZE.update)
+    rng = np.random.default_rng(11)
+    corners = np.array([0, fs.trav.size - 1], np.int64)
+    none = np.zeros(0, np.int64)
+    for opened, closed in [(corners, none), (none, corners), (none, none)] + [
+            (rng.integers(0, fs.trav.size, n), rng.integers(0, fs.trav.size, m))
+            for n, m in ((1, 0), (5, 5), (300, 40), (2000, 2000))]:
+        change = FreeChange(opened.astype(np.int64), closed.astype(np.int64))
+        want_trav, want_link = reference_note_change(up, change)
+        up._note_change(change)
+        np.testing.assert_array_equal(up._trav_version, want_trav)
+        np.testing.assert_array_equal(up._link_version, want_link)
+        assert not up._ges_mark.any()
