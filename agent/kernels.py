@@ -420,10 +420,12 @@ VARINT_OK, VARINT_TRUNCATED, VARINT_COUNT, VARINT_LONG = 0, 1, 2, 3
 @njit(cache=True, nogil=True)
 def varint_decode(buf, count):
     """Inverse of ``varint_encode`` for ``count`` values: (values, verdict); the values are
-    only meaningful when the verdict is VARINT_OK. A value may take at most 9 bytes."""
-    out = np.zeros(count, np.int64)
+    only meaningful when the verdict is VARINT_OK. A value may take at most 9 bytes. The
+    output is allocated only once ``count`` matches the stream (an untrusted header's count
+    must not size an allocation)."""
+    none = np.zeros(0, np.int64)
     if buf.size == 0 or buf[buf.size - 1] >= 0x80:
-        return out, VARINT_TRUNCATED
+        return none, VARINT_TRUNCATED
     ends, longest, run = 0, 0, 0
     for b in buf:
         run += 1
@@ -432,9 +434,10 @@ def varint_decode(buf, count):
             longest = max(longest, run)
             run = 0
     if ends != count:
-        return out, VARINT_COUNT
+        return none, VARINT_COUNT
     if longest > 9:
-        return out, VARINT_LONG
+        return none, VARINT_LONG
+    out = np.zeros(count, np.int64)
     i, shift, acc = 0, 0, 0
     for b in buf:
         acc |= np.int64(b & 0x7F) << shift
