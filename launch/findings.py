@@ -241,13 +241,12 @@ def unchanged_twins(rows: list[dict[str, Any]]) -> list[str]:
              "| world | method | scope | Ext = Std | Samp = Std |", "|---|---|---|---|---|"]
     by_key = {(r["world"], r["method"], r.get("metric", "geodesic"), r["comm"], r["ext"],
                r["seed"]): r for r in rows}
-    for world, method, metric, comm in sorted({k[:4] for k in by_key}):
+    for group in sorted({k[:4] for k in by_key}):
+        world, method, metric, comm = group
         cells = []
         for ext in ("ext", "samp"):
-            pairs = [(by_key[(world, method, metric, comm, "std", seed)], r)
-                     for (w, m, mt, c, e, seed), r in by_key.items()
-                     if (w, m, mt, c, e) == (world, method, metric, comm, ext)
-                     and (world, method, metric, comm, "std", seed) in by_key]
+            pairs = [(std, r) for key, r in by_key.items() if key[:5] == (*group, ext)
+                     and (std := by_key.get((*group, "std", key[5]))) is not None]
             same = sum(all(a.get(k) == b.get(k) for k in TWIN_KEYS) for a, b in pairs)
             cells.append(f"{same} of {len(pairs)}" if pairs else "--")
         label = METHOD_LABEL.get(method, method) + ("" if metric == "geodesic" else f" ({metric})")
@@ -334,8 +333,7 @@ def measured_times(rows: list[dict[str, Any]], sessions: list[dict[str, Any]]) -
     by_study: dict[str, list[dict[str, Any]]] = {}
     for s in sessions:
         by_study.setdefault(str(s.get("study") or "paper"), []).append(s)
-    claimed = {c: name for name, group in by_study.items() for s in group
-               for c in s.get("configs") or ()}
+    claimed = {c for s in sessions for c in s.get("configs") or ()}
     lines = []
     for name, group in by_study.items():
         named = {c for s in group for c in s.get("configs") or ()}
