@@ -127,6 +127,9 @@ def launch(
                                   help="Address the live view listens on."),
     plugin: list[str] = typer.Option(None, "--plugin", metavar="MODULE", help=PLUGIN_HELP),
     settings: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
+    template: bool = typer.Option(True, "--template/--no-template", help="Fork netem, the "
+                                  "agents and the world from one warm process (a faster "
+                                  "start), or start each as a new interpreter."),
 ) -> None:
     """Run a whole swarm on this machine: router, world, netem and N agents, each a process."""
     from launch.console import run_with_progress
@@ -148,7 +151,8 @@ def launch(
     if view and not 1 <= view_port <= 65535:
         fail(f"--view-port: {view_port} is not in 1..65535")
     code = run_with_progress(sc, out=out, keep_going=keep_going, wall_limit=wall_limit,
-                             quiet=quiet, view=ViewOptions(view_port, view_host) if view else None)
+                             quiet=quiet, view=ViewOptions(view_port, view_host) if view else None,
+                             template=template)
     raise typer.Exit(code)
 
 

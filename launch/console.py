@@ -78,10 +78,11 @@ def _line(p: Progress, wall: float, goal: float) -> str:
 
 def run_with_progress(scenario: Scenario, *, out: str | None, keep_going: bool,
                       wall_limit: float | None, quiet: bool,
-                      view: ViewOptions | None = None) -> int:
+                      view: ViewOptions | None = None, template: bool = True) -> int:
     """Run, show progress, write metrics.json; exit code 0 only if the goal was reached."""
     launch = Launch(scenario, Path(out) if out else None, keep_going=keep_going,
-                    wall_limit=wall_limit, view=view, watch_progress=not quiet)
+                    wall_limit=wall_limit, view=view, watch_progress=not quiet,
+                    template=template)
     reported: list[str] = []
 
     def report_lost() -> None:

@@ -84,7 +84,8 @@ class Launch:
 
     def __init__(self, scenario: Scenario, run_dir: Path | None = None, *,
                  keep_going: bool = True, wall_limit: float | None = None,
-                 view: ViewOptions | None = None, watch_progress: bool = True) -> None:
+                 view: ViewOptions | None = None, watch_progress: bool = True,
+                 template: bool = True) -> None:
         self.port = free_port()
         self.endpoint = loopback(self.port)
         self.scenario = resolve(scenario, self.endpoint)
@@ -99,6 +100,9 @@ class Launch:
         self.watch_progress = watch_progress
         """Follow coverage and poses (for a display); without, the launcher hears only stops
         and Zenoh routes it nothing each tick (a quiet run, a grid's)."""
+        self.template = template
+        """Fork netem, the agents and the world from a warm template (launch/zygote.py);
+        without, each is a new interpreter that imports and loads the kernels itself."""
         self.keys = Keys(self.scenario.run.id)
         self.progress = Progress()
         self.sup = Supervisor(self.run_dir / "logs")
@@ -116,6 +120,8 @@ class Launch:
     def start(self) -> None:
         began = time.monotonic()
         kernel_cache.warm()  # compile once here, not in every process at once
+        if self.template:
+            self.sup.use_template(CHILD_ENV)  # it preloads while the router starts
         self.run_dir.mkdir(parents=True, exist_ok=True)
         cfg = self.run_dir / "config.toml"
         cfg.write_text(config.to_toml(self.scenario))
@@ -132,21 +138,23 @@ class Launch:
             self.sup.start(VIEWER, swarm_command(
                 "view", "--scenario", str(cfg), "--view-port", str(self.view.port),
                 "--view-host", self.view.host), env=CHILD_ENV)
-        common = ["--scenario", str(cfg), "--out", str(self.run_dir)]
-        self.sup.start("netem", swarm_command("netem", *common), env=CHILD_ENV)
-        for i in range(self.scenario.run.agents):
-            self.sup.start(f"agent-{i}", swarm_command("agent", "--id", str(i), *common),
-                           env=CHILD_ENV)
-        self.sup.start("world", swarm_command("world", *common), env=CHILD_ENV)
-        self.started = time.monotonic()
-        self.phases["children_started"] = self.started - began
-        # the launcher's own session while the children import: it only watches
+        # the launcher's own session (it only watches) while the template preloads, and
+        # before the world starts: a warm world may end a short run before it could listen
         self.bus = Bus(self.scenario.zenoh, self.keys, "launch")
         if self.watch_progress:
             self.bus.subscribe(self.keys.coverage, self._on_coverage, expect=wire.Coverage)
             self.bus.subscribe(self.keys.poses, self._on_poses, expect=wire.Poses)
         self.bus.subscribe(self.keys.stop, self._on_stop, expect=wire.Stop)
         self.phases["launcher_session"] = time.monotonic() - began
+        common = ["--scenario", str(cfg), "--out", str(self.run_dir)]
+        self.sup.start("netem", swarm_command("netem", *common), env=CHILD_ENV)
+        for i in range(self.scenario.run.agents):
+            self.sup.start(f"agent-{i}", swarm_command("agent", "--id", str(i), *common),
+                           env=CHILD_ENV)
+        self.sup.start("world", swarm_command("world", *common), env=CHILD_ENV)
+        self.sup.close_template()
+        self.started = time.monotonic()
+        self.phases["children_started"] = self.started - began
 
     def _on_coverage(self, _key: str, msg: wire.Coverage) -> None:
         with self._lock:

@@ -1,7 +1,9 @@
 """Start the processes of a swarm, watch them, and stop them all: no orphan left behind.
 
 Each child gets ``PR_SET_PDEATHSIG`` (SIGTERM when the launcher dies, even by SIGKILL) and its
-own log file; stopping goes SIGTERM, then SIGKILL after a grace period.
+own log file; stopping goes SIGTERM, then SIGKILL after a grace period. With a template
+(:meth:`Supervisor.use_template`) netem, the agents and the world are forked from it, warm
+(launch/zygote.py); any other child, or any child once the template fails, is a new process.
 """
 
 from __future__ import annotations
@@ -15,9 +17,14 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
+
+from launch.zygote import Template, TemplateError, proc_cpu
+
+FORKED_ROLES = ("netem", "agent", "world")
+"""The children the template forks: those that import the algorithm core, the world or numba."""
 
 _PR_SET_PDEATHSIG = 1
-_CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
 
 def _die_with_parent() -> None:  # runs in the child between fork and exec
@@ -37,20 +44,31 @@ def swarm_command(*args: str) -> list[str]:
     return [sys.executable, "-m", entry, *args]
 
 
+class Process(Protocol):
+    """What the launcher uses of a child process: ``subprocess.Popen`` or a ForkedChild."""
+
+    pid: int
+    returncode: int | None
+
+    def poll(self) -> int | None: ...
+
+    def wait(self, timeout: float | None = None) -> int: ...
+
+    def send_signal(self, sig: int) -> None: ...
+
+    def kill(self) -> None: ...
+
+
 @dataclass
 class Child:
     name: str
-    proc: subprocess.Popen
+    proc: Process
     log: Path
     cpu: float = 0.0
     """CPU seconds (user + system) seen so far, sampled from /proc while it runs."""
 
     def sample_cpu(self) -> None:
-        try:
-            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
-        except (OSError, IndexError):
-            return
-        self.cpu = max(self.cpu, (int(fields[11]) + int(fields[12])) / _CLOCK_TICKS)
+        self.cpu = max(self.cpu, proc_cpu(self.proc.pid))
 
     def tail(self, lines: int = 15) -> str:
         try:
@@ -64,19 +82,50 @@ class Supervisor:
     def __init__(self, log_dir: Path) -> None:
         self.log_dir = log_dir
         self.children: list[Child] = []
+        self.template: Template | None = None
+        self.template_error = ""
+        """Why children are not forked from the template, if one was wanted."""
+        self.template_cpu = 0.0
+        """CPU seconds the template used (all of it start-up: it ends once they are forked)."""
         log_dir.mkdir(parents=True, exist_ok=True)
+
+    def use_template(self, env: dict[str, str]) -> None:
+        """Start the template now (it preloads while other children start); a failure only
+        means children start as new processes."""
+        try:
+            self.template = Template(self.log_dir / "zygote.log", env, _die_with_parent)
+        except (TemplateError, OSError) as exc:
+            self.template_error = str(exc)
 
     def start(self, name: str, argv: list[str], env: dict[str, str] | None = None) -> Child:
         log = self.log_dir / f"{name}.log"
-        out = open(log, "wb")  # noqa: SIM115 - the child owns it from here
-        proc = subprocess.Popen(
-            argv, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            preexec_fn=_die_with_parent, env={**os.environ, **(env or {})},
-        )
-        out.close()
+        proc = self._fork(argv, env or {}, log) or self._spawn(argv, env or {}, log)
         child = Child(name, proc, log)
         self.children.append(child)
         return child
+
+    def _fork(self, argv: list[str], env: dict[str, str], log: Path) -> Process | None:
+        """The child forked from the template, if there is one and ``argv`` is one of its
+        roles (``python -m launch.child ROLE ...``)."""
+        if self.template is None or argv[1:3] != ["-m", "launch.child"] or \
+                len(argv) < 4 or argv[3] not in FORKED_ROLES:
+            return None
+        try:
+            return self.template.fork(argv[3:], env, log, " ".join(argv))
+        except TemplateError as exc:
+            self.template_error = str(exc)
+            self.close_template(kill=True)
+            return None
+
+    @staticmethod
+    def _spawn(argv: list[str], env: dict[str, str], log: Path) -> Process:
+        out = open(log, "wb")  # noqa: SIM115 - the child owns it from here
+        proc = subprocess.Popen(
+            argv, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent, env={**os.environ, **env},
+        )
+        out.close()
+        return proc
 
     def sample_cpu(self) -> None:
         for c in self.children:
@@ -90,7 +139,15 @@ class Supervisor:
     def failed(self) -> list[Child]:
         return [c for c in self.dead() if c.proc.returncode != 0]
 
+    def close_template(self, kill: bool = False) -> None:
+        """End the template (the children it forked go on)."""
+        if self.template is not None:
+            self.template_cpu = self.template.cpu()
+            self.template.close(kill)
+            self.template = None
+
     def stop_all(self, grace: float = 5.0, names: list[str] | None = None) -> None:
+        self.close_template()
         targets = [c for c in self.children if names is None or c.name in names]
         for c in targets:
             if c.proc.poll() is None:

@@ -81,6 +81,8 @@ def bench_speed(
     agents: int = typer.Option(3, "--agents", help="UAVs (one agent process each)."),
     cold_cache: bool = typer.Option(False, "--cold-cache", help="Start from an empty kernel "
                                     "cache (the warm-up compiles every kernel first)."),
+    template: bool = typer.Option(True, "--template/--no-template", help="Fork the children "
+                                  "from a warm template, or start each as a new interpreter."),
 ) -> None:
     """Run the whole stack (voronoi, loc, ext) and report its speed-up, CPU per process and
     the start-up apart."""
@@ -90,7 +92,8 @@ def bench_speed(
         fail(f"--world: {world!r} is not one of {', '.join(shipped_names())}")
     if agents < 1:
         fail("--agents: must be >= 1")
-    speed_bench(world, json_out, max_time, agents=agents, cold_cache=cold_cache)
+    speed_bench(world, json_out, max_time, agents=agents, cold_cache=cold_cache,
+                template=template)
 
 
 def bench_view(

@@ -4,7 +4,8 @@ CPU per process is split at the first tick the launcher hears of (the world's fi
 report): what came before it is start-up (imports, Zenoh sessions, the kernels' cache loaded),
 the rest is the run. The start-up's wall runs from the launcher's ``start`` (after the kernel
 warm-up) to that tick, with the launcher's own steps on the way (the router listening, every
-child started, its own session open). ``--cold-cache`` points numba at an empty cache
+child started, its own session open), and the template's CPU (launch/zygote.py; it ends once
+it has forked them) is start-up too. ``--cold-cache`` points numba at an empty cache
 directory, so the launcher's warm-up compiles every kernel first (its wall time is shown apart:
 no process runs meanwhile).
 """
@@ -26,7 +27,7 @@ from swarm.cliutil import shipped_scenario
 
 
 def speed_bench(world: str, json_out: bool, max_time: float | None, agents: int = 3,
-                cold_cache: bool = False) -> None:
+                cold_cache: bool = False, template: bool = True) -> None:
     """One maze (or other) run, ``agents`` agents, voronoi / loc / ext, timed end to end."""
     scenario_file = shipped_scenario(world)
     assert scenario_file is not None, f"no shipped scenario {world!r} (the CLI checks)"
@@ -40,11 +41,12 @@ def speed_bench(world: str, json_out: bool, max_time: float | None, agents: int 
         if cold_cache:
             os.environ[kernel_cache.CACHE_ENV] = str(Path(tmp) / "numba")
         try:
-            result = _timed_run(Launch(scenario, Path(tmp) / "run"))
+            result = _timed_run(Launch(scenario, Path(tmp) / "run", template=template))
         finally:
             if cold_cache:
                 _restore_env(kernel_cache.CACHE_ENV, saved)
-    result = {"world": world, "agents": agents, "cold_cache": cold_cache, **result}
+    result = {"world": world, "agents": agents, "cold_cache": cold_cache,
+              "template": template, **result}
     if json_out:
         typer.echo(json.dumps(result))
         return
@@ -73,6 +75,8 @@ def _timed_run(run: Launch) -> dict:
         run.finish()
     metrics = write_metrics(run.run_dir, wall, {"stop_reason": reason})
     cpu = {c.name: c.cpu for c in run.sup.children}  # the router relays every frame
+    if run.sup.template_cpu:  # the template's CPU is all start-up: it ends once all are forked
+        cpu["template"] = startup["template"] = run.sup.template_cpu
     sim = metrics["sim_time"]
     per_sim_s = {name: 1000 * s / sim if sim else 0.0 for name, s in cpu.items()}
     after = {name: 1000 * (s - startup.get(name, 0.0)) / sim if sim else 0.0
@@ -101,7 +105,9 @@ def _print(result: dict) -> None:
     sim, wall = result["sim_time"], result["wall_time"]
     typer.echo(f"{result['world']}, {result['agents']} agents: {sim:.1f} s simulated in "
                f"{wall:.1f} s wall = x{result['speedup']:.1f} real time "
-               f"(T_tot {result['T_tot']}, {result['stop_reason']})")
+               f"(T_tot {result['T_tot']}, {result['stop_reason']}; children "
+               + ("forked from the template" if result["template"] else "new interpreters")
+               + ")")
     start = result["startup_wall_s"]
     typer.echo(f"kernel warm-up {result['kernel_warm_wall_s']:.1f} s wall "
                f"({'cold' if result['cold_cache'] else 'warm'} cache); first tick after "

@@ -44,7 +44,9 @@ def children(pid: int) -> dict[str, int]:
             continue
         try:
             ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            argv = (entry / "cmdline").read_bytes().decode().split("\0")
+            # split on blanks too: a child forked from the template has its command line
+            # as one title string (launch/zygote.py)
+            argv = (entry / "cmdline").read_bytes().decode().replace("\0", " ").split()
         except (OSError, IndexError, ValueError):
             continue
         module = next((m for m in ("launch.child", "launch.cli") if m in argv), None)

@@ -57,8 +57,10 @@ def test_small_world_reaches_the_goal_with_real_processes(loc_run: Path) -> None
     assert 'connect = ["tcp/127.0.0.1:' in cfg and "small-" in cfg
 
 
-def test_same_seed_gives_the_same_metrics(loc_run: Path, tmp_path: Path) -> None:
-    proc = launch(tmp_path / "again", "--seed", "3")
+def test_same_seed_gives_the_same_metrics_forked_or_not(loc_run: Path, tmp_path: Path) -> None:
+    """The same seed again, its children new interpreters instead of forked from the template
+    (launch/zygote.py): nothing they compute may differ."""
+    proc = launch(tmp_path / "again", "--seed", "3", "--no-template")
     assert proc.returncode == 0, proc.stderr[-3000:]
     a, b = metrics(loc_run), metrics(tmp_path / "again")
     assert {k: v for k, v in a.items() if k not in VOLATILE} == \

@@ -1,0 +1,98 @@
+"""The warm template (launch/zygote.py): children forked from it are the launcher's own, show
+their own command line, log where they should, obey signals and die with the launcher; a
+template that fails only means new interpreters. That a forked run computes what an unforked
+one does: tests/e2e/test_launch.py::test_same_seed_gives_the_same_metrics_forked_or_not."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from launch.run import CHILD_ENV, resolve, wait_for_port
+from launch.supervise import Supervisor, swarm_command
+from launch.zygote import ForkedChild
+from swarm import config
+from swarm.transport import free_port, loopback
+from tests.e2e.procs import pids_of, wait_for
+from tests.paths import ROOT, SCENARIOS
+
+
+def _ppid(pid: int) -> int:
+    return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+
+
+def _scenario(tmp_path: Path, port: int) -> Path:
+    sc = config.load(SCENARIOS / "small.toml", {"zenoh.access_control": False})
+    path = tmp_path / "config.toml"
+    path.write_text(config.to_toml(resolve(sc, loopback(port))))
+    return path
+
+
+def test_a_forked_child_is_the_launchers_and_answers_signals(tmp_path: Path) -> None:
+    sup = Supervisor(tmp_path / "logs")
+    sup.use_template(CHILD_ENV)
+    try:
+        port = free_port()
+        sup.start("router", swarm_command("router", "--listen", loopback(port)))
+        assert wait_for_port(port)
+        cfg = _scenario(tmp_path, port)
+        argv = swarm_command("agent", "--id", "0", "--scenario", str(cfg), "--out",
+                             str(tmp_path))
+        agent = sup.start("agent-0", argv)
+        assert isinstance(agent.proc, ForkedChild), sup.template_error
+        assert not isinstance(sup.children[0].proc, ForkedChild)  # the router: not a role
+        assert _ppid(agent.proc.pid) == os.getpid()  # re-parented: waited for here
+        assert pids_of(f"launch.child agent --id 0 --scenario {cfg}") == [agent.proc.pid]
+        assert wait_for(lambda: (tmp_path / "agent-0.mcap").exists(), 30)
+        assert agent.proc.poll() is None  # waiting for a world that never comes
+        agent.proc.send_signal(signal.SIGTERM)
+        assert agent.proc.wait(20) == 0  # it finished its log, as a new interpreter would
+        bad = sup.start("agent-1", swarm_command("agent", "--no-such-flag"))
+        assert isinstance(bad.proc, ForkedChild)
+        assert bad.proc.wait(20) == 2
+        assert "--no-such-flag: no such option" in bad.tail()
+        assert not (tmp_path / "logs" / "zygote.log").read_text().count("Traceback")
+    finally:
+        sup.stop_all(grace=5)
+    assert sup.template is None and sup.template_cpu > 0
+
+
+def test_a_dead_template_means_new_interpreters(tmp_path: Path) -> None:
+    sup = Supervisor(tmp_path / "logs")
+    sup.use_template(CHILD_ENV)
+    assert sup.template is not None
+    sup.template._proc.kill()  # noqa: SLF001 - the failure under test
+    sup.template._proc.wait()  # noqa: SLF001
+    try:
+        child = sup.start("agent-0", swarm_command("agent", "--no-such-flag"))
+        assert isinstance(child.proc, subprocess.Popen)
+        assert "template" in sup.template_error and sup.template is None
+        assert child.proc.wait(30) == 2
+        assert "no such option" in child.tail()
+    finally:
+        sup.stop_all(grace=5)
+
+
+def test_forked_children_die_with_the_launcher(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    launcher = subprocess.Popen(
+        [sys.executable, "-m", "launch.cli", "launch", "--world", "small", "--agents", "2",
+         "--out", str(out), "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL)
+    try:
+        assert wait_for(lambda: (out / "world.mcap").exists(), 60), "the run never started"
+        assert len(pids_of(f"--out {out}")) >= 4  # netem, two agents, the world
+        launcher.send_signal(signal.SIGKILL)
+        launcher.wait()
+        assert wait_for(lambda: not pids_of(f"--out {out}"), 20), \
+            "a forked child outlived the launcher"
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+        for pid in pids_of(str(out)):
+            os.kill(pid, signal.SIGKILL)
+        time.sleep(0.1)
