@@ -47,15 +47,24 @@ def report(
     path: str = typer.Argument(..., help="A run directory, or a grid directory (with runs/)."),
     json_out: bool = typer.Option(False, "--json", help="One JSON object on stdout."),
     window: float = typer.Option(10.0, "--window", help="Seconds of the V_s / V_c window."),
+    study: list[str] = typer.Option(None, "--study", metavar="DIR", help="A study's grid "
+                                    "directory that findings.md compares with this grid "
+                                    "(repeat)."),
 ) -> None:
     """Recompute a run's metrics (rewrites metrics.json), or rebuild a grid's outputs."""
     target = Path(path)
     if window <= 0:
         fail("--window: must be > 0")
+    studies = [Path(s) for s in study or []]
+    for s in studies:
+        if not (s / "runs").is_dir():
+            fail(f"--study: {s} is not a grid directory (no runs/)")
     if (target / "config.toml").is_file():
+        if studies:
+            fail("--study: only with a grid directory")
         _report_run(target, json_out, window)
     elif (target / "runs").is_dir():
-        _report_grid(target, json_out)
+        _report_grid(target, json_out, studies)
     else:
         fail(f"{path}: neither a run directory (config.toml) nor a grid directory (runs/)")
 
@@ -122,11 +131,11 @@ def interruption_text(m: dict[str, Any]) -> str:
     return (f"at t={t:.1f}" if t is not None else "yes") + f" ({'; '.join(ends)})"
 
 
-def _report_grid(grid_dir: Path, json_out: bool) -> None:
+def _report_grid(grid_dir: Path, json_out: bool, studies: list[Path]) -> None:
     from launch.report import build
 
     try:
-        info = build(grid_dir)
+        info = build(grid_dir, studies)
     except (OSError, ValueError, KeyError) as exc:
         fail(f"{grid_dir}: cannot build the report: {type(exc).__name__}: {exc}")
     if json_out:

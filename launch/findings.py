@@ -13,6 +13,7 @@ what the runs were: how many reached the goal, and the wall time they took.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass
 from typing import Any
@@ -42,6 +43,23 @@ PAPER_TABLE_III: dict[tuple[str, str], dict[str, float]] = {
 order of PAPER_COLUMNS; its V_s, V_c and tau are left out."""
 
 
+BOOTSTRAP = 2000
+"""Resamples of a bootstrap CI."""
+SEED = 0
+"""Its generator's seed: a report is the same every time."""
+
+
+def bootstrap_ci(values: list[float], n: int = BOOTSTRAP, seed: int = SEED,
+                 ) -> tuple[float, float, float] | None:
+    """Mean and percentile 95% CI of the mean by resampling (seeded: the same every time)."""
+    vals = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if len(vals) == 0:
+        return None
+    rng = np.random.default_rng(seed)
+    means = vals[rng.integers(0, len(vals), size=(n, len(vals)))].mean(axis=1)
+    return float(vals.mean()), float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+
+
 @dataclass(frozen=True)
 class Comparison:
     """Group a against group b on one metric."""
@@ -52,6 +70,9 @@ class Comparison:
     n_b: int
     p: float | None
     """Two-sided Mann-Whitney U p-value; None with fewer than two runs a side."""
+    ci_a: tuple[float, float] = (math.nan, math.nan)
+    ci_b: tuple[float, float] = (math.nan, math.nan)
+    """Bootstrap 95% CIs of the two means."""
 
     @property
     def significant(self) -> bool:
@@ -76,7 +97,13 @@ def compare(a: list[float], b: list[float]) -> Comparison | None:
     if len(a) >= 2 and len(b) >= 2:
         p = 1.0 if len(set(a) | set(b)) == 1 else float(
             mannwhitneyu(a, b, alternative="two-sided").pvalue)
-    return Comparison(float(np.mean(a)), float(np.mean(b)), len(a), len(b), p)
+    return Comparison(float(np.mean(a)), float(np.mean(b)), len(a), len(b), p,
+                      _ci(a), _ci(b))
+
+
+def _ci(values: list[float]) -> tuple[float, float]:
+    got = bootstrap_ci(values)
+    return (math.nan, math.nan) if got is None else (got[1], got[2])
 
 
 def value(row: dict[str, Any], key: str) -> float | None:
@@ -199,16 +226,21 @@ def _num(v: float) -> str:
     return f"{v:.3g}" if abs(v) < 10 else f"{v:.1f}"
 
 
+def _with_ci(mean: float, ci: tuple[float, float]) -> str:
+    return f"{_num(mean)} [{_num(ci[0])}, {_num(ci[1])}]"
+
+
 def findings_markdown(rows: list[dict[str, Any]], grid_info: dict[str, Any] | None = None,
-                      ) -> str:
+                      studies: dict[str, list[dict[str, Any]]] | None = None) -> str:
     """The whole of findings.md; ``grid_info``: grid.json (runs at once, the sessions' measured
-    wall time)."""
+    wall time); ``studies``: the rows of study grids kept elsewhere, by name."""
     info = grid_info or {}
     jobs = info.get("jobs") if _positive_int(info.get("jobs")) else None
     lines = ["# The paper's findings in these runs\n",
              *runs_summary(rows, jobs, info.get("sessions") or []), "",
              "## The claims\n",
-             f"Means of group a vs group b; p: two-sided Mann-Whitney U (significant below "
+             f"Means of group a vs group b with bootstrap 95% CIs (seeded); p: two-sided "
+             f"Mann-Whitney U (significant below "
              f"{ALPHA}). T_tot of a run that missed the goal counts as its stop time. \"Matters "
              f"little\": means within {LITTLE:.0%} of each other.\n",
              "| claim | world | a vs b | metric | mean a | mean b | runs | p | verdict |",
@@ -216,7 +248,7 @@ def findings_markdown(rows: list[dict[str, Any]], grid_info: dict[str, Any] | No
     for f in findings(rows):
         c = f.comparison
         nums = ("--", "--", "--", "--") if c is None else (
-            _num(c.mean_a), _num(c.mean_b), f"{c.n_a}/{c.n_b}",
+            _with_ci(c.mean_a, c.ci_a), _with_ci(c.mean_b, c.ci_b), f"{c.n_a}/{c.n_b}",
             "--" if c.p is None else f"{c.p:.3f}")
         lines.append(f"| {f.claim} | {f.world} | {f.subject} | {f.key} | " + " | ".join(nums)
                      + f" | {f.verdict} |")
@@ -224,7 +256,58 @@ def findings_markdown(rows: list[dict[str, Any]], grid_info: dict[str, Any] | No
     if subt:
         lines += ["", *_beside_paper(subt), "", *paper_ratios(subt)]
     lines += ["", *unchanged_twins(rows), "", *motion_table(rows)]
+    if studies:
+        lines += ["", *studies_section(studies, rows)]
     return "\n".join(lines) + "\n"
+
+
+def studies_section(studies: dict[str, list[dict[str, Any]]],
+                    grid: list[dict[str, Any]]) -> list[str]:
+    """Each study's extensions against its Std, and against the grid's same configuration on
+    the same seeds (what the study's reading changed)."""
+    lines = ["## The studies", "",
+             "Each study's Ext (Samp) runs against its own Std runs (means, two-sided "
+             "Mann-Whitney p, runs equal to their Std twin), and against this grid's runs of "
+             "the same configuration and seeds without the study's reading.", "",
+             "| study | world | configuration | Std T_tot | T_tot | p | Std D_std | D_std | p | "
+             "= Std twin | grid's T_tot | p |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    grid_by = {_config_key(r): r for r in grid}
+    for name, rows in studies.items():
+        by = {_config_key(r): r for r in rows}
+        for config in sorted({k[:5] for k in by if k[4] != "std"}):
+            lines.append(_study_row(name, config, by, grid_by))
+    return lines
+
+
+def _config_key(r: dict[str, Any]) -> tuple[str, str, str, str, str, int]:
+    return (r["world"], r["method"], r.get("metric", "geodesic"), r["comm"], r["ext"],
+            int(r["seed"]))
+
+
+def _study_row(name: str, config: tuple[str, ...], by: dict, grid_by: dict) -> str:
+    world, method, metric, comm, ext = config
+    seeds = sorted(k[5] for k in by if k[:5] == config and (*config[:4], "std", k[5]) in by)
+    runs = [by[(*config, s)] for s in seeds]
+    stds = [by[(*config[:4], "std", s)] for s in seeds]
+    t, d = (compare([value(r, k) or 0.0 for r in stds], [value(r, k) or 0.0 for r in runs])
+            for k in ("T_tot", "D_std"))
+    same = sum(all(a.get(k) == b.get(k) for k in TWIN_KEYS)
+               for a, b in zip(stds, runs, strict=True))
+    base = [r for s in seeds if (r := grid_by.get((*config, s))) is not None]
+    g = compare([value(r, "T_tot") or 0.0 for r in base], [value(r, "T_tot") or 0.0
+                                                            for r in runs]) if base else None
+    label = f"{METHOD_LABEL.get(method, method)}-{comm.capitalize()}-{ext.capitalize()}" + (
+        "" if metric == "geodesic" else f" ({metric})")
+
+    def cells(c: Comparison | None) -> str:
+        if c is None:
+            return "-- | -- | --"
+        return f"{_num(c.mean_a)} | {_num(c.mean_b)} | " + ("--" if c.p is None else f"{c.p:.3f}")
+
+    grid_cells = "-- | --" if g is None else (
+        f"{_num(g.mean_a)} ({g.n_a} runs) | " + ("--" if g.p is None else f"{g.p:.3f}"))
+    return (f"| {name} | {world} | {label} | {cells(t)} | {cells(d)} | {same} of {len(seeds)} "
+            f"| {grid_cells} |")
 
 
 TWIN_KEYS = ("T_tot", "D_avg", "D_std", "B_tot")

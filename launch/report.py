@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import tomllib
 from collections import defaultdict
 from pathlib import Path
@@ -29,11 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from launch.findings import PAPER_TABLE_III, findings_markdown
+from launch.findings import PAPER_TABLE_III, bootstrap_ci, findings_markdown
 from launch.grid import COMMS, EXTS, METHODS, method_label, ordered, read_grid_file, world_name
 
-BOOTSTRAP = 2000
-SEED = 0
 EXT_LABEL = {"std": "Std", "ext": "Ext (ours)", "samp": "Samp"}
 COMM_LABEL = {"glob": "Glob", "loc": "Loc"}
 METRIC_COLUMNS = ("T_tot", "D_avg", "D_std", "tau", "rho_conn", "B_tot", "V_s_disc",
@@ -125,17 +122,6 @@ def write_csv(rows: list[dict[str, Any]], path: Path) -> None:
 
 
 # --------------------------------------------------------------------------- statistics
-
-
-def bootstrap_ci(values: list[float], n: int = BOOTSTRAP, seed: int = SEED,
-                 ) -> tuple[float, float, float] | None:
-    """Mean and percentile 95% CI of the mean by resampling (seeded: the same every time)."""
-    vals = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
-    if len(vals) == 0:
-        return None
-    rng = np.random.default_rng(seed)
-    means = vals[rng.integers(0, len(vals), size=(n, len(vals)))].mean(axis=1)
-    return float(vals.mean()), float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
 
 
 def fmt(v: float) -> str:
@@ -330,13 +316,17 @@ def _curve_band(ax: Any, curves: list, label: str, color: str, ext: str) -> None
 # --------------------------------------------------------------------------- all of it
 
 
-def build(grid_dir: Path) -> dict[str, Any]:
-    """(Re)build results.csv, table.md and the figures; returns what was written."""
+def build(grid_dir: Path, studies: list[Path] | None = None) -> dict[str, Any]:
+    """(Re)build results.csv, table.md, findings.md and the figures; returns what was written.
+    ``studies``: study grids kept in directories of their own, which findings.md compares with
+    this grid's runs."""
     rows = collect(grid_dir)
     load_labels(rows)
     write_csv(rows, grid_dir / "results.csv")
     (grid_dir / "table.md").write_text(table_markdown(rows))
-    (grid_dir / "findings.md").write_text(findings_markdown(rows, read_grid_file(grid_dir)))
+    study_rows = {_study_name(d): collect(d) for d in studies or []}
+    (grid_dir / "findings.md").write_text(
+        findings_markdown(rows, read_grid_file(grid_dir), study_rows))
     figures: list[str] = []
     metrics = sorted({r["metric"] for r in rows})
     for metric in metrics:
@@ -351,3 +341,10 @@ def build(grid_dir: Path) -> dict[str, Any]:
         figures.append(name)
     return {"runs": len(rows), "csv": "results.csv", "table": "table.md",
             "findings": "findings.md", "figures": figures}
+
+
+def _study_name(study_dir: Path) -> str:
+    """The study a grid directory ran (its grid.json sessions say), else the directory's name."""
+    named = {s.get("study") for s in (read_grid_file(study_dir) or {}).get("sessions", [])}
+    named.discard(None)
+    return ", ".join(sorted(named)) if named else study_dir.name

@@ -57,6 +57,7 @@ CASES = [  # (argv, what the one line must name)
     (["worlds", "show", "{d}/notpng.png"], "notpng.png"),
     (["scenario", "show", "nosuch"], "--scenario"),
     (["report", "{d}"], "neither a run directory"),
+    (["report", "{d}", "--study", "{d}/nostudy"], "--study"),
     (["replay", "{d}/none.mcap"], "PATH"),
     (["plot", "{d}"], "--png"),
     (["bench", "speed", "--world", "nosuch"], "--world"),

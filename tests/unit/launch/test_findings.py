@@ -220,3 +220,30 @@ def test_a_study_sharing_the_grids_directory_keeps_its_own_wall_time() -> None:
     assert lines[0].endswith("4.0x real time in all.")
     assert lines[1].startswith("- The euclidean-loc study's measured wall time: 0.25 h over 1 "
                                "session (30 runs") and lines[1].endswith("6.0x real time in all.")
+
+
+def test_each_claims_mean_carries_a_bootstrap_ci_that_brackets_it() -> None:
+    rows = grid_rows("maze", t_tot=lambda c, e, m, s: 200.0 + 10 * s, d_std=lambda *a: 5.0)
+    c = compare([1.0, 2.0, 3.0, 4.0], [5.0, 5.0])
+    assert c is not None and c.ci_a[0] < c.mean_a < c.ci_a[1] and c.ci_b == (5.0, 5.0)
+    line = next(x for x in findings_markdown(rows).splitlines()
+                if x.startswith("| Voronoi beats K-medoid on T_tot | maze | Glob"))
+    low, high = (float(v) for v in line.split("|")[5].split("[")[1].rstrip("] ").split(","))
+    assert low < 220.0 < high  # mean 220 over seeds 0-4 of 200 + 10 s
+
+
+def test_a_study_elsewhere_is_read_against_its_std_and_the_grids_same_seeds() -> None:
+    from launch.findings import studies_section
+
+    grid = grid_rows("subt", t_tot=lambda c, e, m, s: 300.0, d_std=lambda *a: 5.0)
+    # the study: Voronoi-Loc Std as the grid's, Ext 20 s faster except seed 0, its Std twin
+    study = [dict(r, T_tot=r["T_tot"] - (20 if r["ext"] == "ext" and r["seed"] else 0))
+             for r in grid if r["method"] == "voronoi" and r["comm"] == "loc"
+             and r["ext"] in ("std", "ext")]
+    lines = studies_section({"latency": study}, grid)
+    row = next(x for x in lines if x.startswith("| latency | subt | Voronoi-Loc-Ext |"))
+    cells = [c.strip() for c in row.split("|")[1:-1]]
+    assert cells[3:5] == ["300.0", "284.0"] and cells[9] == "1 of 5"
+    assert cells[10] == "300.0 (5 runs)" and float(cells[11]) < 0.05
+    assert not any("-Std |" in x for x in lines)  # Std is the study's baseline, not a row
+    assert "## The studies" in findings_markdown(grid, None, {"latency": study})

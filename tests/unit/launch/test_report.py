@@ -11,8 +11,9 @@ import pytest
 from typer.testing import CliRunner
 
 import launch.evaluate
+from launch.findings import bootstrap_ci
 from launch.grid import COMMS, EXTS, METHODS
-from launch.report import bootstrap_ci, build, ranks, resample_curves
+from launch.report import build, ranks, resample_curves
 from swarm import logs
 from swarm.logs import McapLog
 
