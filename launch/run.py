@@ -17,6 +17,7 @@ import json
 import os
 import secrets
 import socket
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -153,6 +154,9 @@ class Launch:
                            env=CHILD_ENV)
         self.sup.start("world", swarm_command("world", *common), env=CHILD_ENV)
         self.sup.close_template()
+        if self.template and self.sup.template_error:  # slower, but the same run
+            print(f"warning: children started as new interpreters: {self.sup.template_error}",
+                  file=sys.stderr)
         self.started = time.monotonic()
         self.phases["children_started"] = self.started - began
 
