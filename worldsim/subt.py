@@ -111,7 +111,7 @@ def _bezier(ctrl: np.ndarray, step: float = 0.2) -> np.ndarray:
     t = np.linspace(0.0, 1.0, max(2, int(length / step) + 1))[:, None]
     n = len(ctrl) - 1
     coef = [math.comb(n, i) * t**i * (1 - t) ** (n - i) for i in range(n + 1)]
-    return sum(c * p for c, p in zip(coef, ctrl, strict=True))
+    return np.asarray(sum(c * p for c, p in zip(coef, ctrl, strict=True)))  # typed for mypy
 
 
 def _obstacles(tunnels: list[Tunnel], rng: np.random.Generator) -> tuple[Box, ...]:
