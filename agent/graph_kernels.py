@@ -1,14 +1,8 @@
 """Compiled hot loops of the allocation (numba, cached on disk like agent/kernels.py).
 
 Every kernel and whatever it calls live in this file: numba's cache does not notice a change
-in another file a cached kernel calls into.
-
-Shortest-path rows give the values scipy's ``dijkstra`` gives, to the bit: with non-negative
-lengths its final distances are the fixpoint of d(v) = min_u fl(d(u) + w(u, v)), d(source) = 0,
-reached from above (fl: float64 addition, rounding is monotone), and that fixpoint is unique:
-by induction along scipy's settling order, any other fixpoint is <= it, and every value a
-label-correcting search holds is the rounded length of a walk, so >= it. Any search that
-scans a node each time its distance drops until nothing drops agrees, whatever its order.
+in another file a cached kernel calls into. The Dijkstra and the 2-core medoid search are in
+agent/medoid_kernels.py (the search runs Dijkstra in its loop); `CsrArrays` calls it from here.
 """
 
 from __future__ import annotations
@@ -17,237 +11,7 @@ import numpy as np
 from numba import njit
 from scipy.sparse import csr_matrix
 
-
-@njit(cache=True, nogil=True)
-def _one_source(indptr, indices, data, source, dist, delta, heads, slot, enode, enext):
-    """Fill ``dist`` (all inf on entry) with the distances from ``source``.
-
-    A bucket queue of width ``delta`` (delta-stepping): a node is (re)scanned whenever its
-    distance drops, so nothing depends on the order inside a bucket, and the result is the
-    fixpoint above, whatever ``delta`` is. The queue (`_queue`, left empty): per bucket a
-    stack of entries (``heads``; ``enode`` / ``enext``: an entry's node and the next entry),
-    circular over the buckets one edge spans. A node whose distance drops into another
-    bucket gets a new entry there (``slot``: the bucket of its newest entry, -1 when it has
-    none); the entry it leaves behind is stale and skipped when popped. Popped entries are
-    reused, so a node holds at most one entry per bucket.
-    """
-    n_buckets = heads.size
-    inv = 1.0 / delta
-    dist[source] = 0.0
-    enode[0] = source
-    enext[0] = -1
-    heads[0] = 0
-    slot[source] = 0
-    used = 1  # entries ever taken; then the popped ones are reused (a free list)
-    free = -1
-    live = 1
-    k = 0  # the current bucket, counted from the source's
-    b = 0  # and its place in the ring
-    while live > 0:
-        e = heads[b]
-        while e >= 0:
-            heads[b] = enext[e]
-            v = enode[e]
-            enext[e] = free
-            free = e
-            live -= 1
-            if slot[v] == b:  # else stale: v has a newer entry in an earlier bucket
-                slot[v] = -1
-                d = dist[v]
-                for j in range(indptr[v], indptr[v + 1]):
-                    u = indices[j]
-                    nd = d + data[j]
-                    if nd < dist[u]:
-                        dist[u] = nd
-                        t = b + (np.int64(nd * inv) - k)
-                        if t >= n_buckets:
-                            t -= n_buckets
-                        elif t < 0:
-                            t += n_buckets
-                        if slot[u] != t:
-                            if free >= 0:
-                                f = free
-                                free = enext[f]
-                            else:
-                                f = used
-                                used += 1
-                            enode[f] = u
-                            enext[f] = heads[t]
-                            heads[t] = f
-                            slot[u] = t
-                            live += 1
-            e = heads[b]
-        k += 1
-        b += 1
-        if b == n_buckets:
-            b = 0
-
-
-@njit(cache=True, nogil=True)
-def _queue(n, delta, max_len):
-    """An empty bucket queue over ``n`` nodes for `_one_source`: bucket heads, per node the
-    bucket of its newest entry (-1: none), and room for one entry per node and bucket."""
-    n_buckets = int(max_len / delta) + 3
-    cap = n * n_buckets + 1
-    return (np.full(n_buckets, -1, np.int64), np.full(n, -1, np.int64),
-            np.empty(cap, np.int64), np.empty(cap, np.int64))
-
-
-@njit(cache=True, nogil=True)
-def dijkstra_rows(indptr, indices, data, delta, max_len, sources):
-    """Distances (len(sources), n) from each source over the CSR graph; inf: unreachable."""
-    n = indptr.size - 1
-    out = np.full((sources.size, n), np.inf)
-    heads, slot, enode, enext = _queue(n, delta, max_len)
-    for r in range(sources.size):
-        _one_source(indptr, indices, data, sources[r], out[r], delta, heads, slot, enode, enext)
-    return out
-
-
-@njit(cache=True, nogil=True)
-def _landmark_bounds(lt, a, order, w, const, at, alive, n_alive, bound, scratch):
-    """Raise bound[i] to sum_j w[j] |lt[a, j] - lt[a, at[i]]| + const for the candidates
-    ``alive[:n_alive]`` (landmark a; candidate i is target at[i]; ``order`` sorts lt[a]).
-
-    With the targets' values in sorted order, a candidate's sum is q (2 W_below - W) + X -
-    2 X_below from prefix sums of w and w x over the values below q, whose count is where the
-    run of values equal to q starts in the sorted order (no search: q is a target's value).
-    """
-    xs, cw, cx, below = scratch
-    vals = lt[a]
-    m = vals.size
-    start = 0
-    for r in range(m):
-        j = order[r]
-        xs[r] = vals[j]
-        cw[r + 1] = cw[r] + w[j]
-        cx[r + 1] = cx[r] + w[j] * xs[r]
-        if r > 0 and xs[r] != xs[r - 1]:
-            start = r
-        below[j] = start
-    for t in range(n_alive):
-        i = alive[t]
-        x = vals[at[i]]
-        lo = below[at[i]]
-        s = x * (2.0 * cw[lo] - cw[m]) + cx[m] - 2.0 * cx[lo] + const
-        if s > bound[i]:
-            bound[i] = s
-
-
-@njit(cache=True, nogil=True)
-def _pair_bound(lt, n_land, w, const, ti, best):
-    """sum_j w[j] max_a |lt[a, j] - lt[a, ti]| + const over the first ``n_land`` (>= 1)
-    landmarks, for the candidate that is target ``ti``: the best landmark for every target
-    (``best``: scratch, one per target)."""
-    m = lt.shape[1]
-    q = lt[0, ti]
-    row = lt[0]
-    for j in range(m):
-        best[j] = abs(row[j] - q)
-    for a in range(1, n_land):
-        q = lt[a, ti]
-        row = lt[a]
-        for j in range(m):
-            best[j] = max(best[j], abs(row[j] - q))  # elementwise: vectorizes
-    total = 0.0
-    for j in range(m):
-        total += w[j] * best[j]
-    return total + const
-
-
-@njit(cache=True, nogil=True)
-def _prune(alive, n_alive, bound, limit):
-    """Keep in ``alive[:n_alive]`` the candidates whose bound is <= limit; their count."""
-    kept = 0
-    for t in range(n_alive):
-        if bound[alive[t]] <= limit:
-            alive[kept] = alive[t]
-            kept += 1
-    return kept
-
-
-_EXTRA_LANDMARKS = 32  # exact rows a search also uses as landmarks (they lie among the best)
-
-
-@njit(cache=True, nogil=True)
-def core_search(indptr, indices, data, delta, max_len, targets, w, const, cand, at, bound,
-                land_t, land_order, best_sum, rtol, atol):
-    """Best-first exact search of the smallest S(v) = sum_j w[j] d(v, targets[j]) + const.
-
-    ``cand``: candidate nodes (CSR rows), each a target too (``targets[at[i]] == cand[i]``);
-    ``bound``: a valid lower bound on each one's S (raised in place: on return it holds each
-    exact S evaluated, or the bound that pruned it); ``land_t`` (landmarks, targets):
-    landmark rows at the targets, all finite, and ``land_order`` the argsort of each (numpy's
-    sort is faster than the compiled one). Bounds grow cheapest first: one landmark for
-    the whole sum, then the best landmark per target; the lowest bound is then evaluated
-    exactly (a Dijkstra row, which becomes a landmark too), until every bound
-    exceeds the best sum with the tie slack ``rtol`` / ``atol``. Returns the evaluated
-    candidates' indices into ``cand`` and their rows (for the caller's cache).
-    """
-    k, m = cand.size, targets.size
-    n = indptr.size - 1
-    n_given = land_t.shape[0]
-    cap = n_given + _EXTRA_LANDMARKS
-    lt = np.empty((cap, m))  # per landmark: its values at the targets
-    lt[:n_given] = land_t
-    scratch = (np.empty(m), np.zeros(m + 1), np.zeros(m + 1), np.empty(m, np.int64))
-    best = np.empty(m)
-    alive = np.arange(k)
-    n_alive = k
-    used = np.zeros(k, np.int64)  # landmarks in each one's per-target bound; -1: exact
-    rows = np.empty((min(k, 8), n))
-    done = np.empty(k, np.int64)
-    n_done = 0
-    applied = 0  # given landmarks applied so far (the first, then the rest once a sum is known)
-    n_cols = n_given  # landmark columns: the given ones, then exact rows
-    heads, slot, enode, enext = _queue(n, delta, max_len)
-    while True:
-        n_alive = _prune(alive, n_alive, bound, best_sum * (1.0 + rtol) + atol)
-        if applied < n_given and (applied == 0 or best_sum < np.inf):
-            _landmark_bounds(lt, applied, land_order[applied], w, const, at, alive, n_alive,
-                             bound, scratch)
-            applied += 1
-            continue
-        i = -1
-        for t in range(n_alive):
-            c = alive[t]
-            if used[c] >= 0 and (i < 0 or bound[c] < bound[i]):
-                i = c
-        if i < 0:
-            break
-        if best_sum < np.inf and applied == n_given and used[i] < n_cols:
-            b = _pair_bound(lt, n_cols, w, const, at[i], best)
-            if b > bound[i]:
-                bound[i] = b
-            used[i] = n_cols
-            continue
-        # exact: a Dijkstra row (the first one probes, so that the limit can prune)
-        if n_done == rows.shape[0]:
-            grown = np.empty((2 * n_done, n))
-            grown[:n_done] = rows
-            rows = grown
-        row = rows[n_done]
-        row[:] = np.inf
-        _one_source(indptr, indices, data, cand[i], row, delta, heads, slot, enode, enext)
-        s = 0.0
-        finite = True
-        for j in range(m):
-            s += w[j] * row[targets[j]]
-            finite = finite and row[targets[j]] < np.inf
-        s += const
-        bound[i] = s
-        used[i] = -1
-        done[n_done] = i
-        n_done += 1
-        best_sum = min(best_sum, s)
-        if finite and n_cols < cap:
-            for j in range(m):
-                lt[n_cols, j] = row[targets[j]]
-            n_alive = _prune(alive, n_alive, bound, best_sum * (1.0 + rtol) + atol)
-            _landmark_bounds(lt, n_cols, np.argsort(lt[n_cols]), w, const, at, alive, n_alive,
-                             bound, scratch)
-            n_cols += 1
-    return done[:n_done].copy(), rows[:n_done].copy()
+from agent.medoid_kernels import dijkstra_rows
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -538,28 +302,6 @@ def dominated_rows(order, parent, length, peeled, member_mask, m):
     return dom
 
 
-@njit(cache=True, nogil=True)
-def farthest_points(pts, seeds, want):
-    """Up to ``want`` rows of ``pts`` picked farthest-first in space from ``seeds`` and the
-    rows picked before them (fewer when every row coincides with a pick)."""
-    k = pts.shape[0]
-    near = np.full(k, np.inf)
-    for s in range(seeds.shape[0]):
-        for i in range(k):
-            near[i] = min(near[i], _dist_to(pts, i, seeds[s]))
-    out = np.empty(want, np.int64)
-    n = 0
-    while n < want:
-        i = np.argmax(near)
-        if near[i] <= 0.0:
-            break
-        out[n] = i
-        n += 1
-        for u in range(k):
-            near[u] = min(near[u], _dist_to(pts, u, pts[i]))
-    return out[:n].copy()
-
-
 class CsrArrays:
     """A CSR matrix's arrays in the dtypes the kernels are compiled for."""
 
@@ -586,12 +328,8 @@ def warm_kernels() -> None:
     from numba import types as t
 
     f8, i8, i4 = t.float64, t.int64, t.int32
-    dijkstra_rows.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1]))
     euclidean_search.compile((f8[:, ::1], i8, f8, f8))
-    farthest_points.compile((f8[:, ::1], f8[:, ::1], i8))
     peel_pendants.compile((i8[::1], i4[::1], f8[::1]))
     dominated_rows.compile((i8[::1], i8[::1], f8[::1], t.boolean[::1], t.boolean[::1], i8))
     candidate_cells.compile((i8[:, ::1], i8[::1], i8[:, ::1]))
     parent_sets_connected.compile((i8[::1], i4[::1], t.boolean[::1], i8[::1], i8[::1]))
-    core_search.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1], f8[::1], f8, i8[::1],
-                         i8[::1], f8[::1], f8[:, ::1], i8[:, ::1], f8, f8, f8))

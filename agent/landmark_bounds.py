@@ -3,7 +3,7 @@
 For a landmark a with a known row, |d(a, u) - d(a, v)| <= d(u, v), so any cached row bounds
 S(v) = sum_u w_u d(v, u) from below without computing v's own row. The generic exact medoid
 search (agent/medoids.py `pruned_medoid`) prunes with these; every bound is valid, so pruning
-never changes a result. The 2-core search compiles its own (agent/graph_kernels.py).
+never changes a result. The 2-core search compiles its own (agent/medoid_kernels.py).
 """
 
 from __future__ import annotations

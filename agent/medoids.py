@@ -5,9 +5,9 @@ keep the current medoid, then go by position). `brute_medoid` sums every member'
 `pruned_medoid` finds the same member, to the last bit, from few rows: pendant-tree domination
 (`Pendants.dominated`), triangle-inequality bounds from landmark rows (agent/landmark_bounds.py),
 bounds carried between iterations, a search on the 2-core for shortest-path metrics
-(`core_medoid`) and tangent planes of the convex distance sum for the Euclidean one
-(`euclidean_medoid`), both compiled (agent/graph_kernels.py); their contenders are summed
-again exactly as `brute_medoid` sums them.
+(`core_medoid`, compiled in agent/medoid_kernels.py) and tangent planes of the convex distance
+sum for the Euclidean one (`euclidean_medoid`, agent/graph_kernels.py); their contenders are
+summed again exactly as `brute_medoid` sums them.
 """
 
 from __future__ import annotations
@@ -18,8 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agent.distances import Distances, Pendants, Space
-from agent.graph_kernels import core_search, euclidean_search, farthest_points
+from agent.graph_kernels import euclidean_search
 from agent.landmark_bounds import tighten_with_rows
+from agent.medoid_kernels import core_pass
 
 _BATCH = 8
 _MAX_ANCHORS = 16
@@ -42,7 +43,6 @@ class Context:
     memo: dict[tuple[int, bytes], int] = field(default_factory=dict)
     carry: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     landmarks: list[int] = field(default_factory=list)  # landmark rows so far, oldest first
-    landmark_set: set[int] = field(default_factory=set)
 
     @property
     def pendants(self) -> Pendants | None:
@@ -194,38 +194,18 @@ def euclidean_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
     return _best(contenders, exact, current, ctx.rank)[0]
 
 
-def _core_landmarks(ctx: Context, core_members: np.ndarray, start: int) -> np.ndarray:
-    """Up to `_LANDMARKS` core members spread over the cluster (graph rows).
-
-    Peripheral landmarks make |d(a, u) - d(a, v)| tight (v on the way from a to u), so they
-    are picked farthest-first in space from the landmarks of earlier iterations still in the
-    cluster (their rows are cached) or from `start`. Any choice keeps the result exact.
-    """
-    mask = ctx.member_mask(core_members)
-    chosen = [c for c in ctx.landmarks if mask[c]]
-    coords = ctx.space.coords
-    want = max(min(_LANDMARKS, len(core_members)) - len(chosen), 0)
-    picks = farthest_points(np.ascontiguousarray(coords[core_members]),
-                            np.ascontiguousarray(coords[chosen or [start]]), want)
-    chosen += core_members[picks].tolist()
-    for c in chosen:
-        if c not in ctx.landmark_set:
-            ctx.landmark_set.add(c)
-            ctx.landmarks.append(c)
-    return np.asarray(chosen, dtype=np.int64)
-
-
 def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
     """Exact medoid for a shortest-path metric, searched on the 2-core.
 
     For a 2-core node v, a pendant member u is reached through its root r(u):
     S(v) = sum_u d(v, r(u)) + sum_u depth(u), a weighted sum over core nodes only, so rows
     are core-length. Pendant members are candidates only when `Pendants.dominated` does not
-    rule them out (then summed from full rows). Core candidates with a cached row are summed
-    at once; the others get the bounds carried from the previous iteration, then landmark
-    bounds of increasing cost and tightness (all valid by the triangle inequality
-    |L(a, x) - L(a, v)| <= d(x, v)) and are summed exactly, lowest bound first, until every
-    bound exceeds the best sum with the tie slack (`graph_kernels.core_search`, compiled).
+    rule them out (then summed from full rows). Core candidates get the bounds carried from
+    the previous iteration; then one compiled pass (`medoid_kernels.core_pass`) sums those
+    with a cached row, bounds the others from landmarks (all valid by the triangle
+    inequality |L(a, x) - L(a, v)| <= d(x, v); `_LANDMARKS` core members spread over the
+    cluster, those of earlier iterations still in it first, their rows cached) and sums them
+    exactly, lowest bound first, until every bound exceeds the best sum with the tie slack.
     The contenders within the slack are finally summed from full rows exactly as
     `brute_medoid` sums them, and the same tie rule picks among them, so the answer is the
     reference's to the last bit.
@@ -233,70 +213,31 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
     space = ctx.space
     pend = space.pendants
     cr = space.core_rows
-    m = len(members)
     mask = ctx.member_mask(members)
     peeled = pend.peeled[members]
-    dom = pend.dominated(mask, m)[members]
-    w_all = np.bincount(pend.root_local[members], minlength=cr.csr.shape[0]).astype(float)
-    targets = np.flatnonzero(w_all)
-    w = w_all[targets]
-    const = float(pend.delta[members].sum())
-    cols: list[np.ndarray] = []
-    sums: list[np.ndarray] = []
-    extra = members[peeled & ~dom]
-    if len(extra):
-        cols.append(extra)
-        sums.append(ctx.dist.rows(extra)[:, members].sum(axis=1))
+    extra = members[peeled & ~pend.dominated(mask, len(members))[members]]
+    extra_sums = ctx.dist.rows(extra)[:, members].sum(axis=1)
     cand = members[~peeled]
-    lower = np.zeros(len(space))
-    bound = np.zeros(len(cand))
     carried = _carried_bound(ctx, mask, members, cand, current)
-    if carried is not None:
-        bound = np.maximum(bound, carried)
-    cand, bound = _sum_cached(ctx, cand, bound, targets, w, const, cols, sums)
-    best_sum = min((float(x.min()) for x in sums if len(x)), default=np.inf)
-    live = bound <= best_sum * (1.0 + _TIE_RTOL) + _TIE_ATOL
-    lower[cand[~live]] = bound[~live]
-    cand, bound = cand[live], bound[live]
-    if len(cand):
-        start = int(cand[np.argmin(bound)]) if not np.isfinite(best_sum) else current
-        land = cr.get(pend.core_local[_core_landmarks(ctx, members[~peeled], start)])
-        land = land[np.all(np.isfinite(land[:, targets]), axis=1)]
-        cand, bound = _sum_cached(ctx, cand, bound, targets, w, const, cols, sums)
-        best_sum = min((float(x.min()) for x in sums if len(x)), default=np.inf)
-        local = pend.core_local[cand]
-        arrays = cr.arrays
-        at = np.searchsorted(targets, local)  # a core member is its own root: a target
-        land_t = np.ascontiguousarray(land[:, targets])
-        done, rows = core_search(
-            arrays.indptr, arrays.indices, arrays.data, arrays.delta, arrays.max_len,
-            targets, w, const, local, at, bound, land_t, np.argsort(land_t, axis=1),
-            best_sum, _TIE_RTOL, _TIE_ATOL,
-        )
-        cr.put(local[done], rows)
-        cols.append(cand[done])
-        sums.append(bound[done])
-        lower[cand] = bound
-    for c, x in zip(cols, sums, strict=True):
-        lower[c] = x
-    allc, alls = np.concatenate(cols), np.concatenate(sums)
-    limit = float(alls.min()) * (1.0 + _TIE_RTOL) + _TIE_ATOL
-    contenders = allc[alls <= limit]
+    bound = np.zeros(len(cand)) if carried is None else np.maximum(0.0, carried)
+    seen = np.asarray(ctx.landmarks, dtype=np.int64)
+    arrays = cr.arrays
+    lower_cand, summed, picks, nodes, rows = core_pass(
+        arrays.indptr, arrays.indices, arrays.data, arrays.delta, arrays.max_len, cr.mat,
+        cr.slot, pend.core_local, space.coords, pend.root_local[members],
+        float(pend.delta[members].sum()), cand, bound,
+        float(extra_sums.min()) if len(extra) else np.inf, seen[mask[seen]], current,
+        _LANDMARKS, _TIE_RTOL, _TIE_ATOL,
+    )
+    cr.put(nodes, rows)
+    ctx.landmarks.extend(picks.tolist())
+    lower = np.zeros(len(space))
+    lower[cand] = lower_cand
+    lower[extra] = extra_sums
+    allc = np.concatenate([extra, cand[summed]])
+    alls = np.concatenate([extra_sums, lower_cand[summed]])
+    contenders = allc[alls <= float(alls.min()) * (1.0 + _TIE_RTOL) + _TIE_ATOL]
     exact = ctx.dist.rows(contenders)[:, members].sum(axis=1)  # as brute_medoid sums
     best, _ = _best(contenders, exact, current, ctx.rank)
     ctx.carry[best] = (mask, lower)
     return best
-
-
-def _sum_cached(
-    ctx: Context, cand: np.ndarray, bound: np.ndarray, targets: np.ndarray, w: np.ndarray,
-    const: float, cols: list[np.ndarray], sums: list[np.ndarray],
-) -> tuple[np.ndarray, np.ndarray]:
-    """Sum the core candidates whose row is cached (appended to cols / sums); the others."""
-    pend, cr = ctx.space.pendants, ctx.space.core_rows
-    local = pend.core_local[cand]
-    have = cr.has(local)
-    if have.any():
-        cols.append(cand[have])
-        sums.append(cr.get(local[have])[:, targets] @ w + const)
-    return cand[~have], bound[~have]

@@ -22,7 +22,7 @@ from pathlib import Path
 
 CACHE_ENV = "NUMBA_CACHE_DIR"
 KERNEL_MODULES = ("agent.kernels", "agent.field_kernels", "agent.graph_kernels",
-                  "agent.view_kernels", "worldsim.coverage")
+                  "agent.medoid_kernels", "agent.view_kernels", "worldsim.coverage")
 """Modules with cached kernels; each has ``warm_kernels()`` compiling the signatures a run uses."""
 
 

@@ -11,7 +11,7 @@ from agent import partition
 from agent.distances import GeodesicMetric, Space
 from agent.extension import extend
 from agent.graph import GES, ExplorationGraph
-from agent.graph_kernels import _landmark_bounds, _pair_bound
+from agent.medoid_kernels import _landmark_bounds, _pair_bound
 from agent.partition import METHODS, METRICS, Allocation, MethodResult, register_method
 from agent.synthetic_graph import make_exploration_graph
 from swarm.config import AgentSettings
