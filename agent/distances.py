@@ -143,6 +143,11 @@ class CoreRows:
         self.slot[local] = np.arange(self.used, end)
         self.used = end
 
+    def adopt(self, mat: np.ndarray, used: int) -> None:
+        """Take the matrix a compiled pass appended rows to (`medoid_kernels.core_pass`: it
+        set their slots, and grew the matrix when full)."""
+        self.mat, self.used = mat, used
+
     def has(self, local: np.ndarray) -> np.ndarray:
         return self.slot[local] >= 0
 

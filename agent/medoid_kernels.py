@@ -173,7 +173,7 @@ _EXTRA_LANDMARKS = 32  # exact rows a search also uses as landmarks (they lie am
 
 @njit(cache=True, nogil=True)
 def _core_search(indptr, indices, data, delta, targets, w, const, cand, at, bound,
-                 lt, n_given, best_sum, rtol, atol, store, queue):
+                 lt, n_given, best_sum, rtol, atol, store, slot, queue):
     """Best-first exact search of the smallest S(v) = sum_j w[j] d(v, targets[j]) + const.
 
     ``cand``: candidate nodes (CSR rows), each a target too (``targets[at[i]] == cand[i]``);
@@ -183,8 +183,8 @@ def _core_search(indptr, indices, data, delta, targets, w, const, cand, at, boun
     first: one landmark for the whole sum, then the best landmark per target; the lowest
     bound is then evaluated exactly (a Dijkstra row, which becomes a landmark too), until
     every bound exceeds the best sum with the tie slack ``rtol`` / ``atol``. The rows go to
-    ``store`` (`_add_row`; ``queue``: `_queue`'s); returns the evaluated candidates' indices
-    into ``cand`` and the store.
+    row cache ``store`` / ``slot`` (`_add_row`; ``queue``: `_queue`'s); returns the evaluated
+    candidates' indices into ``cand`` and the store.
     """
     k, m = cand.size, targets.size
     cap = lt.shape[0]
@@ -197,7 +197,7 @@ def _core_search(indptr, indices, data, delta, targets, w, const, cand, at, boun
     n_done = 0
     applied = 0  # given landmarks applied so far (the first, then the rest once a sum is known)
     n_cols = n_given  # landmark columns: the given ones, then exact rows
-    heads, slot, enode, enext = queue
+    heads, qslot, enode, enext = queue
     while True:
         n_alive = _prune(alive, n_alive, bound, best_sum * (1.0 + rtol) + atol)
         if applied < n_given and (applied == 0 or best_sum < np.inf):
@@ -219,8 +219,8 @@ def _core_search(indptr, indices, data, delta, targets, w, const, cand, at, boun
             used[i] = n_cols
             continue
         # exact: a Dijkstra row (the first one probes, so that the limit can prune)
-        store, row = _add_row(store, cand[i])
-        _one_source(indptr, indices, data, cand[i], row, delta, heads, slot, enode, enext)
+        store, row = _add_row(store, slot, cand[i])
+        _one_source(indptr, indices, data, cand[i], row, delta, heads, qslot, enode, enext)
         s = _weighted_sum(row, targets, w, const)
         bound[i] = s
         n_alive -= 1  # out of the candidates: no landmark bound may raise its exact sum
@@ -291,18 +291,18 @@ def _finite_at(row, targets):
 
 
 @njit(cache=True, nogil=True)
-def _add_row(store, v):
-    """Room for node v's row in ``store`` = (rows, their nodes, count), all inf; the store
-    (its row buffer doubled when full) and the row."""
-    rows, nodes, count = store
+def _add_row(store, slot, v):
+    """Room for node v's row, all inf, at the end of the row cache ``store`` = (rows, count)
+    (`distances.CoreRows`: rows doubled when full), and v's ``slot``; the store and the row."""
+    rows, count = store
     if count == rows.shape[0]:
-        grown = np.empty((2 * count, rows.shape[1]))
-        grown[:count] = rows
+        grown = np.empty((max(2 * count, 8), rows.shape[1]))
+        grown[:count] = rows[:count]
         rows = grown
-    nodes[count] = v
+    slot[v] = count
     row = rows[count]
     row[:] = np.inf
-    return (rows, nodes, count + 1), row
+    return (rows, count + 1), row
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -335,30 +335,31 @@ def farthest_points(pts, seeds, want):
 
 
 @njit(cache=True, nogil=True)
-def core_pass(indptr, indices, data, delta, max_len, mat, slot, core_local, coords, roots,
+def core_pass(indptr, indices, data, delta, max_len, mat, used, slot, core_local, coords, roots,
               const, cand, bound, best_sum, chosen, current, n_land, rtol, atol):
     """The 2-core part of `medoids.core_medoid` in one compiled pass.
 
     S(v) = sum_j w[j] d(v, targets[j]) + const over the core nodes the members hang from
     (``roots``: each member's core-local root; w: members per root). ``cand``: the core
     members (rows, ascending), ``bound``: a valid lower bound on each one's S, ``best_sum``:
-    the least S known (inf: none); ``mat`` / ``slot``: the cached core rows
+    the least S known (inf: none); ``mat[:used]`` / ``slot``: the cached core rows
     (`distances.CoreRows`). Candidates with a cached row are summed; if others are left
     within the tie slack, landmarks (``chosen``: the earlier ones still in the cluster, then
     up to ``n_land`` in all, farthest-first in space from them or from the start) bound them,
-    those with a row by then are summed, and `_core_search` takes the rest.
+    those with a row by then are summed, and `_core_search` takes the rest. Every row
+    computed is appended to the cache (``slot`` set in place).
     Returns (per candidate its exact S or the bound that pruned it; the summed candidates'
-    indices; the landmarks picked, as rows; the new rows' core nodes and the rows).
+    indices; the landmarks picked, as rows; the cache's matrix, maybe a new one, and its
+    row count).
     """
     n, k = indptr.size - 1, cand.size
     targets, w, pos = _targets(roots, n)
     local = core_local[cand]
     lower = bound.copy()
     summed = np.zeros(k, np.bool_)
-    stored = np.full(n, -1, np.int64)  # per core node: its row's place in ``store``
-    store = (np.empty((8, n)), np.empty(n, np.int64), 0)
-    best_sum = _sum_known(mat, slot, store[0], stored, local, np.arange(k), targets, w,
-                          const, lower, summed, best_sum)
+    store = (mat, used)
+    best_sum = _sum_known(mat, slot, local, np.arange(k), targets, w, const, lower, summed,
+                          best_sum)
     live = np.flatnonzero(~summed & (lower <= best_sum * (1.0 + rtol) + atol))
     picks = np.empty(0, np.int64)
     if live.size:
@@ -367,20 +368,19 @@ def core_pass(indptr, indices, data, delta, max_len, mat, slot, core_local, coor
         want = max(min(n_land, k) - chosen.size, 0)
         picks = cand[farthest_points(_gather(coords, cand), seeds, want)]
         queue = _queue(n, delta, max_len)
-        lt, n_given, store = _landmark_rows(indptr, indices, data, delta, mat, slot, stored,
-                                            store, core_local[np.concatenate((chosen, picks))],
+        lt, n_given, store = _landmark_rows(indptr, indices, data, delta, store, slot,
+                                            core_local[np.concatenate((chosen, picks))],
                                             targets, queue)
-        best_sum = _sum_known(mat, slot, store[0], stored, local, live, targets, w, const,
-                              lower, summed, best_sum)
+        best_sum = _sum_known(store[0], slot, local, live, targets, w, const, lower, summed,
+                              best_sum)
         rest = live[~summed[live]]
         bound_rest = lower[rest]
         done, store = _core_search(indptr, indices, data, delta, targets, w, const,
                                    local[rest], pos[local[rest]], bound_rest, lt, n_given,
-                                   best_sum, rtol, atol, store, queue)
+                                   best_sum, rtol, atol, store, slot, queue)
         lower[rest] = bound_rest
         summed[rest[done]] = True
-    rows, nodes, count = store
-    return lower, np.flatnonzero(summed), picks, nodes[:count].copy(), rows[:count].copy()
+    return lower, np.flatnonzero(summed), picks, store[0], store[1]
 
 
 @njit(cache=True, nogil=True)
@@ -407,40 +407,30 @@ def _gather(coords, rows):
 
 
 @njit(cache=True, nogil=True)
-def _sum_known(mat, slot, fresh, stored, local, idx, targets, w, const, lower, summed,
-               best_sum):
-    """Sum exactly the candidates ``idx`` whose row is cached or fresh; the new best sum."""
+def _sum_known(mat, slot, local, idx, targets, w, const, lower, summed, best_sum):
+    """Sum exactly the candidates ``idx`` whose row is cached; the new best sum."""
     for i in idx:
-        v = local[i]
-        if slot[v] >= 0:
-            s = _weighted_sum(mat[slot[v]], targets, w, const)
-        elif stored[v] >= 0:
-            s = _weighted_sum(fresh[stored[v]], targets, w, const)
-        else:
-            continue
-        lower[i] = s
-        summed[i] = True
-        best_sum = min(best_sum, s)
+        if slot[local[i]] >= 0:
+            s = _weighted_sum(mat[slot[local[i]]], targets, w, const)
+            lower[i] = s
+            summed[i] = True
+            best_sum = min(best_sum, s)
     return best_sum
 
 
 @njit(cache=True, nogil=True)
-def _landmark_rows(indptr, indices, data, delta, mat, slot, stored, store, land, targets,
-                   queue):
+def _landmark_rows(indptr, indices, data, delta, store, slot, land, targets, queue):
     """The landmarks' (core-local ``land``) values at the targets, those finite there, in
-    order, with room for `_EXTRA_LANDMARKS` more; their count; the store with the rows
-    computed (Dijkstra) for landmarks that had none."""
+    order, with room for `_EXTRA_LANDMARKS` more; their count; the row cache ``store`` with
+    the rows (Dijkstra) of the landmarks that had none."""
     lt = np.empty((land.size + _EXTRA_LANDMARKS, targets.size))
     heads, qslot, enode, enext = queue
     n_given = 0
     for v in land:
         if slot[v] >= 0:
-            row = mat[slot[v]]
-        elif stored[v] >= 0:
-            row = store[0][stored[v]]
+            row = store[0][slot[v]]
         else:
-            stored[v] = store[2]
-            store, row = _add_row(store, v)
+            store, row = _add_row(store, slot, v)
             _one_source(indptr, indices, data, v, row, delta, heads, qslot, enode, enext)
         if _finite_at(row, targets):
             for j in range(targets.size):
@@ -457,5 +447,5 @@ def warm_kernels() -> None:
     f8, i8, i4 = t.float64, t.int64, t.int32
     dijkstra_rows.compile((i8[::1], i4[::1], f8[::1], f8, f8, i8[::1]))
     coords = t.Array(f8, 2, "C", readonly=True)  # `ExplorationGraph.coords` is read-only
-    core_pass.compile((i8[::1], i4[::1], f8[::1], f8, f8, f8[:, ::1], i8[::1], i8[::1], coords,
-                       i8[::1], f8, i8[::1], f8[::1], f8, i8[::1], i8, i8, f8, f8))
+    core_pass.compile((i8[::1], i4[::1], f8[::1], f8, f8, f8[:, ::1], i8, i8[::1], i8[::1],
+                       coords, i8[::1], f8, i8[::1], f8[::1], f8, i8[::1], i8, i8, f8, f8))

@@ -222,14 +222,14 @@ def core_medoid(ctx: Context, members: np.ndarray, current: int) -> int:
     bound = np.zeros(len(cand)) if carried is None else np.maximum(0.0, carried)
     seen = np.asarray(ctx.landmarks, dtype=np.int64)
     arrays = cr.arrays
-    lower_cand, summed, picks, nodes, rows = core_pass(
+    lower_cand, summed, picks, mat, used = core_pass(
         arrays.indptr, arrays.indices, arrays.data, arrays.delta, arrays.max_len, cr.mat,
-        cr.slot, pend.core_local, space.coords, pend.root_local[members],
+        cr.used, cr.slot, pend.core_local, space.coords, pend.root_local[members],
         float(pend.delta[members].sum()), cand, bound,
         float(extra_sums.min()) if len(extra) else np.inf, seen[mask[seen]], current,
         _LANDMARKS, _TIE_RTOL, _TIE_ATOL,
     )
-    cr.put(nodes, rows)
+    cr.adopt(mat, used)
     ctx.landmarks.extend(picks.tolist())
     lower = np.zeros(len(space))
     lower[cand] = lower_cand

@@ -67,22 +67,26 @@ def pass_inputs(ctx: Context, members: np.ndarray, current: int) -> tuple:
     cand = members[~pend.peeled[members]]
     seen = np.asarray(ctx.landmarks, dtype=np.int64)
     a = cr.arrays
-    return (a.indptr, a.indices, a.data, a.delta, a.max_len, cr.mat, cr.slot, pend.core_local,
-            space.coords, pend.root_local[members], float(pend.delta[members].sum()), cand,
-            np.zeros(len(cand)), np.inf, seen[ctx.member_mask(members)[seen]], current,
-            _LANDMARKS, _TIE_RTOL, _TIE_ATOL)
+    return (a.indptr, a.indices, a.data, a.delta, a.max_len, cr.mat, cr.used, cr.slot,
+            pend.core_local, space.coords, pend.root_local[members],
+            float(pend.delta[members].sum()), cand, np.zeros(len(cand)), np.inf,
+            seen[ctx.member_mask(members)[seen]], current, _LANDMARKS, _TIE_RTOL, _TIE_ATOL)
 
 
 def check_pass(ctx: Context, members: np.ndarray, current: int) -> None:
-    """One pass on a cold or warm row cache against scipy's core rows, then the medoid."""
+    """One pass on a cold or warm row cache against scipy's core rows."""
     space = ctx.space
     pend, cr = space.pendants, space.core_rows
     args = pass_inputs(ctx, members, current)
-    cand, roots, const = args[11], args[9], args[10]
-    lower, summed, picks, nodes, rows = core_pass(*args)
+    roots, const, cand = args[10], args[11], args[12]
+    before = cr.slot.copy()
+    lower, summed, picks, mat, used = core_pass(*args)
+    cr.adopt(mat, used)
     ref = dijkstra(pend.core_csr, directed=True)
-    assert len(np.unique(nodes)) == len(nodes) and not cr.has(nodes).any()
-    assert np.array_equal(rows, ref[nodes])
+    have = np.flatnonzero(cr.slot >= 0)
+    assert np.array_equal(np.sort(cr.slot[have]), np.arange(used))  # appended, one each
+    assert np.all(before[before >= 0] == cr.slot[before >= 0])  # the cached rows stay put
+    assert np.array_equal(mat[cr.slot[have]], ref[have])  # scipy's rows to the bit
     targets = np.flatnonzero(np.bincount(roots, minlength=ref.shape[0]))
     w = np.bincount(roots, minlength=ref.shape[0])[targets].astype(float)
     local = pend.core_local[cand]
@@ -99,7 +103,6 @@ def check_pass(ctx: Context, members: np.ndarray, current: int) -> None:
         assert np.all(lower[rest] > limit)  # all but the summed were pruned
         assert float(lower[summed].min()) <= float(exact.min()) * (1.0 + 1e-12) + 1e-9
     assert set(picks.tolist()) <= set(cand.tolist())
-    cr.put(nodes, rows)
     ctx.landmarks.extend(picks.tolist())
 
 
