@@ -40,8 +40,6 @@ from agent.graph import ExplorationGraph
 from agent.medoids import Context, pruned_medoid
 from agent.registry import Registry, allow_in_scenarios, guarded
 
-_DENSE_CORE = 400  # 2-core sizes whose rows are all computed up front
-
 
 # --------------------------------------------------------------------------- results
 @dataclass(frozen=True)
@@ -191,11 +189,6 @@ def _kmedoids(ctx: Context, *, rng: np.random.Generator | None, max_iter: int) -
     k = min(len(ctx.uav_cols), len(domain))
     if k == 0:
         return MethodResult(owner, {})
-    pend = ctx.pendants
-    if pend is not None and ctx.medoid_update is pruned_medoid:
-        core = pend.core_csr.shape[0]
-        if core <= _DENSE_CORE:  # one Dijkstra call for every core row beats any pruning
-            ctx.space.core_rows.get(np.arange(core))
     medoids = farthest_first(ctx, domain, k)
     labels = _assign_to_medoids(ctx, domain, medoids)
     iterations = 0

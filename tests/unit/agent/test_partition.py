@@ -313,7 +313,7 @@ def test_landmark_bounds_are_exact_sums_and_valid_lower_bounds() -> None:
 
 @pytest.mark.parametrize("ext", ["std", "ext", "samp"])
 def test_kmedoids_equals_reference_on_larger_bench_graphs(ext: str) -> None:
-    """Cores above and below the dense threshold, pendant-heavy and loop-heavy graphs."""
+    """Small and large 2-cores, pendant-heavy and loop-heavy graphs."""
     for seed, size, uavs in ((3, 600, 3), (4, 900, 5)):
         base, undiscovered = make_exploration_graph(size, uavs, np.random.default_rng(seed))
         g = run_extension(base, ext, undiscovered, seed)
