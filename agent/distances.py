@@ -79,8 +79,10 @@ class GeodesicMetric:
         """
         src = np.asarray(sources, dtype=np.int64).reshape(-1)
         comp = space.pendants
-        out = np.empty((len(src), len(space)))
         peeled = comp.peeled[src]
+        if not peeled.any():  # the usual case: no block to scatter into (same values)
+            return space.core_rows.get(comp.core_local[src])[:, comp.root_local] + comp.delta
+        out = np.empty((len(src), len(space)))
         if (~peeled).any():
             core_rows = space.core_rows.get(comp.core_local[src[~peeled]])
             out[~peeled] = core_rows[:, comp.root_local] + comp.delta
@@ -127,10 +129,12 @@ class CoreRows:
     def get(self, local: np.ndarray) -> np.ndarray:
         """Rows (len(local), n_core) of the core-local nodes `local`."""
         local = np.asarray(local, dtype=np.int64).reshape(-1)
-        need = np.unique(local[self.slot[local] < 0])
-        if len(need):
+        slots = self.slot[local]
+        if (slots < 0).any():
+            need = np.unique(local[slots < 0])
             self.put(need, self.arrays.rows(need))
-        return self.mat[self.slot[local]]
+            slots = self.slot[local]
+        return self.mat[slots]
 
     def put(self, local: np.ndarray, block: np.ndarray) -> None:
         """Cache the rows `block` of the distinct, not yet cached core-local nodes `local`."""
