@@ -105,7 +105,6 @@ def dijkstra_rows(indptr, indices, data, delta, max_len, sources):
     return out
 
 
-
 @njit(cache=True, nogil=True)
 def _landmark_bounds(lt, a, order, w, const, at, alive, n_alive, bound, scratch):
     """Raise bound[i] to sum_j w[j] |lt[a, j] - lt[a, at[i]]| + const for the candidates
@@ -182,9 +181,9 @@ def _core_search(indptr, indices, data, delta, targets, w, const, cand, at, boun
     targets, all finite (``lt`` has room for `_EXTRA_LANDMARKS` more). Bounds grow cheapest
     first: one landmark for the whole sum, then the best landmark per target; the lowest
     bound is then evaluated exactly (a Dijkstra row, which becomes a landmark too), until
-    every bound exceeds the best sum with the tie slack ``rtol`` / ``atol``. The rows go to
-    row cache ``store`` / ``slot`` (`_add_row`; ``queue``: `_queue`'s); returns the evaluated
-    candidates' indices into ``cand`` and the store.
+    every bound exceeds the best sum with the tie slack ``rtol`` / ``atol``. The rows are
+    appended to the row cache ``store`` / ``slot`` (`_add_row`; ``queue``: `_queue`'s);
+    returns the evaluated candidates' indices into ``cand`` and the store.
     """
     k, m = cand.size, targets.size
     cap = lt.shape[0]
@@ -205,11 +204,11 @@ def _core_search(indptr, indices, data, delta, targets, w, const, cand, at, boun
                              n_alive, bound, scratch)
             applied += 1
             continue
-        i = pos = -1
+        i = place = -1  # the lowest bound and its place in ``alive``
         for t in range(n_alive):
             c = alive[t]
             if i < 0 or bound[c] < bound[i]:
-                i, pos = c, t
+                i, place = c, t
         if i < 0:
             break
         if best_sum < np.inf and applied == n_given and used[i] < n_cols:
@@ -224,7 +223,7 @@ def _core_search(indptr, indices, data, delta, targets, w, const, cand, at, boun
         s = _weighted_sum(row, targets, w, const)
         bound[i] = s
         n_alive -= 1  # out of the candidates: no landmark bound may raise its exact sum
-        for t in range(pos, n_alive):
+        for t in range(place, n_alive):
             alive[t] = alive[t + 1]
         done[n_done] = i
         n_done += 1
@@ -310,7 +309,6 @@ def _dist_to(pts, u, y):
     return np.sqrt((pts[u, 0] - y[0]) ** 2 + (pts[u, 1] - y[1]) ** 2 + (pts[u, 2] - y[2]) ** 2)
 
 
-
 @njit(cache=True, nogil=True)
 def farthest_points(pts, seeds, want):
     """Up to ``want`` rows of ``pts`` picked farthest-first in space from ``seeds`` and the
@@ -331,7 +329,6 @@ def farthest_points(pts, seeds, want):
         for u in range(k):
             near[u] = min(near[u], _dist_to(pts, u, pts[i]))
     return out[:n].copy()
-
 
 
 @njit(cache=True, nogil=True)
