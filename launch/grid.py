@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import shutil
 import signal
 import subprocess
@@ -357,9 +358,38 @@ def record_session(out_dir: Path, started: float, jobs: int, cluster: str | None
     info.setdefault("sessions", []).append({
         "started": round(started, 1), "wall": round(time.time() - started, 1), "jobs": jobs,
         "cluster": cluster, "runs": len(outcomes), "ok": sum(o.ok for o in outcomes),
-        "code": code_version(), "study": study,
+        "code": code_version(), "environment": environment(), "study": study,
         "configs": sorted(set(configs or (o.spec.config for o in outcomes)))})
     _write_json(out_dir / "grid.json", info)
+
+
+ENVIRONMENT_PACKAGES = ("numpy", "scipy", "numba", "llvmlite", "eclipse-zenoh", "pybullet")
+"""The libraries whose arithmetic a run's last digits depend on, beside the code."""
+
+
+def environment() -> dict[str, str]:
+    """Python, the CPU and the numeric libraries of this session: a seed gives the same run on
+    the same code and environment; another numpy or CPU may change a metric's last digits, and
+    a run whose choices hinge on a near tie may go another way."""
+    from importlib import metadata
+
+    env = {"python": platform.python_version(), "cpu": _cpu_model()}
+    for name in ENVIRONMENT_PACKAGES:
+        try:
+            env[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            env[name] = "missing"
+    return env
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 CODE_PATHS = ("swarm", "agent", "worldsim", "netem", "launch", "pyproject.toml")

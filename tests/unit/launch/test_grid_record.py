@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+import sys
 from pathlib import Path
 
 from launch.grid import Outcome, code_version, grid, record_session, write_grid_file
@@ -25,6 +26,10 @@ def test_sessions_accumulate_and_a_study_adds_its_configurations(tmp_path: Path)
     assert [(s["started"], s["jobs"], s["runs"], s["ok"]) for s in info["sessions"]] == [
         (1000.0, 2, 1, 1), (2000.0, 1, 1, 0)]
     assert all(s["code"] == code_version() for s in info["sessions"])
+    env = info["sessions"][0]["environment"]  # what the last digits depend on, beside the code
+    import numpy
+    assert env["numpy"] == numpy.__version__ and env["python"] == sys.version.split()[0]
+    assert set(env) >= {"cpu", "scipy", "numba", "eclipse-zenoh", "pybullet"}
     assert [s["study"] for s in info["sessions"]] == ["paper", "euclidean-loc"]
     assert info["sessions"][0]["configs"] == ["maze-voronoi-geodesic-loc-std"]  # what it ran
     assert info["sessions"][1]["configs"] == sorted({s.config for s in euclid})
