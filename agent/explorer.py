@@ -62,6 +62,7 @@ from agent.planner import (
 )
 from agent.update import GraphUpdater
 from agent.viewpoint import mark_seen, turn_penalty
+from swarm import vecmath
 from swarm.wire import Packet, Share
 
 
@@ -252,7 +253,7 @@ class Explorer(TargetFlight):
         for uav, rec in known.items():
             pos = np.asarray(rec.position, float)
             last = self._peer_pos.get(uav)
-            moved = last is None or float(np.linalg.norm(last - pos)) > PEER_MOVED
+            moved = last is None or vecmath.norm(last - pos) > PEER_MOVED
             if uav != self.uav and (moved or relink or self.graph.uav_node(uav) is None):
                 self.updater.set_peer_uav(uav, pos)
                 self._peer_pos[uav] = pos
@@ -378,11 +379,11 @@ class Explorer(TargetFlight):
                                and self._path_clear(position)):
             return False
         goal = self.map.ges_center(ges)
-        mine = (float(np.linalg.norm(position - goal)), self.uav)
+        mine = (vecmath.norm(position - goal), self.uav)
         for uav, rec in self.knowledge.known_uavs(t, self.s.knowledge_timeout).items():
             if uav == self.uav or rec.goal is None:
                 continue
-            peer = (float(np.linalg.norm(np.asarray(rec.position) - goal)), uav)
+            peer = (vecmath.norm(np.asarray(rec.position) - goal), uav)
             if np.allclose(rec.goal, goal, atol=SAME_GOAL) and peer < mine:
                 return False
         return True

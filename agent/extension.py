@@ -32,6 +32,7 @@ from agent.graph import GES, ExplorationGraph, ges_center
 from agent.graph_kernels import PACK_BIAS as _BIAS
 from agent.graph_kernels import candidate_cells, parent_sets_connected
 from agent.registry import Registry, allow_in_scenarios, guarded
+from swarm import vecmath
 
 Undiscovered = Callable[[GES], bool]
 
@@ -237,7 +238,7 @@ def _samp(
     centres = ges_center(cells, ges_size, org, top=None)
     rows = np.array([_nearest_node(coords, c) for c in centres], dtype=np.int64)
     lengths = [  # 1-D norms, as one edge at a time gave
-        penalty * float(np.linalg.norm(coords[r] - c)) for r, c in zip(rows, centres, strict=True)
+        penalty * vecmath.norm(coords[r] - c) for r, c in zip(rows, centres, strict=True)
     ]
     ones = np.ones(len(cells), dtype=np.int64)
     out.add_linked_frontiers(cells, centres, ones, ids[rows], lengths, extension=True)

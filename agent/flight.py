@@ -37,6 +37,7 @@ from agent.planner import graph_route
 from agent.update import GraphUpdater
 from agent.view_kernels import polyline_traversable
 from agent.viewpoint import view_path
+from swarm import vecmath
 from swarm.config import AgentSettings
 
 
@@ -100,7 +101,7 @@ class TargetFlight:
             return None
         end = self.path[-1].astype(np.float64)
         away = hint - end
-        n = float(np.linalg.norm(away))
+        n = vecmath.norm(away)
         if n < 1e-6:
             return None
         tip = end + away * (min(n, self.params.runout) / n)
@@ -122,7 +123,7 @@ class TargetFlight:
         """Within ARRIVAL_RADIUS of the path's end, or of its run-on's (where a UAV that
         passed the viewpoint unnoticed would stop)."""
         return bool(len(self.path)) and any(
-            float(np.linalg.norm(end - position)) < ARRIVAL_RADIUS
+            vecmath.norm(end - position) < ARRIVAL_RADIUS
             for end in (self.path[-1], self._commanded()[-1]))
 
     def _path_clear(self, position: np.ndarray) -> bool:
@@ -203,7 +204,7 @@ class TargetFlight:
         traversable cell may lie a half cell nearer the wall than the cell's centre: a UAV
         sinking toward the floor planned from ever lower stopping points until it touched."""
         v = self.velocity
-        speed = float(np.linalg.norm(v))
+        speed = vecmath.norm(v)
         if speed < DRIFT_MIN_SPEED:
             return position
         stop = position + v * (speed / (2.0 * self.params.brake))
@@ -261,7 +262,7 @@ class TargetFlight:
     def _near_viewpoint(self, position: np.ndarray) -> bool:
         """On the final leg to a target still open, within VISIT_RADIUS of the path's end."""
         return self._final_leg and self._target_valid() and bool(len(self.path)) and \
-            float(np.linalg.norm(self.path[-1] - position)) < VISIT_RADIUS
+            vecmath.norm(self.path[-1] - position) < VISIT_RADIUS
 
     def _visited(self, ges: Ges) -> bool:
         """Near the target's viewpoint: explored if what is left is within visit_tolerance
@@ -289,11 +290,11 @@ class TargetFlight:
         if aim.unseeable:
             return _UNSEEABLE
         path = aim.path
-        if path is None or float(np.linalg.norm(path[-1] - position)) < ARRIVAL_RADIUS:
+        if path is None or vecmath.norm(path[-1] - position) < ARRIVAL_RADIUS:
             if self.map.ges_of_point(position) == ges:
                 return _HERE
             path = self.updater.path_to_ges(start, ges, radius)
-        if path is None or float(np.linalg.norm(path[-1] - position)) < ARRIVAL_RADIUS:
+        if path is None or vecmath.norm(path[-1] - position) < ARRIVAL_RADIUS:
             return _HERE
         self.path = _from(position, start, path)
         return _AIMED

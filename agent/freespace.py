@@ -37,6 +37,7 @@ import numpy as np
 from agent.field_kernels import cell_centres, window_dijkstra, window_nodes
 from agent.kernels import grid_rebuild, grid_update, segments_clear
 from agent.mapping import OCCUPIED, ScanDelta, VoxelMap
+from swarm import vecmath
 
 _OFFSETS = np.array(
     [o for o in itertools.product((-1, 0, 1), repeat=3) if o != (0, 0, 0)], np.int64
@@ -318,7 +319,7 @@ class FreeSpace:
     def _hop_blocked(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether the segment a-b passes through an OCCUPIED voxel (sampled at half voxels)."""
         vm = self.vmap
-        n = max(2, int(np.ceil(np.linalg.norm(b - a) / (vm.voxel / 2))) + 1)
+        n = max(2, int(np.ceil(vecmath.norm(b - a) / (vm.voxel / 2))) + 1)
         pts = np.linspace(a, b, n)
         flat, ok = vm.voxel_of_points(pts)
         return bool(np.any(vm.grid.reshape(-1)[flat[ok]] == OCCUPIED))

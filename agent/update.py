@@ -40,6 +40,7 @@ from agent.field_kernels import bump_versions
 from agent.freespace import DistanceField, FreeChange, FreeSpace
 from agent.graph import ExplorationGraph
 from agent.mapping import EXPLORED, FRONTIER, INFEASIBLE, Ges, ScanDelta, VoxelMap
+from swarm import vecmath
 
 
 @dataclass(frozen=True)
@@ -264,7 +265,7 @@ class GraphUpdater:
         case for HH edges at X = 2 m), else the 26-neighbour chamfer length (at most ~8 % over
         the true length). Full path smoothing per edge cost ten times more for little gain."""
         if self.free.line_of_sight(start, end):
-            return float(np.linalg.norm(end - start))
+            return vecmath.norm(end - start)
         return float(chamfer)
 
     def _set_edge(self, a: int, b: int, length: float, path: np.ndarray | None) -> None:
@@ -298,7 +299,7 @@ class GraphUpdater:
         if not self._link_history(h) and self._last_own_h is not None:
             prev = self._last_own_h
             if self.graph.has_node(prev):
-                self._set_edge(h, prev, float(np.linalg.norm(self._h_pos[prev] - pos)), None)
+                self._set_edge(h, prev, vecmath.norm(self._h_pos[prev] - pos), None)
         return h
 
     def _link_history(self, h: int) -> bool:
@@ -331,7 +332,7 @@ class GraphUpdater:
             if ges is None:
                 continue
             centre = self.graph.position(f)
-            if np.linalg.norm(centre - pos) > self.params.hf_link_radius + self._half_diag:
+            if vecmath.norm(centre - pos) > self.params.hf_link_radius + self._half_diag:
                 continue
             parents = {
                 n: w for n, w in self.graph.neighbors(f).items() if self.graph.kind(n) == "H"
@@ -404,8 +405,8 @@ class GraphUpdater:
         if best is None:
             return None
         entry = self.free.cell_centers(np.array([best[1]]))[0]
-        rest = float(np.linalg.norm(entry - self.vmap.ges_center(ges)))
-        if float(np.linalg.norm(entry - self._h_pos[h])) + rest >= beat:
+        rest = vecmath.norm(entry - self.vmap.ges_center(ges))
+        if vecmath.norm(entry - self._h_pos[h]) + rest >= beat:
             return None
         weight = self._edge_length(self._h_pos[h], entry, best[0] - rest) + rest
         return (weight, fld.cell_path(best[1])) if weight < beat else None

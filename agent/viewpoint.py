@@ -44,6 +44,7 @@ from agent.freespace import DistanceField, FreeSpace
 from agent.kernels import lines_free
 from agent.mapping import EXPLORED, FREE, FRONTIER, Ges, ScanDelta, VoxelMap
 from agent.view_kernels import CONE_MARGIN, EDGE, IN, view_candidates
+from swarm import vecmath
 
 
 @dataclass(frozen=True)
@@ -203,14 +204,14 @@ def turn_penalty(position: np.ndarray, velocity: np.ndarray, brake: float,
                  ) -> Callable[[np.ndarray], np.ndarray]:
     """Metres added to the score of targets at ``points``: the braking detour of turning
     toward them from the current velocity (zero at rest)."""
-    speed = float(np.linalg.norm(velocity))
+    speed = vecmath.norm(velocity)
     heading = velocity / speed if speed > 1e-6 else np.zeros(3)
     detour = speed * speed / brake
 
     def penalty(points: np.ndarray) -> np.ndarray:
         to = np.asarray(points, np.float64).reshape(-1, 3) - position
         norm = np.linalg.norm(to, axis=1)
-        cos = np.where(norm > 1e-9, to @ heading / np.maximum(norm, 1e-9), 1.0)
+        cos = np.where(norm > 1e-9, vecmath.dot_rows(to, heading) / np.maximum(norm, 1e-9), 1.0)
         return (1.0 - cos) / 2.0 * detour
 
     return penalty

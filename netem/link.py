@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarm import vecmath
 from swarm.config import ConfigError, LinkProfile, NetemSettings
 
 Position = tuple[float, float, float] | np.ndarray
@@ -172,7 +173,7 @@ class RangeGate:
         if self.glob:
             return True
         d = np.asarray(p_src, dtype=float) - np.asarray(p_dst, dtype=float)
-        if math.sqrt(d.dot(d)) > self.r_c:  # np.linalg.norm's own sum, without its wrapper
+        if vecmath.norm(d) > self.r_c:  # the same on every CPU
             return False
         return self.los is None or bool(self.los(p_src, p_dst))
 

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from swarm import vecmath
+
 START_CLEARANCE = 0.5
 """Auto-placed starts keep this distance (m) to any wall: a 0.25 m UAV plus a margin."""
 WALL_OVERLAP = 0.1
@@ -40,7 +42,7 @@ class Box:
         hx, hy = self.size[0] / 2, self.size[1] / 2
         local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
         c, s = math.cos(self.yaw), math.sin(self.yaw)
-        return local @ np.array([[c, s], [-s, c]]) + np.array(self.center[:2])
+        return vecmath.matmul_rows(local, np.array([[c, s], [-s, c]])) + np.array(self.center[:2])
 
 
 @dataclass(frozen=True, eq=False)

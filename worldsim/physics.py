@@ -19,6 +19,7 @@ from types import ModuleType
 
 import numpy as np
 
+from swarm import vecmath
 from swarm.config import BRAKE_FRACTION, WorldSettings
 from worldsim.geometry import Box, World
 
@@ -64,7 +65,8 @@ def _box_mesh(boxes: tuple[Box, ...]) -> tuple[list[list[float]], list[int]]:
         c, s = math.cos(b.yaw), math.sin(b.yaw)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         base = len(vertices)
-        vertices += ((_CUBE * np.array(b.size)) @ rot.T + np.array(b.center)).tolist()
+        vertices += (vecmath.matmul_rows(_CUBE * np.array(b.size), rot.T)
+                     + np.array(b.center)).tolist()
         indices += [base + i for face in _FACES for i in face]
     return vertices, indices
 
@@ -153,9 +155,8 @@ class UavMotion:
 
 
 def norm3(v: np.ndarray) -> float:
-    """``float(np.linalg.norm(v))`` of a 1-D float64 vector without numpy's wrapper: the same
-    ``sqrt(v.dot(v))`` (a correctly rounded sqrt either way), at a fraction of the cost."""
-    return math.sqrt(v.dot(v))
+    """Length of a 3-vector, the same on every CPU (``swarm.vecmath``: no BLAS)."""
+    return vecmath.norm(v)
 
 
 def clamp(x: float, lo: float, hi: float) -> float:
@@ -168,7 +169,7 @@ def turn_speed(max_speed: float, a: np.ndarray, b: np.ndarray) -> float:
     na, nb = norm3(a), norm3(b)
     if na < 1e-9 or nb < 1e-9:
         return 0.0
-    cos = clamp(float(a @ b / (na * nb)), -1.0, 1.0)
+    cos = clamp(vecmath.dot(a, b) / (na * nb), -1.0, 1.0)
     return max_speed * ((1.0 + cos) / 2.0) ** 2
 
 
@@ -205,7 +206,7 @@ def limit_velocity(v: np.ndarray, want: np.ndarray, s: WorldSettings) -> np.ndar
         n = norm3(dv)
         return v + (dv * (budget / n) if n > budget else dv)
     d = want / speed_want
-    par = float(v @ d)
+    par = vecmath.dot(v, d)
     perp = v - par * d
     n_perp = norm3(perp)
     fix = min(n_perp, budget)
@@ -259,7 +260,7 @@ class Motion:
             touched = True
             inside = [(n, d) for n, d in pen if d < 0]
             for n, _d in pen:
-                vn = float(m.velocity @ n)
+                vn = vecmath.dot(m.velocity, n)
                 if vn < 0:
                     m.velocity = m.velocity - vn * n
             if not inside:

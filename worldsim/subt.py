@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from swarm import vecmath
 from worldsim.geometry import WALL_OVERLAP, Box, World, WorldError, boxes_from_mask
 
 SIZE_X, SIZE_Y, HEIGHT = 70.0, 61.2, 3.2
@@ -95,8 +96,8 @@ def _draw(rng: np.random.Generator) -> Layout:
             ctrl = [p0, *(np.array(v) + rng.uniform(-1.5, 1.5, 2) for v in via), p1]
         else:
             d = p1 - p0
-            normal = np.array([-d[1], d[0]]) / np.linalg.norm(d)
-            bend = rng.uniform(0.06, 0.14) * np.linalg.norm(d) * rng.choice([-1.0, 1.0])
+            normal = np.array([-d[1], d[0]]) / vecmath.norm(d)
+            bend = rng.uniform(0.06, 0.14) * vecmath.norm(d) * rng.choice([-1.0, 1.0])
             ctrl = [p0, (p0 + p1) / 2 + normal * bend, p1]
         lo, hi = (4.0, 5.0) if a == "E" else WIDTH_RANGE
         pts = _bezier(np.array(ctrl))
@@ -148,7 +149,7 @@ def _starts(entrance: Tunnel) -> np.ndarray:
         along = 3.0 + 1.5 * row
         j = int(np.argmin(np.abs(pts[:, 0] - along)))
         d = pts[min(j + 1, len(pts) - 1)] - pts[max(j - 1, 0)]
-        normal = np.array([-d[1], d[0]]) / np.linalg.norm(d)
+        normal = np.array([-d[1], d[0]]) / vecmath.norm(d)
         for col in (-1, 0, 1):
             xy = pts[j] + normal * 1.2 * col
             out.append([float(xy[0]), float(xy[1]), 1.25])

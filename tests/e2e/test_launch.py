@@ -138,3 +138,26 @@ def test_a_quiet_launcher_hears_only_the_stop(tmp_path: Path, watching: bool) ->
         assert heard.k > 0 and set(heard.distance) == {0, 1}
     else:  # no coverage or poses routed to it, tick after tick
         assert (heard.k, heard.coverage, heard.distance) == (0, 0.0, {})
+
+
+def test_a_run_is_the_same_under_another_blas_kernel(tmp_path: Path) -> None:
+    """OpenBLAS picks its kernel by CPU, and a BLAS dot's last bit depends on it: with numpy's
+    norms and dots in the run's arithmetic this K-medoid run ended at 18.8 s under one kernel
+    and 19.0 s under another. swarm/vecmath.py keeps BLAS out of it, so a seed gives the same
+    run on any CPU's kernel."""
+    args = ("--agents", "3", "--method", "kmedoids", "--comm", "glob", "--seed", "1")
+    out = {}
+    procs = {}
+    for kernel in ("", "Prescott"):
+        env = {**os.environ, "OPENBLAS_CORETYPE": kernel} if kernel else dict(os.environ)
+        out[kernel] = tmp_path / (kernel or "default")
+        cmd = [sys.executable, "-m", "launch.cli", "launch", "--world", "small", "--out",
+               str(out[kernel]), "--quiet", *args]
+        procs[kernel] = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                                         stderr=subprocess.PIPE, text=True)
+    for kernel, proc in procs.items():
+        _, err = proc.communicate(timeout=240)
+        assert proc.returncode == 0, err[-3000:]
+    a, b = metrics(out[""]), metrics(out["Prescott"])
+    assert {k: v for k, v in a.items() if k not in VOLATILE} == \
+        {k: v for k, v in b.items() if k not in VOLATILE}
