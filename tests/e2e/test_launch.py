@@ -155,7 +155,7 @@ def test_a_run_is_the_same_under_another_blas_kernel(tmp_path: Path) -> None:
                str(out[kernel]), "--quiet", *args]
         procs[kernel] = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
                                          stderr=subprocess.PIPE, text=True)
-    for kernel, proc in procs.items():
+    for proc in procs.values():
         _, err = proc.communicate(timeout=240)
         assert proc.returncode == 0, err[-3000:]
     a, b = metrics(out[""]), metrics(out["Prescott"])
