@@ -32,7 +32,6 @@ from agent.graph import GES, ExplorationGraph, ges_center
 from agent.graph_kernels import PACK_BIAS as _BIAS
 from agent.graph_kernels import candidate_cells, parent_sets_connected
 from agent.registry import Registry, allow_in_scenarios, guarded
-from swarm import vecmath
 
 Undiscovered = Callable[[GES], bool]
 
@@ -238,7 +237,7 @@ def _samp(
     centres = ges_center(cells, ges_size, org, top=None)
     rows = np.array([_nearest_node(coords, c) for c in centres], dtype=np.int64)
     lengths = [  # 1-D norms, as one edge at a time gave
-        penalty * vecmath.norm(coords[r] - c) for r, c in zip(rows, centres, strict=True)
+        penalty * _length(coords[r] - c) for r, c in zip(rows, centres, strict=True)
     ]
     ones = np.ones(len(cells), dtype=np.int64)
     out.add_linked_frontiers(cells, centres, ones, ids[rows], lengths, extension=True)
@@ -297,3 +296,10 @@ def extend(
         window=window,
         samples=samples,
     )
+
+
+def _length(v: np.ndarray) -> float:
+    """Euclidean length summed left to right, as ``swarm.vecmath.norm`` (the allocation core
+    imports no other package): not through BLAS, whose last bit depends on the CPU."""
+    x, y, z = v.tolist()
+    return math.sqrt(x * x + y * y + z * z)

@@ -46,7 +46,8 @@ def test_a_forked_child_is_the_launchers_and_answers_signals(tmp_path: Path) -> 
         assert isinstance(agent.proc, ForkedChild), sup.template_error
         assert not isinstance(sup.children[0].proc, ForkedChild)  # the router: not a role
         assert _ppid(agent.proc.pid) == os.getpid()  # re-parented: waited for here
-        assert pids_of(f"launch.child agent --id 0 --scenario {cfg}") == [agent.proc.pid]
+        title = f"launch.child agent --id 0 --scenario {cfg}"  # set just after the fork
+        assert wait_for(lambda: pids_of(title) == [agent.proc.pid], 10)
         assert wait_for(lambda: (tmp_path / "agent-0.mcap").exists(), 30)
         assert agent.proc.poll() is None  # waiting for a world that never comes
         agent.proc.send_signal(signal.SIGTERM)
