@@ -8,7 +8,6 @@ own log file; stopping goes SIGTERM, then SIGKILL after a grace period. With a t
 
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import subprocess
@@ -19,20 +18,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
-from launch.zygote import Template, TemplateError, proc_cpu
+from launch.zygote import Template, TemplateError, die_with_parent, proc_cpu
 
 FORKED_ROLES = ("netem", "agent", "world")
 """The children the template forks: those that import the algorithm core, the world or numba."""
-
-_PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent() -> None:  # runs in the child between fork and exec
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-    except OSError:
-        pass
-
 
 def swarm_command(*args: str) -> list[str]:
     """argv running a ``swarm`` subcommand with this very interpreter (no PATH needed); the
@@ -93,7 +82,7 @@ class Supervisor:
         """Start the template now (it preloads while other children start); a failure only
         means children start as new processes."""
         try:
-            self.template = Template(self.log_dir / "zygote.log", env, _die_with_parent)
+            self.template = Template(self.log_dir / "zygote.log", env)
         except (TemplateError, OSError) as exc:
             self.template_error = str(exc)
 
@@ -122,7 +111,7 @@ class Supervisor:
         out = open(log, "wb")  # noqa: SIM115 - the child owns it from here
         proc = subprocess.Popen(
             argv, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            preexec_fn=_die_with_parent, env={**os.environ, **env},
+            preexec_fn=die_with_parent, env={**os.environ, **env},
         )
         out.close()
         return proc

@@ -46,15 +46,21 @@ class TemplateError(RuntimeError):
     """The template cannot fork children (the launcher then starts them as before)."""
 
 
+def die_with_parent() -> None:
+    """SIGTERM to this process when its parent dies, even by SIGKILL (a forked child's parent:
+    the launcher, once it is re-parented; a spawned one's: between fork and exec)."""
+    _prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
 class Template:
     """The launcher's end: start the template, have it fork children, stop it."""
 
-    def __init__(self, log: Path, env: dict[str, str], preexec_fn: Any = None) -> None:
+    def __init__(self, log: Path, env: dict[str, str]) -> None:
         if _prctl(_PR_SET_CHILD_SUBREAPER, 1) != 0:
             raise TemplateError("this system cannot re-parent a forked child to the launcher")
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "launch.zygote", str(log)], stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, preexec_fn=preexec_fn, env={**os.environ, **env})
+            stdout=subprocess.PIPE, preexec_fn=die_with_parent, env={**os.environ, **env})
         self._lock = threading.Lock()
 
     def cpu(self) -> float:
@@ -140,9 +146,6 @@ class ForkedChild:
     def send_signal(self, sig: int) -> None:
         if self.poll() is None:
             os.kill(self.pid, sig)
-
-    def terminate(self) -> None:
-        self.send_signal(signal.SIGTERM)
 
     def kill(self) -> None:
         self.send_signal(signal.SIGKILL)
@@ -250,7 +253,7 @@ def _become_child(argv: list[str], env: dict[str, str], log: str, title: str, pa
     interpreter's normal shutdown."""
     while os.getppid() == intermediate:  # until the intermediate's exit re-parents us
         time.sleep(0.0002)
-    _prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    die_with_parent()
     if os.getppid() != parent:  # the launcher died, or is no subreaper: nobody would wait
         os._exit(1)
     null = os.open(os.devnull, os.O_RDWR)
