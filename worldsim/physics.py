@@ -154,11 +154,6 @@ class UavMotion:
         self.target = 0
 
 
-def norm3(v: np.ndarray) -> float:
-    """Length of a 3-vector, the same on every CPU (``swarm.vecmath``: no BLAS)."""
-    return vecmath.norm(v)
-
-
 def clamp(x: float, lo: float, hi: float) -> float:
     """``float(np.clip(x, lo, hi))`` of a scalar (the same min of max, NaN passing through)."""
     return min(max(x, lo), hi)
@@ -166,7 +161,7 @@ def clamp(x: float, lo: float, hi: float) -> float:
 
 def turn_speed(max_speed: float, a: np.ndarray, b: np.ndarray) -> float:
     """Speed allowed at a waypoint where the path turns from direction a to b."""
-    na, nb = norm3(a), norm3(b)
+    na, nb = vecmath.norm(a), vecmath.norm(b)
     if na < 1e-9 or nb < 1e-9:
         return 0.0
     cos = clamp(vecmath.dot(a, b) / (na * nb), -1.0, 1.0)
@@ -176,12 +171,12 @@ def turn_speed(max_speed: float, a: np.ndarray, b: np.ndarray) -> float:
 def desired_velocity(m: UavMotion, s: WorldSettings) -> np.ndarray:
     """The velocity the UAV wants now: toward its waypoint, braking for turns and the end."""
     path = m.path
-    while m.target < len(path) - 1 and norm3(path[m.target] - m.position) < PASS_RADIUS:
+    while m.target < len(path) - 1 and vecmath.norm(path[m.target] - m.position) < PASS_RADIUS:
         m.target += 1
     if m.target >= len(path):
         return np.zeros(3)
     to = path[m.target] - m.position
-    dist = norm3(to)
+    dist = vecmath.norm(to)
     last = m.target == len(path) - 1
     if last and dist < ARRIVE_EPS:
         return np.zeros(3)
@@ -200,22 +195,22 @@ def limit_velocity(v: np.ndarray, want: np.ndarray, s: WorldSettings) -> np.ndar
     leaving a waypoint does not drift past it (into a floor, a ceiling or a door frame).
     """
     budget = s.max_accel * s.dt
-    speed_want = norm3(want)
+    speed_want = vecmath.norm(want)
     if speed_want < 1e-9:
         dv = -v
-        n = norm3(dv)
+        n = vecmath.norm(dv)
         return v + (dv * (budget / n) if n > budget else dv)
     d = want / speed_want
     par = vecmath.dot(v, d)
     perp = v - par * d
-    n_perp = norm3(perp)
+    n_perp = vecmath.norm(perp)
     fix = min(n_perp, budget)
     if n_perp > 0:
         perp = perp * (1.0 - fix / n_perp)
     rest = math.sqrt(max(0.0, budget**2 - fix**2))
     par += clamp(speed_want - par, -rest, rest)
     v = par * d + perp
-    speed = norm3(v)
+    speed = vecmath.norm(v)
     return v * (s.max_speed / speed) if speed > s.max_speed else v
 
 
@@ -233,7 +228,7 @@ class Motion:
             m.velocity = np.zeros(3)
             return False
         m.velocity = limit_velocity(m.velocity, desired_velocity(m, self.s), self.s)
-        speed = norm3(m.velocity)
+        speed = vecmath.norm(m.velocity)
         if speed < 1e-9:
             m.velocity = np.zeros(3)
             touching = bool(self.bullet.contacts(m.uav, m.position, CONTACT_EPS))
@@ -246,7 +241,7 @@ class Motion:
             start = m.position
             pos, hit_now = self._resolve(m, start + m.velocity * (self.s.dt / n_sub))
             hit |= hit_now
-            m.distance += norm3(pos - start)
+            m.distance += vecmath.norm(pos - start)
             m.position = pos
         return self._contact_onset(m, hit)
 

@@ -1,4 +1,7 @@
-"""The motion's own norm and clamp give numpy's values to the bit (the flight depends on them)."""
+"""The motion's norm and clamp, to the bit (the flight depends on them).
+
+The norm is ``swarm.vecmath.norm``: the left-to-right IEEE length, not numpy's, whose 1-D norm
+is a BLAS dot and so differs in its last bit from one CPU's kernel to another's."""
 
 from __future__ import annotations
 
@@ -6,15 +9,17 @@ import math
 
 import numpy as np
 
-from worldsim.physics import clamp, norm3
+from swarm.vecmath import norm
+from worldsim.physics import clamp
 
 
-def test_norm3_is_numpys_norm_to_the_bit() -> None:
+def test_the_motions_norm_is_the_left_to_right_length_to_the_bit() -> None:
     rng = np.random.default_rng(3)
     for scale in (1e-12, 1e-3, 1.0, 7.3, 1e6):
         for v in rng.normal(size=(5000, 3)) * scale:
-            assert norm3(v) == float(np.linalg.norm(v))
-    assert norm3(np.zeros(3)) == 0.0
+            x, y, z = v.tolist()
+            assert norm(v) == math.sqrt(x * x + y * y + z * z)
+    assert norm(np.zeros(3)) == 0.0
 
 
 def test_clamp_is_numpys_clip_to_the_bit() -> None:
