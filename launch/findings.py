@@ -289,13 +289,11 @@ def _study_row(name: str, config: tuple[str, ...], by: dict, grid_by: dict) -> s
     seeds = sorted(k[5] for k in by if k[:5] == config and (*config[:4], "std", k[5]) in by)
     runs = [by[(*config, s)] for s in seeds]
     stds = [by[(*config[:4], "std", s)] for s in seeds]
-    t, d = (compare([value(r, k) or 0.0 for r in stds], [value(r, k) or 0.0 for r in runs])
-            for k in ("T_tot", "D_std"))
+    t, d = (compare(values(stds, k), values(runs, k)) for k in ("T_tot", "D_std"))
     same = sum(all(a.get(k) == b.get(k) for k in TWIN_KEYS)
                for a, b in zip(stds, runs, strict=True))
     base = [r for s in seeds if (r := grid_by.get((*config, s))) is not None]
-    g = compare([value(r, "T_tot") or 0.0 for r in base], [value(r, "T_tot") or 0.0
-                                                            for r in runs]) if base else None
+    g = compare(values(base, "T_tot"), values(runs, "T_tot")) if base else None
     label = f"{METHOD_LABEL.get(method, method)}-{comm.capitalize()}-{ext.capitalize()}" + (
         "" if metric == "geodesic" else f" ({metric})")
 
