@@ -130,8 +130,9 @@ class CoreRows:
         """Rows (len(local), n_core) of the core-local nodes `local`."""
         local = np.asarray(local, dtype=np.int64).reshape(-1)
         slots = self.slot[local]
-        if (slots < 0).any():
-            need = np.unique(local[slots < 0])
+        missing = slots < 0
+        if missing.any():
+            need = np.unique(local[missing])
             self.put(need, self.arrays.rows(need))
             slots = self.slot[local]
         return self.mat[slots]
