@@ -154,7 +154,7 @@ class Launch:
                            env=CHILD_ENV)
         self.sup.start("world", swarm_command("world", *common), env=CHILD_ENV)
         self.sup.close_template()
-        if self.template and self.sup.template_error:  # slower, but the same run
+        if self.sup.template_error:  # slower, but the same run
             print(f"warning: children started as new interpreters: {self.sup.template_error}",
                   file=sys.stderr)
         self.started = time.monotonic()

@@ -25,7 +25,10 @@ def dot(a: np.ndarray | Sequence[float], b: np.ndarray | Sequence[float]) -> flo
 
 def norm(v: np.ndarray | Sequence[float]) -> float:
     """Euclidean length: the square root of ``dot(v, v)`` (correctly rounded)."""
-    return math.sqrt(dot(v, v))
+    total = 0.0
+    for x in _floats(v):  # v read once
+        total += x * x
+    return math.sqrt(total)
 
 
 def dot_rows(rows: np.ndarray, v: np.ndarray | Sequence[float]) -> np.ndarray:
