@@ -26,7 +26,9 @@ from worldsim.geometry import Box, World
 CONTACT_EPS = 1e-3
 """Closer than this (m) to a solid counts as touching it."""
 PASS_RADIUS = 0.35
-"""An intermediate waypoint is passed once the UAV is this close (m): it cuts corners."""
+"""An intermediate waypoint is passed once the UAV is this close (m) and moving toward it or
+toward the next one: it cuts corners, but a UAV still flying away from where a new path
+leads comes back to the path first instead of cutting straight to a waypoint further on."""
 ARRIVE_EPS = 0.02
 
 
@@ -168,10 +170,21 @@ def turn_speed(max_speed: float, a: np.ndarray, b: np.ndarray) -> float:
     return max_speed * ((1.0 + cos) / 2.0) ** 2
 
 
+def passes(m: UavMotion) -> bool:
+    """Whether the UAV is done with its intermediate waypoint: on it, or near it and moving
+    toward it or toward the next one."""
+    to = m.path[m.target] - m.position
+    here = vecmath.norm(to)
+    if here >= PASS_RADIUS:
+        return False
+    return here < 1e-6 or vecmath.dot(m.velocity, to) >= 0.0 or \
+        vecmath.dot(m.velocity, m.path[m.target + 1] - m.position) >= 0.0
+
+
 def desired_velocity(m: UavMotion, s: WorldSettings) -> np.ndarray:
     """The velocity the UAV wants now: toward its waypoint, braking for turns and the end."""
     path = m.path
-    while m.target < len(path) - 1 and vecmath.norm(path[m.target] - m.position) < PASS_RADIUS:
+    while m.target < len(path) - 1 and passes(m):
         m.target += 1
     if m.target >= len(path):
         return np.zeros(3)

@@ -117,3 +117,28 @@ def test_same_commands_same_trajectory(small) -> None:
         runs.append(np.array(track))
         sim.close()
     assert np.array_equal(runs[0], runs[1])
+
+
+def test_a_new_path_behind_a_fast_uav_is_rejoined_before_its_corner_is_cut() -> None:
+    """The grid's collisions: a path that starts at the UAV and leads back the way it came.
+
+    From the `cell` study's maze Voronoi-Loc-Std seed 5 (t = 128.9 s): the UAV flies -y at
+    1.2 m/s when a path arrives whose first three waypoints all lie within PASS_RADIUS. A
+    follower that passes them all at once aims from y = 10.1 straight at (8.1, 10.5) and
+    grazes the corner at x = 5.2; passing a waypoint only while moving toward the next one
+    makes the UAV come back to the path's line first.
+    """
+    sim = _sim(load_world("maze"))
+    m = sim.uavs[0]
+    m.position = np.array([4.5803, 10.2653, 2.2912])
+    m.velocity = np.array([-0.310, -1.148, 0.034])
+    path = np.array([m.position, [4.5, 10.3, 2.3], [4.7, 10.5, 2.3], [8.1, 10.5, 2.3],
+                     [8.3, 10.3, 2.3]])
+    sim.command(0, path)
+    lowest_at_the_corner = np.inf
+    for _ in range(60):
+        sim.step()
+        if 5.0 < m.position[0] < 5.4:
+            lowest_at_the_corner = min(lowest_at_the_corner, m.position[1])
+    assert m.collisions == 0 and m.target == len(path) - 1
+    assert lowest_at_the_corner > 10.3
