@@ -32,6 +32,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from launch.supervise import Process
+from launch.zygote import Template, TemplateError
+
 METHODS = ("voronoi", "kmedoids")
 METHOD_LABEL = {"voronoi": "Voronoi", "kmedoids": "K-medoid"}
 COMMS = ("glob", "loc")
@@ -156,15 +159,15 @@ class ProcessGroups:
     """The launch subprocesses running now, so an interrupt can stop exactly those."""
 
     def __init__(self) -> None:
-        self._procs: set[subprocess.Popen] = set()
+        self._procs: set[Process] = set()
         self._lock = threading.Lock()
         self.stopping = threading.Event()
 
-    def add(self, proc: subprocess.Popen) -> None:
+    def add(self, proc: Process) -> None:
         with self._lock:
             self._procs.add(proc)
 
-    def discard(self, proc: subprocess.Popen) -> None:
+    def discard(self, proc: Process) -> None:
         with self._lock:
             self._procs.discard(proc)
 
@@ -184,15 +187,17 @@ class ProcessGroups:
                 p.wait()
 
 
-def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+def _signal_group(proc: Process, sig: int) -> None:
     try:
         os.killpg(proc.pid, sig)
     except (ProcessLookupError, PermissionError):
         pass
 
 
-def execute(spec: RunSpec, run_dir: Path, groups: ProcessGroups | None = None) -> Outcome:
-    """Run one launch into ``run_dir`` (cleared first), as its own process group."""
+def execute(spec: RunSpec, run_dir: Path, groups: ProcessGroups | None = None,
+            template: Template | None = None) -> Outcome:
+    """Run one launch into ``run_dir`` (cleared first), as its own process group: forked from
+    the grid's warm ``template`` if there is one, else a new interpreter."""
     if run_dir.exists():
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True)
@@ -200,10 +205,7 @@ def execute(spec: RunSpec, run_dir: Path, groups: ProcessGroups | None = None) -
     t0 = time.monotonic()
     if groups is not None and groups.stopping.is_set():
         return Outcome(spec, False, None, 0.0, "grid interrupted before the start")
-    with open(log_path, "wb") as log:
-        proc = subprocess.Popen(spec.argv(run_dir), stdout=log, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, start_new_session=True,
-                                cwd=run_dir.parent)
+    proc = _start(spec.argv(run_dir), log_path, run_dir.parent, template)
     if groups is not None:
         groups.add(proc)
     reason = ""
@@ -228,6 +230,18 @@ def execute(spec: RunSpec, run_dir: Path, groups: ProcessGroups | None = None) -
     reason = reason or why or ("" if ok else f"no metrics.json (exit {proc.returncode})")
     return Outcome(spec, ok, proc.returncode, time.monotonic() - t0, reason,
                    "" if ok else _tail(log_path))
+
+
+def _start(argv: list[str], log_path: Path, cwd: Path, template: Template | None) -> Process:
+    """``argv`` (``python -m launch.cli launch ...``) forked warm, or else spawned."""
+    if template is not None:
+        try:
+            return template.fork(argv[3:], {}, log_path, " ".join(argv), launch_in=cwd)
+        except TemplateError as exc:
+            print(f"grid: a run starts as a new interpreter: {exc}", file=sys.stderr)
+    with open(log_path, "wb") as log:
+        return subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True, cwd=cwd)
 
 
 def _completed(run_dir: Path) -> tuple[bool, str]:
@@ -453,9 +467,10 @@ def _run_locally(todo: list[RunSpec], out_dir: Path, jobs: int, progress: Progre
                  _cluster: str | None) -> list[Outcome]:
     groups = ProcessGroups()
     outcomes: list[Outcome] = []
+    template = _grid_template(progress.echo)
     pool = ThreadPoolExecutor(max_workers=jobs)
     try:
-        pending: set[Future] = {pool.submit(execute, s, out_dir / s.rel_dir, groups)
+        pending: set[Future] = {pool.submit(execute, s, out_dir / s.rel_dir, groups, template)
                                 for s in todo}
         while pending:
             finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
@@ -467,7 +482,26 @@ def _run_locally(todo: list[RunSpec], out_dir: Path, jobs: int, progress: Progre
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+        if template is not None:
+            template.close()
     return outcomes
+
+
+def _grid_template(echo: Callable[[str], None]) -> Template | None:
+    """One warm process that forks every launch of this session (launch/zygote.py): a run
+    then pays for no imports and no kernel loading, its own or its children's. None (runs
+    are new interpreters, as with ``swarm launch``) if it cannot start."""
+    from launch import kernel_cache
+    from launch.run import CHILD_ENV
+
+    kernel_cache.warm()
+    log = Path(tempfile.gettempdir()) / f"swarm-grid-template-{os.getpid()}.log"
+    try:
+        template = Template.spawn(log, CHILD_ENV, launchers=True)
+    except (TemplateError, OSError) as exc:
+        echo(f"grid: runs start as new interpreters ({exc})")
+        return None
+    return template
 
 
 def _run_on_cluster(todo: list[RunSpec], out_dir: Path, jobs: int, progress: Progress,

@@ -3,7 +3,8 @@
 Each child gets ``PR_SET_PDEATHSIG`` (SIGTERM when the launcher dies, even by SIGKILL) and its
 own log file; stopping goes SIGTERM, then SIGKILL after a grace period. With a template
 (:meth:`Supervisor.use_template`) netem, the agents and the world are forked from it, warm
-(launch/zygote.py); any other child, or any child once the template fails, is a new process.
+(launch/zygote.py), and so is the router from a template that is ready at once (a warm
+launcher's own); any other child, or any child once the template fails, is a new process.
 """
 
 from __future__ import annotations
@@ -18,10 +19,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
-from launch.zygote import Template, TemplateError, die_with_parent, proc_cpu
+from launch.zygote import Template, TemplateError, die_with_parent, proc_cpu, take_held
 
 FORKED_ROLES = ("netem", "agent", "world")
 """The children the template forks: those that import the algorithm core, the world or numba."""
+WARM_ROLES = (*FORKED_ROLES, "router")
+"""The children a template that is ready at once forks: the router need not wait for it."""
 
 def swarm_command(*args: str) -> list[str]:
     """argv running a ``swarm`` subcommand with this very interpreter (no PATH needed); the
@@ -79,10 +82,13 @@ class Supervisor:
         log_dir.mkdir(parents=True, exist_ok=True)
 
     def use_template(self, env: dict[str, str]) -> None:
-        """Start the template now (it preloads while other children start); a failure only
-        means children start as new processes."""
+        """This launcher's own template if it is warm, else start one now (it preloads while
+        other children start); a failure only means children start as new processes."""
+        self.template = take_held()
+        if self.template is not None:
+            return
         try:
-            self.template = Template(self.log_dir / "zygote.log", env)
+            self.template = Template.spawn(self.log_dir / "zygote.log", env)
         except (TemplateError, OSError) as exc:
             self.template_error = str(exc)
 
@@ -96,8 +102,8 @@ class Supervisor:
     def _fork(self, argv: list[str], env: dict[str, str], log: Path) -> Process | None:
         """The child forked from the template, if there is one and ``argv`` is one of its
         roles (``python -m launch.child ROLE ...``)."""
-        if self.template is None or argv[1:3] != ["-m", "launch.child"] or \
-                len(argv) < 4 or argv[3] not in FORKED_ROLES:
+        if self.template is None or argv[1:3] != ["-m", "launch.child"] or len(argv) < 4 or \
+                argv[3] not in (WARM_ROLES if self.template.warm else FORKED_ROLES):
             return None
         try:
             return self.template.fork(argv[3:], env, log, " ".join(argv))

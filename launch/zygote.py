@@ -10,14 +10,22 @@ waits for it like any child. ps shows it with the command line it would have had
 (setproctitle), it gets SIGTERM when the launcher dies (PR_SET_PDEATHSIG, as every child), and
 it exits through the interpreter's normal shutdown, as ``python -m launch.child`` would.
 
-Requests are JSON lines on the template's stdin: ``{argv, env, log, title, parent}``; replies
-JSON lines ``{pid}`` (or ``{error}``) on the stdout it was given (its own output goes to LOG).
-The template serves until its stdin closes. Nothing here touches what a child computes: the
-same modules run the same code, only loaded earlier.
+A grid runs hundreds of launches, and each would pay for its own template again, and for its
+launcher's imports. ``python -m launch.zygote LOG --launchers`` (the grid's) also preloads the
+launcher and forks whole launches (``swarm launch ...``, each in its own session). Such a
+launcher is warm before it parses its flags, so it forks its own template from itself at once
+(:func:`take_held`): its router and children then start with nothing left to load.
+
+Requests are JSON lines on the template's stdin: ``{argv, env, log, title, parent}`` (and
+``entry: "launch"``, ``cwd`` for a launch); replies JSON lines ``{pid}`` (or ``{error}``) on
+the stdout it was given (its own output goes to LOG). The template serves until its stdin
+closes. Nothing here touches what a child computes: the same modules run the same code, only
+loaded earlier.
 """
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import importlib
 import json
@@ -28,12 +36,16 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
 PRELOAD = ("numpy", "zenoh", "pybullet", "agent.cli", "agent.node", "worldsim.cli",
            "worldsim.server", "netem.cli", "netem.broker")
 """What the children import before their first tick (their command functions import lazily)."""
+LAUNCHER_PRELOAD = ("launch.cli", "launch.console", "launch.run", "launch.router",
+                    "swarm.metrics", "worldsim.worlds")
+"""What a launcher imports besides (a grid's template forks launchers)."""
 
 _PR_SET_PDEATHSIG = 1
 _CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
@@ -53,65 +65,73 @@ def die_with_parent() -> None:
 
 
 class Template:
-    """The launcher's end: start the template, have it fork children, stop it."""
+    """The launcher's end of a template: have it fork children, stop it."""
 
-    def __init__(self, log: Path, env: dict[str, str]) -> None:
+    def __init__(self, pid: int, requests: IO[bytes], replies: IO[bytes], *,
+                 warm: bool = False, proc: subprocess.Popen | None = None) -> None:
+        self.pid = pid
+        self.warm = warm
+        """Ready at once (forked from a warm launcher): it may fork the router too."""
+        self._requests, self._replies, self._proc = requests, replies, proc
+        self._lock = threading.Lock()
+
+    @classmethod
+    def spawn(cls, log: Path, env: dict[str, str], launchers: bool = False) -> Template:
+        """A new template process, preloading (``launchers``: a grid's, that forks launches)."""
         if _prctl(_PR_SET_CHILD_SUBREAPER, 1) != 0:
             raise TemplateError("this system cannot re-parent a forked child to the launcher")
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", "launch.zygote", str(log)], stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, preexec_fn=die_with_parent, env={**os.environ, **env})
-        self._lock = threading.Lock()
+        argv = [sys.executable, "-m", "launch.zygote", str(log)]
+        proc = subprocess.Popen(argv + (["--launchers"] if launchers else []),
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                preexec_fn=die_with_parent, env={**os.environ, **env})
+        assert proc.stdin is not None and proc.stdout is not None
+        return cls(proc.pid, proc.stdin, proc.stdout, proc=proc)
 
     def cpu(self) -> float:
         """CPU seconds the template (and its intermediates) used so far."""
-        return proc_cpu(self._proc.pid, children=True)
+        return proc_cpu(self.pid, children=True)
 
-    def fork(self, argv: list[str], env: dict[str, str], log: Path, title: str,
-             ) -> ForkedChild:
-        """A child running ``python -m launch.child *argv``; TemplateError if the template
-        cannot (it died, or did not answer within READY_TIMEOUT)."""
-        request = {"argv": argv, "env": env, "log": str(log), "title": title,
-                   "parent": os.getpid()}
+    def fork(self, argv: list[str], env: dict[str, str], log: Path, title: str, *,
+             launch_in: Path | None = None) -> ForkedChild:
+        """A child running ``python -m launch.child *argv`` (with ``launch_in``: ``swarm *argv``
+        in that directory, in a session of its own); TemplateError if the template cannot (it
+        died, or did not answer within READY_TIMEOUT)."""
+        request: dict[str, Any] = {"argv": argv, "env": env, "log": str(log), "title": title,
+                                   "parent": os.getpid()}
+        if launch_in is not None:
+            request |= {"entry": "launch", "cwd": str(launch_in)}
         with self._lock:
-            stdin, stdout = self._pipes()
+            if self._requests.closed:
+                raise TemplateError("the template is closed")
             try:
-                stdin.write((json.dumps(request) + "\n").encode())
-                stdin.flush()
+                self._requests.write((json.dumps(request) + "\n").encode())
+                self._requests.flush()
             except OSError as exc:
                 raise TemplateError(f"the template is gone: {exc}") from None
-            ready, _, _ = select.select([stdout], [], [], READY_TIMEOUT)
-            line = stdout.readline() if ready else b""
+            ready, _, _ = select.select([self._replies], [], [], READY_TIMEOUT)
+            line = self._replies.readline() if ready else b""
         if not line:
             self.close(kill=True)
             raise TemplateError("the template did not answer" if not ready else
-                                f"the template died (exit {self._proc.poll()})")
+                                "the template died")
         reply = json.loads(line)
         if "pid" not in reply:
             raise TemplateError(f"the template could not fork: {reply.get('error')}")
         return ForkedChild(int(reply["pid"]), title)
 
-    def _pipes(self) -> tuple[IO[bytes], IO[bytes]]:
-        if self._proc.stdin is None or self._proc.stdout is None or self._proc.stdin.closed:
-            raise TemplateError("the template is closed")
-        return self._proc.stdin, self._proc.stdout
-
     def close(self, kill: bool = False) -> None:
         """End the template (its children are the launcher's: they go on)."""
-        if self._proc.stdin is not None and not self._proc.stdin.closed:
+        if not self._requests.closed:
             try:
-                self._proc.stdin.close()
+                self._requests.close()
             except OSError:
                 pass
         if kill:
-            self._proc.kill()
-        try:
-            self._proc.wait(5)
-        except subprocess.TimeoutExpired:
-            self._proc.kill()
-            self._proc.wait()
-        if self._proc.stdout is not None:
-            self._proc.stdout.close()
+            _kill(self.pid)
+        if not _reaped(self.pid, 5.0):
+            _kill(self.pid)
+            _reaped(self.pid, None)
+        self._replies.close()
 
 
 class ForkedChild:
@@ -164,6 +184,28 @@ def proc_cpu(pid: int, children: bool = False) -> float:
     return ticks / _CLOCK_TICKS
 
 
+def _reaped(pid: int, timeout: float | None) -> bool:
+    """Wait for child ``pid`` to exit (at most ``timeout`` s); whether it has."""
+    end = None if timeout is None else time.monotonic() + timeout
+    while True:
+        try:
+            done, _ = os.waitpid(pid, os.WNOHANG)
+        except ChildProcessError:  # already reaped
+            return True
+        if done:
+            return True
+        if end is not None and time.monotonic() >= end:
+            return False
+        time.sleep(0.005)
+
+
+def _kill(pid: int) -> None:
+    try:
+        os.kill(pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
 def _prctl(option: int, value: int) -> int:
     try:
         return int(ctypes.CDLL("libc.so.6", use_errno=True).prctl(option, value))
@@ -172,14 +214,21 @@ def _prctl(option: int, value: int) -> int:
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) != 1:
-        print("usage: python -m launch.zygote LOG", file=sys.stderr)
+    if len(argv) not in (1, 2) or argv[1:] not in ([], ["--launchers"]):
+        print("usage: python -m launch.zygote LOG [--launchers]", file=sys.stderr)
         return 2
     reply = os.fdopen(os.dup(1), "w", buffering=1)
     _output_to(argv[0])
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is for the launcher and the children
-    _preload()
-    for line in sys.stdin:
+    _preload(launchers=len(argv) == 2)
+    serve(sys.stdin, reply)
+    return 0
+
+
+def serve(requests: IO[str], reply: IO[str]) -> None:
+    """Fork a child per request line until ``requests`` ends. A forked child leaves from
+    inside, by SystemExit, through the frames above."""
+    for line in requests:
         try:
             request = json.loads(line)
             pid = _fork_child(request, reply.fileno())
@@ -187,7 +236,6 @@ def main(argv: list[str]) -> int:
             reply.write(json.dumps({"error": f"{type(exc).__name__}: {exc}"}) + "\n")
             continue
         reply.write(json.dumps({"pid": pid}) + "\n")
-    return 0
 
 
 def _output_to(path: str) -> None:
@@ -197,13 +245,15 @@ def _output_to(path: str) -> None:
     os.close(fd)
 
 
-def _preload() -> None:
-    """Import what the children use and load every compiled kernel; a failure here costs only
-    speed (the child imports or compiles it itself), so it is reported, never fatal."""
+def _preload(launchers: bool) -> None:
+    """Import what the children (and a launcher) use and load every compiled kernel; a failure
+    here costs only speed (the child imports or compiles it itself), so it is reported, never
+    fatal."""
     from launch import kernel_cache
 
     started = time.process_time()
-    for name in (*PRELOAD, *kernel_cache.KERNEL_MODULES):
+    extra = LAUNCHER_PRELOAD if launchers else ()
+    for name in (*PRELOAD, *kernel_cache.KERNEL_MODULES, *extra):
         try:
             module = importlib.import_module(name)
             warm = getattr(module, "warm_kernels", None)
@@ -217,9 +267,7 @@ def _preload() -> None:
 def _fork_child(request: dict[str, Any], reply_fd: int) -> int:
     """Fork the child ``request`` describes through an intermediate; returns its pid once the
     intermediate has exited, i.e. once the child is the launcher's."""
-    argv, env = [str(a) for a in request["argv"]], {str(k): str(v) for k, v in
-                                                     request["env"].items()}
-    log, title, parent = str(request["log"]), str(request["title"]), int(request["parent"])
+    child = _Request.read(request)
     r, w = os.pipe()
     sys.stdout.flush()
     sys.stderr.flush()
@@ -234,7 +282,7 @@ def _fork_child(request: dict[str, Any], reply_fd: int) -> int:
             os._exit(1)
         if pid == 0:
             os.close(w)
-            _become_child(argv, env, log, title, parent, intermediate, reply_fd)
+            _become_child(child, intermediate, reply_fd)
         os.write(w, str(pid).encode())
         os._exit(0)
     os.close(w)
@@ -246,29 +294,103 @@ def _fork_child(request: dict[str, Any], reply_fd: int) -> int:
     return int(said)
 
 
-def _become_child(argv: list[str], env: dict[str, str], log: str, title: str, parent: int,
-                  intermediate: int, reply_fd: int) -> None:
-    """The forked child: become the launcher's child, then run ``launch.child.main(argv)``.
-    Ends with SystemExit, which unwinds the template's frames above it and exits through the
-    interpreter's normal shutdown."""
+@dataclass(frozen=True)
+class _Request:
+    """One fork request, checked."""
+
+    argv: list[str]
+    env: dict[str, str]
+    log: str
+    title: str
+    parent: int
+    launch_in: str | None
+    """A launch's working directory (None: a launcher's child)."""
+
+    @classmethod
+    def read(cls, r: dict[str, Any]) -> _Request:
+        entry = r.get("entry", "child")
+        if entry not in ("child", "launch"):
+            raise ValueError(f"entry {entry!r}: not child or launch")
+        return cls([str(a) for a in r["argv"]], {str(k): str(v) for k, v in r["env"].items()},
+                   str(r["log"]), str(r["title"]), int(r["parent"]),
+                   str(r["cwd"]) if entry == "launch" else None)
+
+
+def _become_child(child: _Request, intermediate: int, reply_fd: int) -> None:
+    """The forked child: become the launcher's child, then run ``launch.child.main(argv)``
+    (or, for a launch, ``swarm *argv``). Ends with SystemExit, which unwinds the template's
+    frames above it and exits through the interpreter's normal shutdown."""
     while os.getppid() == intermediate:  # until the intermediate's exit re-parents us
         time.sleep(0.0002)
     die_with_parent()
-    if os.getppid() != parent:  # the launcher died, or is no subreaper: nobody would wait
+    if os.getppid() != child.parent:  # the launcher died, or is no subreaper: nobody would wait
         os._exit(1)
     null = os.open(os.devnull, os.O_RDWR)
     for fd in (0, reply_fd):  # the template's pipes; their file objects close them at exit
         os.dup2(null, fd)
     os.close(null)
     sys.stdin = open(0, closefd=False)  # noqa: SIM115 - the process's stdin from here on
-    _output_to(log)
+    _output_to(child.log)
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    os.environ.update(env)
-    _set_title(title)
-    sys.argv = ["launch.child", *argv]
+    os.environ.update(child.env)
+    _set_title(child.title)
+    if child.launch_in is not None:
+        os.setsid()  # its own process group, which the grid stops as one
+        os.chdir(child.launch_in)
+        sys.argv = ["swarm", *child.argv]
+        _hold_template()
+        from launch.cli import app
+
+        app(args=child.argv, prog_name="swarm")  # exits by SystemExit
+        raise SystemExit(0)
+    sys.argv = ["launch.child", *child.argv]
     from launch.child import main as child_main
 
-    raise SystemExit(child_main(argv))
+    raise SystemExit(child_main(child.argv))
+
+
+_held: Template | None = None
+"""A warm launcher's own template, forked before it started anything (``take_held``)."""
+
+
+def _hold_template() -> None:
+    """Fork this warm process into a template of its own, while it is still one thread."""
+    global _held
+    if _prctl(_PR_SET_CHILD_SUBREAPER, 1) != 0:
+        return  # its children could not be its own: it spawns a template as usual
+    req_r, req_w = os.pipe()
+    rep_r, rep_w = os.pipe()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    _c_flush()
+    pid = os.fork()
+    if pid == 0:
+        os.close(req_w)
+        os.close(rep_r)
+        os.dup2(req_r, 0)
+        os.close(req_r)
+        die_with_parent()
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        _set_title("swarm launch template")
+        serve(open(0, closefd=False), os.fdopen(rep_w, "w", buffering=1))  # noqa: SIM115
+        os._exit(0)  # the launcher closed its end; the children it forked left from inside
+    os.close(req_r)
+    os.close(rep_w)
+    _held = Template(pid, os.fdopen(req_w, "wb"), os.fdopen(rep_r, "rb"), warm=True)
+    atexit.register(_drop_held)  # a launch that ends before it starts its children
+
+
+def take_held() -> Template | None:
+    """This launcher's own warm template, if it has one (once)."""
+    global _held
+    held, _held = _held, None
+    return held
+
+
+def _drop_held() -> None:
+    held = take_held()
+    if held is not None:
+        held.close()
 
 
 def _set_title(title: str) -> None:
@@ -286,5 +408,7 @@ def _c_flush() -> None:
         pass
 
 
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+if __name__ == "__main__":  # run as launch.zygote, not __main__: a launcher's held template
+    from launch import zygote  # must be the very module launch.supervise reads it from
+
+    sys.exit(zygote.main(sys.argv[1:]))

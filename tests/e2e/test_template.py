@@ -1,10 +1,13 @@
 """The warm template (launch/zygote.py): children forked from it are the launcher's own, show
 their own command line, log where they should, obey signals and die with the launcher; a
-template that fails only means new interpreters. That a forked run computes what an unforked
-one does: tests/e2e/test_launch.py::test_same_seed_gives_the_same_metrics_forked_or_not."""
+template that fails only means new interpreters; a grid's template forks whole launches, warm
+down to their routers. That a forked run computes what an unforked one does:
+tests/e2e/test_launch.py::test_same_seed_gives_the_same_metrics_forked_or_not, and here for
+a grid's forked launch."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -12,9 +15,10 @@ import sys
 import time
 from pathlib import Path
 
+from launch import grid
 from launch.run import CHILD_ENV, resolve, wait_for_port
 from launch.supervise import Supervisor, swarm_command
-from launch.zygote import ForkedChild
+from launch.zygote import ForkedChild, Template
 from swarm import config
 from swarm.transport import free_port, loopback
 from tests.e2e.procs import pids_of, wait_for
@@ -97,3 +101,56 @@ def test_forked_children_die_with_the_launcher(tmp_path: Path) -> None:
         for pid in pids_of(str(out)):
             os.kill(pid, signal.SIGKILL)
         time.sleep(0.1)
+
+
+def _stat(pid: int) -> tuple[int, int]:
+    """(parent, session) of a live process."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return int(fields[1]), int(fields[3])
+
+
+def _session(leader: int) -> dict[int, int]:
+    """pid -> parent of every live process in ``leader``'s session."""
+    out = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                parent, sid = _stat(int(entry.name))
+            except (OSError, IndexError):
+                continue
+            if sid == leader:
+                out[int(entry.name)] = parent
+    return out
+
+
+def test_a_grid_template_forks_warm_launches_that_run_as_spawned_ones(tmp_path: Path) -> None:
+    spec = grid.grid(["small"], 1, methods=["voronoi"], comms=["loc"], exts=["ext"],
+                     max_time=8.0)[0]
+    forked_dir, spawned_dir = tmp_path / "forked", tmp_path / "spawned"
+    template = Template.spawn(tmp_path / "template.log", CHILD_ENV, launchers=True)
+    try:
+        forked_dir.mkdir()
+        launch = grid._start(spec.argv(forked_dir), forked_dir / "launch.log", tmp_path,
+                             template)
+        assert isinstance(launch, ForkedChild)
+        assert wait_for(lambda: (forked_dir / "world.mcap").exists(), 60), \
+            (forked_dir / "launch.log").read_text()
+        members = _session(launch.pid)  # its own session, which the grid stops as one
+        assert members[launch.pid] == os.getpid()  # the grid's child: waited for here
+        children = {p: par for p, par in members.items() if p != launch.pid}
+        assert children and set(children.values()) == {launch.pid}
+        titles = [(Path(f"/proc/{p}/cmdline").read_bytes().replace(b"\0", b" ")).decode()
+                  for p in children]
+        assert any("launch.child router" in t for t in titles), titles
+        code = launch.wait(120)
+    finally:
+        template.close()
+    # a launcher forked warm forks its router and children from itself: nothing to preload
+    assert not (forked_dir / "logs" / "zygote.log").exists()
+    spawned = grid.execute(spec, spawned_dir)
+    assert spawned.ok and (spawned_dir / "logs" / "zygote.log").exists()
+    assert code == spawned.returncode == 1  # as a spawned launch: the goal not reached in 8 s
+    wall = {"wall_time", "speedup", "tau", "log_ends"}
+    a, b = (json.loads((d / "metrics.json").read_text()) for d in (forked_dir, spawned_dir))
+    assert {k: v for k, v in a.items() if k not in wall} == \
+        {k: v for k, v in b.items() if k not in wall}
