@@ -8,7 +8,9 @@ forks each child on request. The child is the launcher's own: it forks through a
 that exits at once, so the kernel re-parents it to the launcher (a child subreaper), which
 waits for it like any child. ps shows it with the command line it would have had
 (setproctitle), it gets SIGTERM when the launcher dies (PR_SET_PDEATHSIG, as every child), and
-it exits through the interpreter's normal shutdown, as ``python -m launch.child`` would.
+it exits as the interpreter would (threads joined, atexit handlers run, output flushed) but
+without tearing down its objects: that teardown writes to every page the child shares with the
+template (reference counts) and cost each child ~0.4 s of CPU, over 2 s per run.
 
 A grid runs hundreds of launches, and each would pay for its own template again, and for its
 launcher's imports. ``python -m launch.zygote LOG --launchers`` (the grid's) also preloads the
@@ -38,7 +40,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, NoReturn
 
 PRELOAD = ("numpy", "zenoh", "pybullet", "agent.cli", "agent.node", "worldsim.cli",
            "worldsim.server", "netem.cli", "netem.broker")
@@ -226,8 +228,8 @@ def main(argv: list[str]) -> int:
 
 
 def serve(requests: IO[str], reply: IO[str]) -> None:
-    """Fork a child per request line until ``requests`` ends. A forked child leaves from
-    inside, by SystemExit, through the frames above."""
+    """Fork a child per request line until ``requests`` ends (a forked child exits from
+    inside: ``_leave``)."""
     for line in requests:
         try:
             request = json.loads(line)
@@ -318,8 +320,7 @@ class _Request:
 
 def _become_child(child: _Request, intermediate: int, reply_fd: int) -> None:
     """The forked child: become the launcher's child, then run ``launch.child.main(argv)``
-    (or, for a launch, ``swarm *argv``). Ends with SystemExit, which unwinds the template's
-    frames above it and exits through the interpreter's normal shutdown."""
+    (or, for a launch, ``swarm *argv``), and exit with its code (``_leave``)."""
     while os.getppid() == intermediate:  # until the intermediate's exit re-parents us
         time.sleep(0.0002)
     die_with_parent()
@@ -341,12 +342,36 @@ def _become_child(child: _Request, intermediate: int, reply_fd: int) -> None:
         _hold_template()
         from launch.cli import app
 
-        app(args=child.argv, prog_name="swarm")  # exits by SystemExit
-        raise SystemExit(0)
+        try:
+            app(args=child.argv, prog_name="swarm")  # exits by SystemExit
+        except SystemExit as exc:
+            _leave(exc.code)
+        _leave(0)
     sys.argv = ["launch.child", *child.argv]
     from launch.child import main as child_main
 
-    raise SystemExit(child_main(child.argv))
+    try:
+        _leave(child_main(child.argv))
+    except SystemExit as exc:
+        _leave(exc.code)
+
+
+def _leave(code: object) -> NoReturn:
+    """Exit with ``code`` (SystemExit's) as the interpreter would, but without its teardown
+    (as multiprocessing's forked processes do): the objects need no freeing in a process that
+    ends, and freeing them copies every page shared with the template."""
+    if code is not None and not isinstance(code, int):
+        print(code, file=sys.stderr)
+        code = 1
+    threading._shutdown()  # type: ignore[attr-defined]  # non-daemon threads, as at exit
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    _c_flush()
+    os._exit(code or 0)
 
 
 _held: Template | None = None
@@ -373,7 +398,7 @@ def _hold_template() -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         _set_title("swarm launch template")
         serve(open(0, closefd=False), os.fdopen(rep_w, "w", buffering=1))  # noqa: SIM115
-        os._exit(0)  # the launcher closed its end; the children it forked left from inside
+        os._exit(0)  # the launcher closed its end (the children it forked left from inside)
     os.close(req_r)
     os.close(rep_w)
     _held = Template(pid, os.fdopen(req_w, "wb"), os.fdopen(rep_r, "rb"), warm=True)
