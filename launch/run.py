@@ -35,6 +35,10 @@ CHILD_ENV = {name: os.environ.get(name, "1") for name in ("OPENBLAS_NUM_THREADS"
 """numpy's BLAS in one thread in every child (unless the user set it): each OpenBLAS thread
 costs at import, and the processes of a run already share the machine's cores."""
 
+CPU_EVERY, QUIET_CPU_EVERY = 0.1, 1.0
+"""Wall seconds between samples of the children's CPU, with a progress display and without:
+reading /proc for every child ten times a second cost a quiet launcher ~30 ms of CPU a second."""
+
 VIEWER = "view"
 """The child serving the run to Foxglove (``--view``): its death is no failure of the run."""
 
@@ -101,6 +105,9 @@ class Launch:
         self.watch_progress = watch_progress
         """Follow coverage and poses (for a display); without, the launcher hears only stops
         and Zenoh routes it nothing each tick (a quiet run, a grid's)."""
+        self.cpu_every = CPU_EVERY if watch_progress else QUIET_CPU_EVERY
+        """Wall seconds between two samples of the children's CPU (a forked child's total
+        is exact at its exit anyway)."""
         self.template = template
         """Fork netem, the agents and the world from a warm template (launch/zygote.py);
         without, each is a new interpreter that imports and loads the kernels itself."""
@@ -183,10 +190,13 @@ class Launch:
               interrupted: threading.Event | None = None) -> tuple[str, list[Child]]:
         """Until the run ends; returns why, and the processes that failed."""
         world = next(c for c in self.sup.children if c.name == "world")
+        sampled = 0.0
         while True:
             time.sleep(0.1)
-            self.sup.sample_cpu()
             wall = time.monotonic() - self.started
+            if wall - sampled >= self.cpu_every:
+                self.sup.sample_cpu()
+                sampled = wall
             if on_progress is not None:
                 on_progress(self.snapshot(), wall)
             if interrupted is not None and interrupted.is_set():
@@ -241,6 +251,7 @@ class Launch:
             self.bus.close()
             self.bus = None
         self.sup.stop_all(grace=3.0)
+        self.sup.sample_cpu()  # the forked children's totals, now that they have exited
 
 
 def _survivable(child: Child) -> bool:

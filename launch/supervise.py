@@ -60,7 +60,9 @@ class Child:
     """CPU seconds (user + system) seen so far, sampled from /proc while it runs."""
 
     def sample_cpu(self) -> None:
-        self.cpu = max(self.cpu, proc_cpu(self.proc.pid))
+        """While it runs, from /proc; once a forked child has exited, its exact total."""
+        exact = getattr(self.proc, "cpu_at_exit", None)
+        self.cpu = max(self.cpu, exact if exact is not None else proc_cpu(self.proc.pid))
 
     def tail(self, lines: int = 15) -> str:
         try:
@@ -124,7 +126,7 @@ class Supervisor:
 
     def sample_cpu(self) -> None:
         for c in self.children:
-            if c.proc.poll() is None:
+            if c.proc.poll() is None or getattr(c.proc, "cpu_at_exit", None) is not None:
                 c.sample_cpu()
 
     def dead(self) -> list[Child]:

@@ -143,18 +143,21 @@ class ForkedChild:
         self.pid = pid
         self.args = title
         self.returncode: int | None = None
+        self.cpu_at_exit: float | None = None
+        """All the CPU seconds it used, once it has exited and been waited for."""
         self._lock = threading.Lock()
 
     def poll(self) -> int | None:
         with self._lock:
             if self.returncode is None:
                 try:
-                    pid, status = os.waitpid(self.pid, os.WNOHANG)
+                    pid, status, usage = os.wait4(self.pid, os.WNOHANG)
                 except ChildProcessError:  # reaped elsewhere: its status is lost
                     self.returncode = 255
                     return self.returncode
                 if pid:
                     self.returncode = os.waitstatus_to_exitcode(status)
+                    self.cpu_at_exit = usage.ru_utime + usage.ru_stime
             return self.returncode
 
     def wait(self, timeout: float | None = None) -> int:

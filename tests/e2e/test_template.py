@@ -56,6 +56,8 @@ def test_a_forked_child_is_the_launchers_and_answers_signals(tmp_path: Path) -> 
         assert agent.proc.poll() is None  # waiting for a world that never comes
         agent.proc.send_signal(signal.SIGTERM)
         assert agent.proc.wait(20) == 0  # it finished its log, as a new interpreter would
+        agent.sample_cpu()  # its exact total from its exit status, no longer from /proc
+        assert agent.proc.cpu_at_exit and agent.cpu == agent.proc.cpu_at_exit
         bad = sup.start("agent-1", swarm_command("agent", "--no-such-flag"))
         assert isinstance(bad.proc, ForkedChild)
         assert bad.proc.wait(20) == 2
