@@ -82,8 +82,10 @@ def _heading_of(path: np.ndarray, position: np.ndarray, reach: float = 1.0) -> n
 def test_flight_does_not_stop_at_a_target_seen_with_the_next_one_ahead():
     # a target explored (seen, or visited) while the UAV flies, with the next path going on
     # ahead (within 30 degrees of its velocity): it starts from the UAV's state, so the speed
-    # stays up
-    sim, ex = _lone_uav(seed=3)
+    # stays up. Seed 1's flight has four such moments under the world follower's passing rule
+    # before and after it asked the UAV to move toward a waypoint (worldsim/physics.passes);
+    # seed 3's, used before, has none since.
+    sim, ex = _lone_uav(seed=1)
     switches, speeds = [], []
     try:
         for k in range(int(40.0 / ex.dt)):
