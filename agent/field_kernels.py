@@ -146,6 +146,80 @@ def cell_centres(flat, sy, sz, size, origin, cell):
 
 
 @njit(cache=True, nogil=True)
+def snap_cell(point, origin, cell, trav, reach, radius, tries, vgrid, voxel, occupied):
+    """``FreeSpace._snap``: of the traversable cells of ``trav`` within ``reach`` cells of the
+    point's own on each axis, the nearest by centre (ties in row-major order), among the first
+    ``tries`` of them within ``radius``, whose straight hop from ``point`` crosses no
+    ``occupied`` voxel of ``vgrid`` (3-D; sampled as ``np.linspace`` samples, or no test within
+    one cell); its global flat index, or -1. Centres and distances as numpy computed them."""
+    sx, sy, sz = trav.shape
+    base = np.empty(3, np.int64)
+    for c in range(3):
+        base[c] = int(np.floor((point[c] - origin[c]) / cell))
+    w = 2 * reach + 1
+    best_d = np.empty(tries, np.float64)  # the nearest so far, ascending, stable
+    best_q = np.empty(tries, np.int64)
+    n = 0
+    for a in range(w * w * w):
+        i, j, k = base[0] + a // (w * w) - reach, base[1] + a // w % w - reach, \
+            base[2] + a % w - reach
+        if not (0 <= i < sx and 0 <= j < sy and 0 <= k < sz) or not trav[i, j, k]:
+            continue
+        dx = origin[0] + (i + 0.5) * cell - point[0]
+        dy = origin[1] + (j + 0.5) * cell - point[1]
+        dz = origin[2] + (k + 0.5) * cell - point[2]
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if n == tries and d >= best_d[n - 1]:
+            continue
+        m = min(n, tries - 1)
+        while m > 0 and best_d[m - 1] > d:
+            best_d[m], best_q[m] = best_d[m - 1], best_q[m - 1]
+            m -= 1
+        best_d[m], best_q[m] = d, (i * sy + j) * sz + k
+        n = min(n + 1, tries)
+    for r in range(n):
+        if best_d[r] > radius + 1e-9:
+            break
+        q = best_q[r]
+        centre = np.empty(3, np.float64)
+        centre[0] = origin[0] + (q // (sy * sz) + 0.5) * cell
+        centre[1] = origin[1] + (q // sz % sy + 0.5) * cell
+        centre[2] = origin[2] + (q % sz + 0.5) * cell
+        if best_d[r] <= cell or not _hop_blocked(point, centre, best_d[r], vgrid, origin,
+                                                  voxel, occupied):
+            return q
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def _hop_blocked(a, b, length, vgrid, origin, voxel, occupied):
+    """Whether the segment a-b (``length`` long) has a sample in an ``occupied`` voxel: samples
+    every half voxel or less, as ``np.linspace(a, b, n)`` places them (its special case for a
+    zero step component included)."""
+    nx, ny, nz = vgrid.shape
+    n = max(2, int(np.ceil(length / (voxel / 2))) + 1)
+    div = n - 1
+    zero = False
+    for c in range(3):
+        zero = zero or (b[c] - a[c]) / div == 0
+    for s in range(n):
+        v = np.empty(3, np.int64)
+        for c in range(3):
+            delta = b[c] - a[c]
+            if s == n - 1:
+                p = b[c]
+            elif zero:
+                p = s / div * delta + a[c]
+            else:
+                p = s * (delta / div) + a[c]
+            v[c] = int(np.floor((p - origin[c]) / voxel))
+        if 0 <= v[0] < nx and 0 <= v[1] < ny and 0 <= v[2] < nz \
+                and vgrid[v[0], v[1], v[2]] == occupied:
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
 def bump_versions(opened, closed, cell_ges_x, cell_ges_y, cell_ges_z, cshape, ges_shape,
                   trav_version, link_version, mark):
     """``GraphUpdater._note_change`` on flat views: +1 to the traversability version of every
@@ -194,5 +268,7 @@ def warm_kernels() -> None:
     window_dijkstra.compile((i8[::1], i4[::1], i8[::1], f8[::1], i8, f8))
     window_nodes.compile((t.Array(b1, 3, "C"), i8[::1], i8[::1], i8[::1]))
     cell_centres.compile((i8[::1], i8, i8, i8, f8[::1], f8))
+    snap_cell.compile((f8[::1], f8[::1], f8, t.Array(b1, 3, "C"), i8, f8, i8,
+                       t.Array(t.uint8, 3, "C"), f8, i8))
     bump_versions.compile((i8[::1], i8[::1], i8[::1], i8[::1], i8[::1], t.UniTuple(i8, 3),
                            t.UniTuple(i8, 3), i8[::1], i8[::1], t.uint8[::1]))

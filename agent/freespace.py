@@ -34,10 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agent.field_kernels import cell_centres, window_dijkstra, window_nodes
+from agent.field_kernels import cell_centres, snap_cell, window_dijkstra, window_nodes
 from agent.kernels import grid_rebuild, grid_update, segments_clear
 from agent.mapping import OCCUPIED, ScanDelta, VoxelMap
-from swarm import vecmath
 
 _OFFSETS = np.array(
     [o for o in itertools.product((-1, 0, 1), repeat=3) if o != (0, 0, 0)], np.int64
@@ -196,11 +195,8 @@ class FreeSpace:
         """The last field computed, with what it was computed from (a caller often asks for
         the same one again within a tick: a view path, then a path into the GES)."""
         self._edge_len = _OFFSET_LEN * self.cell  # the 26 neighbour edges' lengths
-        reach = int(np.ceil(self.params.snap_radius / self.cell)) + 1
-        r = np.arange(-reach, reach + 1)
-        self._snap_offsets = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
-        """The cells ``_snap`` looks at, around the point's own, in the order it tries them."""
-        self._snap_flat = self._snap_offsets @ self.strides
+        self._snap_reach = int(np.ceil(self.params.snap_radius / self.cell)) + 1
+        """Cells ``_snap`` looks at on each axis around the point's own."""
         self.rebuild()
 
     # ------------------------------------------------------------------ layout
@@ -291,38 +287,16 @@ class FreeSpace:
     # ---------------------------------------------------------------- dijkstra
     def _snap(self, point: np.ndarray) -> int:
         """Nearest traversable cell within the snap radius that the straight hop from ``point``
-        reaches without crossing an occupied voxel (so never through a thin wall), or -1.
+        reaches without crossing an occupied voxel (so never through a thin wall), or -1
+        (compiled: ``agent.field_kernels.snap_cell``; of the nearest SNAP_TRIES cells).
 
         The radius is generous because a hovering UAV sits in a small unknown bubble: its
         scanner's vertical fan leaves the voxels right above and below it unseen, and the
         inflation of unknown space then keeps its nearest traversable cell about 0.6 m away."""
-        base = np.floor((point - self.origin) / self.cell).astype(np.int64)
-        reach = self._snap_offsets[-1]
-        if np.all(base - reach >= 0) and np.all(base + reach < self.shape_arr):  # inside
-            ijk = base + self._snap_offsets[
-                self.trav.reshape(-1)[int(base @ self.strides) + self._snap_flat]]
-        else:
-            ijk = base + self._snap_offsets
-            ijk = ijk[np.all((ijk >= 0) & (ijk < self.shape_arr), axis=1)]
-            ijk = ijk[self.trav.reshape(-1)[ijk @ self.strides]]
-        if ijk.size == 0:
-            return -1
-        centres = self.origin + (ijk + 0.5) * self.cell
-        d = np.linalg.norm(centres - point, axis=1)
-        for i in np.argsort(d, kind="stable")[:SNAP_TRIES]:
-            if d[i] > self.params.snap_radius + 1e-9:
-                break
-            if d[i] <= self.cell or not self._hop_blocked(point, centres[i]):
-                return int(self.flat_of(ijk[i]))
-        return -1
-
-    def _hop_blocked(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """Whether the segment a-b passes through an OCCUPIED voxel (sampled at half voxels)."""
-        vm = self.vmap
-        n = max(2, int(np.ceil(vecmath.norm(b - a) / (vm.voxel / 2))) + 1)
-        pts = np.linspace(a, b, n)
-        flat, ok = vm.voxel_of_points(pts)
-        return bool(np.any(vm.grid.reshape(-1)[flat[ok]] == OCCUPIED))
+        return int(snap_cell(np.ascontiguousarray(point, np.float64), self._origin_f8,
+                             self._cell_f8, self.trav, self._snap_reach,
+                             float(self.params.snap_radius), SNAP_TRIES, self.vmap.grid,
+                             float(self.vmap.voxel), OCCUPIED))
 
     def _window(self, centers: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
         r = int(np.ceil(reach / self.cell)) + 1

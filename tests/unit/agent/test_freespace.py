@@ -13,6 +13,7 @@ from scipy import ndimage
 from agent.freespace import FreeSpace, FreeSpaceParams, path_length
 from agent.mapping import FREE, OCCUPIED, VoxelMap
 from agent.params import ExplorerParams
+from swarm import vecmath
 from tests.unit.agent.scenario import explorer_params
 
 MAZE = Path("/work/shared/worlds/maze4.json")
@@ -312,9 +313,16 @@ def _reference_snap(fs: FreeSpace, point: np.ndarray) -> int:
     for i in np.argsort(d, kind="stable")[:12]:
         if d[i] > fs.params.snap_radius + 1e-9:
             break
-        if d[i] <= fs.cell or not fs._hop_blocked(point, centres[i]):
+        if d[i] <= fs.cell or not _reference_hop_blocked(fs.vmap, point, centres[i]):
             return int(fs.flat_of(ijk[i]))
     return -1
+
+
+def _reference_hop_blocked(vm: VoxelMap, a: np.ndarray, b: np.ndarray) -> bool:
+    """The numpy hop test the snap kernel replaced: linspace samples at half voxels."""
+    n = max(2, int(np.ceil(vecmath.norm(b - a) / (vm.voxel / 2))) + 1)
+    flat, ok = vm.voxel_of_points(np.linspace(a, b, n))
+    return bool(np.any(vm.grid.reshape(-1)[flat[ok]] == OCCUPIED))
 
 
 def test_snap_is_the_reference_snap_inside_and_at_the_grid_edges() -> None:
@@ -325,12 +333,36 @@ def test_snap_is_the_reference_snap_inside_and_at_the_grid_edges() -> None:
     fs.trav[...] = rng.random(fs.shape) < 0.05
     vm.grid[...] = np.where(rng.random(vm.shape) < 0.02, OCCUPIED, FREE)
     lo, hi = fs.origin, fs.origin + fs.shape_arr * fs.cell
+    level = rng.uniform(lo, hi, (60, 3))  # at a cell centre's height: hops with a zero step
+    level[:, 2] = fs.origin[2] + (rng.integers(0, fs.shape[2], 60) + 0.5) * fs.cell
     points = np.vstack([rng.uniform(lo, hi, (150, 3)),  # anywhere, so some near a face
-                        rng.uniform(lo, lo + 0.6, (50, 3)), rng.uniform(hi - 0.6, hi, (50, 3))])
+                        rng.uniform(lo, lo + 0.6, (50, 3)), rng.uniform(hi - 0.6, hi, (50, 3)),
+                        level])
     got = [fs._snap(p) for p in points]
     assert got == [_reference_snap(fs, p) for p in points]
     assert sum(g >= 0 for g in got) > 50 and -1 in got
-    reach = fs._snap_offsets[-1]
+    reach = fs._snap_reach
     base = np.floor((points - fs.origin) / fs.cell)
     inside = np.all((base - reach >= 0) & (base + reach < fs.shape_arr), axis=1)
     assert inside.sum() > 30 and (~inside).sum() > 30  # both ways of listing the cube
+
+
+def test_snap_takes_equally_near_cells_in_row_major_order() -> None:
+    """Exact ties (a 0.25 m grid from the origin: every distance below is exact): the first
+    cell in row-major order wins, and a blocked hop passes to the next one of the tie."""
+    vm = VoxelMap(replace(RUN.map, box_min=(0.0, 0.0, 0.0), box_max=(4.0, 4.0, 2.0),
+                          voxel=0.125, ges_size=1.0))
+    fs = FreeSpace(vm, RUN.free)
+    point = fs.cell_centers(np.array([int(fs.flat_of(np.array([8, 8, 4])))]))[0]
+    for step, blocked in ((1, None), (2, None), (2, (15, 17, 9))):  # a voxel toward -x
+        fs.trav[...] = False
+        for axis in range(3):
+            for sign in (-1, 1):
+                ijk = np.array([8, 8, 4])
+                ijk[axis] += sign * step
+                fs.trav[tuple(ijk)] = True
+        vm.grid[...] = FREE
+        if blocked is not None:
+            vm.grid[blocked] = OCCUPIED
+        want = [8 - step, 8, 4] if blocked is None else [8, 8 - step, 4]
+        assert fs._snap(point) == _reference_snap(fs, point) == int(fs.flat_of(np.array(want)))
