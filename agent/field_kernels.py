@@ -33,11 +33,16 @@ def window_dijkstra(where, ids, offsets, weights, source, limit):
     decrease, so what enters a FIFO over edges of one length never decreases either, and the
     nearest entry is at one of the FIFOs' heads. All entries at that distance are taken at
     once (relaxing them queues only farther ones) and scanned by node index, descending.
-    Stale entries (the node got nearer since) are skipped, as scipy skips them.
+    Stale entries (the node got nearer since) are skipped, as scipy skips them. Distances and
+    the queue live on padded cells (a node's neighbour is one offset away, with no lookup of
+    its node; cells that are no node hold -inf, which no relaxation beats), mapped back to
+    nodes at the end.
     """
     n = where.size
-    dist = np.full(n, np.inf)
-    pred = np.full(n, NO_PRED, np.int32)
+    pd = np.full(ids.size, -np.inf)  # distance by padded cell; -inf: no node, never relaxed
+    for a in range(n):
+        pd[where[a]] = np.inf
+    pp = np.empty(ids.size, np.int32)  # predecessor by padded cell
     m = offsets.size
     lengths = np.unique(weights)
     nq = lengths.size
@@ -49,15 +54,15 @@ def window_dijkstra(where, ids, offsets, weights, source, limit):
                 fifo[j] = q
                 head[q] += n  # a node enters FIFO q at most once per neighbour of its length
     qd = np.empty(1 + head.sum(), np.float64)
-    qi = np.empty(1 + head.sum(), np.int32)
+    qi = np.empty(1 + head.sum(), np.int32)  # padded cells
     start = 0
     for q in range(nq):
         start, head[q] = start + head[q], start
     tail = head.copy()
     group = np.empty(n, np.int32)
-    dist[source] = 0.0
+    pd[where[source]] = 0.0
     qd[tail[0]] = 0.0
-    qi[tail[0]] = source
+    qi[tail[0]] = where[source]
     tail[0] += 1
     while True:
         d = np.inf
@@ -70,12 +75,12 @@ def window_dijkstra(where, ids, offsets, weights, source, limit):
         for q in range(nq):
             h = head[q]
             while h < tail[q] and qd[h] == d:
-                if dist[qi[h]] == d:  # else stale
+                if pd[qi[h]] == d:  # else stale
                     group[g] = qi[h]
                     g += 1
                 h += 1
             head[q] = h
-        if g > 32:
+        if g > 32:  # padded cells sort as their nodes do (``where`` ascends)
             group[:g] = np.sort(group[:g])[::-1]
         else:
             for a in range(1, g):  # insertion sort, descending
@@ -86,19 +91,22 @@ def window_dijkstra(where, ids, offsets, weights, source, limit):
                 group[k] = u
         for a in range(g):
             v = group[a]
-            base = where[v]
             for j in range(m):
-                u = ids[base + offsets[j]]
-                if u < 0:
-                    continue
+                u = v + offsets[j]
                 nxt = d + weights[j]
-                if dist[u] > nxt and nxt <= limit:
-                    dist[u] = nxt
-                    pred[u] = v
+                if pd[u] > nxt and nxt <= limit:
+                    pd[u] = nxt
+                    pp[u] = v
                     q = fifo[j]
                     qd[tail[q]] = nxt
                     qi[tail[q]] = u
                     tail[q] += 1
+    dist = np.empty(n, np.float64)
+    pred = np.full(n, NO_PRED, np.int32)
+    for a in range(n):
+        dist[a] = pd[where[a]]
+        if a != source and dist[a] < np.inf:
+            pred[a] = ids[pp[where[a]]]
     return dist, pred
 
 
