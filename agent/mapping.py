@@ -125,6 +125,9 @@ class VoxelMap:
         """Per flat voxel: UNKNOWN with a FREE face neighbour (a frontier voxel of its GES)."""
         self._n_frontier = np.zeros(self.n_ges, np.int64)
         """Frontier voxels per GES, kept by ``_commit``."""
+        every = np.stack(np.meshgrid(*map(np.arange, self.ges_shape), indexing="ij"), axis=-1)
+        self._centres = ges_center(every, self.ges_size, self.origin, top=self.top)
+        """``ges_center`` of every GES, computed at once (elementwise: the same floats)."""
 
     # ----------------------------------------------------------------- geometry
     def _in_box_counts(self) -> np.ndarray:
@@ -166,6 +169,9 @@ class VoxelMap:
         """Centre of the in-box part of the GES (``agent.graph.ges_center`` clipped to the voxel
         grid): the cube centre unless the box clips it, so a clipped top-layer GES keeps its
         node inside the exploration box."""
+        i, j, k = ges
+        if 0 <= i < self.ges_shape[0] and 0 <= j < self.ges_shape[1] and 0 <= k < self.ges_shape[2]:
+            return self._centres[i, j, k].copy()  # callers may keep or change it
         return ges_center(ges, self.ges_size, self.origin, top=self.top)
 
     def ges_voxel_slices(self, ges: Ges) -> tuple[slice, slice, slice]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import zlib
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from agent.graph import ges_center
 from agent.mapping import (
     EXPLORED,
     FREE,
@@ -84,6 +86,23 @@ def test_geometry_shapes_and_clipped_top_layer() -> None:
     assert vm.ges_of_point(np.array([0.0, 0.0, 3.3])) is None
     np.testing.assert_allclose(vm.ges_center((0, 0, 0)), [-9, -19, 1])
     np.testing.assert_allclose(vm.ges_center((0, 0, 1)), [-9, -19, 2.6])
+
+
+@pytest.mark.parametrize("box", [((-10, -20, 0), (10, 20, 3.2)),
+                                 ((-3.3, 1.7, 0.1), (4.1, 9.9, 2.7))])
+def test_ges_centres_are_the_graph_rule_bit_for_bit(box: tuple) -> None:
+    """The table of centres is ``agent.graph.ges_center`` of each GES alone (clipped layers and
+    a box off the metre grid included), and a GES outside the grid still gets its centre."""
+    vm = VoxelMap(explorer_params(*box).map)
+    for ges in itertools.product(*map(range, vm.ges_shape)):
+        want = ges_center(ges, vm.ges_size, vm.origin, top=vm.top)
+        assert vm.ges_center(ges).tobytes() == want.tobytes()
+    outside = (vm.ges_shape[0], -1, 0)
+    assert vm.ges_center(outside).tobytes() == ges_center(outside, vm.ges_size, vm.origin,
+                                                          top=vm.top).tobytes()
+    vm.ges_center((0, 0, 0))[:] = 0.0  # a caller's copy
+    assert vm.ges_center((0, 0, 0)).tobytes() == ges_center((0, 0, 0), vm.ges_size, vm.origin,
+                                                            top=vm.top).tobytes()
 
 
 def test_integrate_marks_exactly_the_traversed_voxels() -> None:
