@@ -228,6 +228,34 @@ def _hop_blocked(a, b, length, vgrid, origin, voxel, occupied):
 
 
 @njit(cache=True, nogil=True)
+def ges_entry(trav, lo, hi, cells, dist, radius, centre, origin, cell):
+    """The HF-edge rule's entry into a GES, on the block ``[lo, hi)`` of ``trav`` (the cells
+    whose centre lies in it): of its traversable cells that are nodes of a field (``cells``,
+    ascending; ``dist`` float32) within ``radius`` (float32, compared as numpy compares a
+    float32 array with a float), the one minimising ``dist + |centre of the cell - centre|``
+    (the first in row-major order among equals, as ``argmin``); (that cost, global flat cell),
+    or (inf, -1) when none has a finite cost."""
+    _, sy, sz = trav.shape
+    best, best_q = np.inf, -1
+    for i in range(lo[0], hi[0]):
+        for j in range(lo[1], hi[1]):
+            for k in range(lo[2], hi[2]):
+                if not trav[i, j, k]:
+                    continue
+                q = (i * sy + j) * sz + k
+                p = np.searchsorted(cells, q)
+                if p >= cells.size or cells[p] != q or not dist[p] <= radius:
+                    continue
+                dx = origin[0] + (i + 0.5) * cell - centre[0]
+                dy = origin[1] + (j + 0.5) * cell - centre[1]
+                dz = origin[2] + (k + 0.5) * cell - centre[2]
+                cost = np.float64(dist[p]) + np.sqrt(dx * dx + dy * dy + dz * dz)
+                if cost < best:
+                    best, best_q = cost, q
+    return best, best_q
+
+
+@njit(cache=True, nogil=True)
 def bump_versions(opened, closed, cell_ges_x, cell_ges_y, cell_ges_z, cshape, ges_shape,
                   trav_version, link_version, mark):
     """``GraphUpdater._note_change`` on flat views: +1 to the traversability version of every
@@ -278,5 +306,7 @@ def warm_kernels() -> None:
     cell_centres.compile((i8[::1], i8, i8, i8, f8[::1], f8))
     snap_cell.compile((f8[::1], f8[::1], f8, t.Array(b1, 3, "C"), i8, f8, i8,
                        t.Array(t.uint8, 3, "C"), f8, i8))
+    ges_entry.compile((t.Array(b1, 3, "C"), i8[::1], i8[::1], i8[::1], t.float32[::1],
+                       t.float32, f8[::1], f8[::1], f8))
     bump_versions.compile((i8[::1], i8[::1], i8[::1], i8[::1], i8[::1], t.UniTuple(i8, 3),
                            t.UniTuple(i8, 3), i8[::1], i8[::1], t.uint8[::1]))

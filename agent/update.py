@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agent.field_kernels import bump_versions
+from agent.field_kernels import bump_versions, ges_entry
 from agent.freespace import DistanceField, FreeChange, FreeSpace
 from agent.graph import ExplorationGraph
 from agent.mapping import EXPLORED, FRONTIER, INFEASIBLE, Ges, ScanDelta, VoxelMap
@@ -173,16 +173,13 @@ class GraphUpdater:
         (the centre itself may be solid, unknown or above the flight band). None when no cell
         of the GES is reachable within ``max_dist``."""
         start = np.asarray(start, np.float64).reshape(3)
-        cells = self._ges_cells(ges)
-        if cells.size == 0:
+        if self._ges_cells(ges).size == 0:
             return None
         fld = self.free.shortest_paths(start, max_dist)
-        d = fld.cell_distance(cells)
-        cost = d + np.linalg.norm(self.free.cell_centers(cells) - self.vmap.ges_center(ges), axis=1)
-        i = int(np.argmin(cost))
-        if not np.isfinite(cost[i]):
+        _, cell = self._entry(fld, ges, np.inf)
+        if cell < 0:
             return None
-        pts = self.free.cell_centers(fld.cell_path(int(cells[i])))
+        pts = self.free.cell_centers(fld.cell_path(cell))
         return self.free.smooth(np.vstack([start, pts]))
 
     def edge_path(self, a: int, b: int) -> np.ndarray | None:
@@ -384,17 +381,20 @@ class GraphUpdater:
 
     def _hf_cost(self, fld: DistanceField, ges: Ges) -> tuple[float, int] | None:
         """(weight, entry cell) of the HF edge from the field's source to ``ges``, if any."""
-        cells = self._ges_cells(ges)
-        if cells.size == 0:
-            return None
-        d = fld.cell_distance(cells)
-        ok = d <= self.params.hf_link_radius
-        if not ok.any():
-            return None
-        cells, d = cells[ok], d[ok]
-        cost = d + np.linalg.norm(self.free.cell_centers(cells) - self.vmap.ges_center(ges), axis=1)
-        i = int(np.argmin(cost))
-        return float(cost[i]), int(cells[i])
+        cost, cell = self._entry(fld, ges, self.params.hf_link_radius)
+        return None if cell < 0 else (cost, cell)
+
+    def _entry(self, fld: DistanceField, ges: Ges, radius: float) -> tuple[float, int]:
+        """(free-space distance plus the straight rest to the centre, cell) of the traversable
+        cell of ``ges`` minimising it among those within ``radius`` of the field's source;
+        (inf, -1) if none (compiled: ``agent.field_kernels.ges_entry``)."""
+        lo = np.array([self._ges_first[a][ges[a]] for a in range(3)], np.int64)
+        hi = np.array([self._ges_stop[a][ges[a]] for a in range(3)], np.int64)
+        cost, cell = ges_entry(self.free.trav, lo, hi, fld.cells,
+                               np.asarray(fld.dist, np.float32), np.float32(radius),
+                               self.vmap.ges_center(ges), self.free._origin_f8,
+                               self.free._cell_f8)
+        return float(cost), int(cell)
 
     def _hf_edge(self, h: int, ges: Ges, beat: float = np.inf) -> tuple[float, np.ndarray] | None:
         """(weight, grid path) of the HF edge h -> ges: smoothed path to the entry cell plus the

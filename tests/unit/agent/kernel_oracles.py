@@ -12,7 +12,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from agent.freespace import _OFFSET_LEN, _OFFSETS, FreeChange, FreeSpace
+from agent.freespace import _OFFSET_LEN, _OFFSETS, DistanceField, FreeChange, FreeSpace
 from agent.mapping import FREE, OCCUPIED, UNKNOWN, ScanDelta, VoxelMap
 from agent.update import GraphUpdater
 
@@ -273,3 +273,20 @@ def reference_note_change(up: GraphUpdater, change: FreeChange) -> tuple[np.ndar
     near[((gi * gy + gj) * gz + gk)[ok]] = True
     link.reshape(-1)[near] += 1
     return trav, link
+
+
+def reference_entry(up: GraphUpdater, fld: DistanceField, ges: tuple[int, int, int],
+                    radius: float) -> tuple[float, int] | None:
+    """The numpy HF-edge entry ``GraphUpdater._hf_cost`` computed (``radius`` inf: the rule
+    ``path_to_ges`` applied, which dropped a GES whose best cost is not finite)."""
+    cells = up._ges_cells(ges)
+    if cells.size == 0:
+        return None
+    d = fld.cell_distance(cells)
+    ok = d <= radius
+    if not ok.any():
+        return None
+    cells, d = cells[ok], d[ok]
+    cost = d + np.linalg.norm(up.free.cell_centers(cells) - up.vmap.ges_center(ges), axis=1)
+    i = int(np.argmin(cost))
+    return (float(cost[i]), int(cells[i])) if np.isfinite(cost[i]) else None

@@ -13,6 +13,7 @@ from agent.synthetic_maze import BOX_MAX, BOX_MIN, cast, maze_route, maze_truth,
 from tests.unit.agent.kernel_oracles import (
     ReferenceGrid,
     reference_cell_centers,
+    reference_entry,
     reference_frontier_voxels,
     reference_lines_of_sight,
     reference_note_change,
@@ -344,3 +345,30 @@ def test_grid_changes_bump_the_ges_versions_the_numpy_masks_bumped() -> None:
         np.testing.assert_array_equal(up._trav_version, want_trav)
         np.testing.assert_array_equal(up._link_version, want_link)
         assert not up._ges_mark.any()
+
+
+@pytest.mark.parametrize("radius", [6.0, 2.3, np.inf])  # 2.3: float32(2.3) > 2.3
+def test_ges_entries_are_the_numpy_entries_on_a_flight(radius: float) -> None:
+    """Every FRONTIER GES from the H nodes of a maze flight (and from off-node points, fields
+    that reach nothing included): the same cost bit for bit and the same cell, or none."""
+    from agent.graph import ExplorationGraph
+    from agent.update import GraphUpdater
+
+    vm = VoxelMap(MAZE.map)
+    fs = FreeSpace(vm, MAZE.free)
+    up = GraphUpdater(ExplorationGraph(), vm, fs, 0, MAZE.update)
+    found = missed = 0
+    for k, (pos, ends, hits) in enumerate(_route_scans(MAZE, 120)):
+        up.step(pos, vm.integrate(pos, ends, hits))
+        if k % 30 != 29:
+            continue
+        ids, _ = up._history_arrays()
+        fields = [up._field(int(h)) for h in ids[-3:]]
+        fields += [fs.shortest_paths(pos + [0.0, 0.0, 9.0], 6.0)]  # above the box: no source
+        for fld in fields:
+            for ges in vm.frontiers():
+                want = reference_entry(up, fld, ges, radius)
+                cost, cell = up._entry(fld, ges, radius)
+                assert (None if cell < 0 else (cost, cell)) == want
+                found, missed = found + (want is not None), missed + (want is None)
+    assert found > 50 and missed > 50
