@@ -383,10 +383,8 @@ class FreeSpace:
 
     def _los_many(self, a: np.ndarray, bs: np.ndarray) -> np.ndarray:
         """Line of sight from a to each b: every sample's 8 surrounding cells traversable."""
-        seg = bs - a
-        length = np.linalg.norm(seg, axis=1)
-        return segments_clear(a, seg, length, self.params.los_step * self.cell, self.origin,
-                              self.cell, self.trav)
+        return segments_clear(a, np.ascontiguousarray(bs), self.params.los_step * self.cell,
+                              self.origin, self.cell, self.trav)
 
     def smooth(self, pts: np.ndarray) -> np.ndarray:
         """Greedy shortcut: from each kept waypoint jump to the farthest one in line of sight."""

@@ -58,18 +58,23 @@ def traverse(p0, p1, shape, grid, below):
 
 
 @njit(cache=True, nogil=True)
-def segments_clear(a, seg, length, step, origin, cell, trav):
-    """Per segment a -> a + seg[i]: every sample (``ceil(length / step)`` steps, at least one)
-    has its 8 surrounding cells in the grid and traversable."""
+def segments_clear(a, bs, step, origin, cell, trav):
+    """Per segment a -> bs[i]: every sample (``ceil(length / step)`` steps, at least one) has
+    its 8 surrounding cells in the grid and traversable. The length is numpy's ``norm`` of
+    ``bs[i] - a`` (squares summed left to right)."""
     shape = trav.shape
-    out = np.ones(seg.shape[0], np.bool_)
+    out = np.ones(bs.shape[0], np.bool_)
     q = np.empty(3, np.int64)
-    for s in range(seg.shape[0]):
-        n = max(int(np.ceil(length[s] / step)), 1) + 1
+    seg = np.empty(3, np.float64)
+    for s in range(bs.shape[0]):
+        for c in range(3):
+            seg[c] = bs[s, c] - a[c]
+        length = np.sqrt(seg[0] * seg[0] + seg[1] * seg[1] + seg[2] * seg[2])
+        n = max(int(np.ceil(length / step)), 1) + 1
         for j in range(n):
             frac = j / (n - 1)
             for c in range(3):
-                q[c] = int(np.floor((a[c] + seg[s, c] * frac - origin[c]) / cell - 0.5))
+                q[c] = int(np.floor((a[c] + seg[c] * frac - origin[c]) / cell - 0.5))
             if not _cube_clear(trav, shape, q[0], q[1], q[2]):
                 out[s] = False
                 break
@@ -456,7 +461,7 @@ def warm_kernels() -> None:
     f8, i8, b1 = t.float64, t.int64, t.boolean
     grid = t.Array(b1, 3, "C")
     traverse.compile((f8[::1], f8[:, ::1], t.UniTuple(i8, 3), t.uint8[::1], i8))
-    segments_clear.compile((f8[::1], f8[:, ::1], f8[::1], f8, f8[::1], f8, grid))
+    segments_clear.compile((f8[::1], f8[:, ::1], f8, f8[::1], f8, grid))
     frontier_cells.compile((t.Array(t.uint8, 3, "C"), i8[::1], i8[::1], i8, i8))
     lines_free.compile((f8[:, ::1], f8[::1], t.Array(t.uint8, 3, "C"), i8))
     u1, u2 = t.uint8[::1], t.uint16[::1]
