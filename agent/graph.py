@@ -22,9 +22,11 @@ _instances = itertools.count()
 
 def _as_position(pos: npt.ArrayLike) -> tuple[float, float, float]:
     arr = np.asarray(pos, dtype=float).reshape(-1)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"position must be 3 finite numbers, got {pos!r}")
-    return (float(arr[0]), float(arr[1]), float(arr[2]))
+    if arr.shape == (3,):
+        x, y, z = arr.tolist()  # math.isfinite on three floats: no array reduction per node
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
+            return (x, y, z)
+    raise ValueError(f"position must be 3 finite numbers, got {pos!r}")
 
 
 def as_ges(ges: Iterable[SupportsInt]) -> GES:
