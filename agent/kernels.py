@@ -58,6 +58,28 @@ def traverse(p0, p1, shape, grid, below):
 
 
 @njit(cache=True, nogil=True)
+def hit_voxels(ends, hits, o, origin, voxel, nudge, shape):
+    """Flat indices of the in-box voxels holding the hit ends (rows of ``ends`` where ``hits``),
+    each moved ``nudge`` m on along its ray from ``o``: ``e + d / max(|d|, 1e-12) * nudge``,
+    then ``floor((p - origin) / voxel)``, as numpy computed them."""
+    out = np.empty(ends.shape[0], np.int64)
+    v = np.empty(3, np.int64)
+    n = 0
+    for r in range(ends.shape[0]):
+        if not hits[r]:
+            continue
+        d0, d1, d2 = ends[r, 0] - o[0], ends[r, 1] - o[1], ends[r, 2] - o[2]
+        norm = max(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), 1e-12)
+        v[0] = int(np.floor((ends[r, 0] + d0 / norm * nudge - origin[0]) / voxel))
+        v[1] = int(np.floor((ends[r, 1] + d1 / norm * nudge - origin[1]) / voxel))
+        v[2] = int(np.floor((ends[r, 2] + d2 / norm * nudge - origin[2]) / voxel))
+        if 0 <= v[0] < shape[0] and 0 <= v[1] < shape[1] and 0 <= v[2] < shape[2]:
+            out[n] = (v[0] * shape[1] + v[1]) * shape[2] + v[2]
+            n += 1
+    return out[:n]
+
+
+@njit(cache=True, nogil=True)
 def segments_clear(a, bs, step, origin, cell, trav):
     """Per segment a -> bs[i]: every sample (``ceil(length / step)`` steps, at least one) has
     its 8 surrounding cells in the grid and traversable. The length is numpy's ``norm`` of
@@ -461,6 +483,7 @@ def warm_kernels() -> None:
     f8, i8, b1 = t.float64, t.int64, t.boolean
     grid = t.Array(b1, 3, "C")
     traverse.compile((f8[::1], f8[:, ::1], t.UniTuple(i8, 3), t.uint8[::1], i8))
+    hit_voxels.compile((f8[:, ::1], b1[::1], f8[::1], f8[::1], f8, f8, t.UniTuple(i8, 3)))
     segments_clear.compile((f8[::1], f8[:, ::1], f8, f8[::1], f8, grid))
     frontier_cells.compile((t.Array(t.uint8, 3, "C"), i8[::1], i8[::1], i8, i8))
     lines_free.compile((f8[:, ::1], f8[::1], t.Array(t.uint8, 3, "C"), i8))

@@ -27,6 +27,7 @@ from agent.kernels import (
     VARINT_TRUNCATED,
     commit_states,
     frontier_cells,
+    hit_voxels,
     traverse,
     varint_decode,
     varint_encode,
@@ -200,13 +201,9 @@ class VoxelMap:
         p0 = (o - self.origin) / self.voxel
         p1 = (e - self.origin) / self.voxel
         free_flat = _traverse(p0, p1, self.shape, self._flat, FREE)  # what is not free yet
-        hit_pts = e[h]
-        if hit_pts.size:  # a hit on a face lying on a voxel boundary: take the voxel behind it
-            d = hit_pts - o
-            norm = np.linalg.norm(d, axis=1, keepdims=True)
-            hit_pts = hit_pts + d / np.maximum(norm, 1e-12) * (_HIT_NUDGE * self.voxel)
-        hit_flat, inside = self.voxel_of_points(hit_pts)
-        hit_flat = hit_flat[inside]
+        # a hit on a face lying on a voxel boundary: take the voxel behind it
+        hit_flat = hit_voxels(np.ascontiguousarray(e), np.ascontiguousarray(h), o, self.origin,
+                              self.voxel, _HIT_NUDGE * self.voxel, self.shape)
         flat = np.concatenate([free_flat, hit_flat])
         obs = np.full(flat.size, FREE, np.uint8)
         obs[free_flat.size :] = OCCUPIED

@@ -290,3 +290,15 @@ def reference_entry(up: GraphUpdater, fld: DistanceField, ges: tuple[int, int, i
     cost = d + np.linalg.norm(up.free.cell_centers(cells) - up.vmap.ges_center(ges), axis=1)
     i = int(np.argmin(cost))
     return (float(cost[i]), int(cells[i])) if np.isfinite(cost[i]) else None
+
+
+def reference_hit_voxels(vm: VoxelMap, o: np.ndarray, e: np.ndarray, h: np.ndarray,
+                         nudge: float) -> np.ndarray:
+    """``VoxelMap.integrate``'s numpy hit voxels: each hit nudged on along its ray."""
+    hit_pts = e[h]
+    if hit_pts.size:
+        d = hit_pts - o
+        norm = np.linalg.norm(d, axis=1, keepdims=True)
+        hit_pts = hit_pts + d / np.maximum(norm, 1e-12) * nudge
+    flat, inside = vm.voxel_of_points(hit_pts)
+    return flat[inside]

@@ -15,6 +15,7 @@ from tests.unit.agent.kernel_oracles import (
     reference_cell_centers,
     reference_entry,
     reference_frontier_voxels,
+    reference_hit_voxels,
     reference_lines_of_sight,
     reference_note_change,
     reference_sealed,
@@ -372,3 +373,25 @@ def test_ges_entries_are_the_numpy_entries_on_a_flight(radius: float) -> None:
                 assert (None if cell < 0 else (cost, cell)) == want
                 found, missed = found + (want is not None), missed + (want is None)
     assert found > 50 and missed > 50
+
+
+def test_hit_voxels_are_the_numpy_hit_voxels() -> None:
+    """Hits anywhere (outside the box, on voxel faces, at the ray's origin) and rays without."""
+    from agent.kernels import hit_voxels
+    from agent.mapping import _HIT_NUDGE
+
+    vm = VoxelMap(MAZE.map)
+    rng = np.random.default_rng(8)
+    lo, hi = vm.origin - 1.0, vm.top + 1.0
+    for n in (0, 1, 50, 3000):
+        o = rng.uniform(vm.origin, vm.top)
+        e = rng.uniform(lo, hi, (n, 3))
+        e[: n // 3] = np.round(e[: n // 3] / vm.voxel) * vm.voxel  # on voxel faces
+        e[: n // 10, 0] = o[0]  # a zero component
+        if n:
+            e[-1] = o  # a zero-length ray
+        e = e.astype(np.float32).astype(np.float64)  # as the world's float32 ends arrive
+        h = rng.random(n) < 0.6
+        nudge = _HIT_NUDGE * vm.voxel
+        got = hit_voxels(e, h, o, vm.origin, vm.voxel, nudge, vm.shape)
+        np.testing.assert_array_equal(got, reference_hit_voxels(vm, o, e, h, nudge))
