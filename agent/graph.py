@@ -30,7 +30,10 @@ def _as_position(pos: npt.ArrayLike) -> tuple[float, float, float]:
 
 
 def as_ges(ges: Iterable[SupportsInt]) -> GES:
-    t = tuple(int(c) for c in ges)
+    if isinstance(ges, np.ndarray) and ges.ndim == 1 and ges.dtype.kind in "iu":  # a batch row
+        t = tuple(ges.tolist())
+    else:
+        t = tuple(int(c) for c in ges)
     if len(t) != 3:
         raise ValueError(f"GES index must be (i, j, k), got {ges!r}")
     return (t[0], t[1], t[2])
@@ -374,6 +377,10 @@ class ExplorationGraph:
     def edges(self) -> list[tuple[int, int, float]]:
         """Each undirected edge once, as (a, b, length) with a < b."""
         return [(a, b, w) for a, nbrs in self._adj.items() for b, w in nbrs.items() if a < b]
+
+    def edge_count(self) -> int:
+        """``len(edges())`` without listing them (no self-loops: each edge is in two dicts)."""
+        return sum(map(len, self._adj.values())) // 2
 
     def neighbors(self, node: int) -> dict[int, float]:
         """Copy of the neighbour -> edge length map of `node`."""

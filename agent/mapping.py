@@ -164,7 +164,9 @@ class VoxelMap:
         return (int(g[0]), int(g[1]), int(g[2]))
 
     def in_grid(self, ges: Ges) -> bool:
-        return all(0 <= int(a) < n for a, n in zip(ges, self.ges_shape, strict=True))
+        a, b, c = ges
+        gx, gy, gz = self.ges_shape
+        return 0 <= int(a) < gx and 0 <= int(b) < gy and 0 <= int(c) < gz
 
     def ges_center(self, ges: Ges) -> np.ndarray:
         """Centre of the in-box part of the GES (``agent.graph.ges_center`` clipped to the voxel
@@ -322,7 +324,7 @@ class VoxelMap:
         """Merge a peer's stage, forward only; terminal stages never change. True if it moved."""
         if not self.in_grid(ges) or stage not in (UNDISCOVERED, FRONTIER, EXPLORED, INFEASIBLE):
             raise ValueError(f"bad GES {ges} or stage {stage}")
-        key = tuple(int(a) for a in ges)
+        key = (int(ges[0]), int(ges[1]), int(ges[2]))
         cur = int(self._stages[key])
         if cur in (EXPLORED, INFEASIBLE) or stage <= cur:
             return False

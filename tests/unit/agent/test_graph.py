@@ -33,12 +33,13 @@ def test_kinds_positions_and_lookups() -> None:
 def test_edges_listed_once_and_removal_cleans_up() -> None:
     g, h1, h2, f, m = small()
     assert sorted(g.edges()) == sorted([(h1, h2, 4.0), (h2, f, 2.5), (h1, m, 0.5)])
+    assert g.edge_count() == 3
     g.remove_edge(h2, h1)
-    assert not g.has_edge(h1, h2)
+    assert not g.has_edge(h1, h2) and g.edge_count() == 2
     g.remove_node(f)
     assert g.frontier_of((3, 1, 0)) is None and g.neighbors(h2) == {}
     g.remove_node(m)
-    assert g.uav_node(7) is None
+    assert g.uav_node(7) is None and g.edge_count() == len(g.edges()) == 0
     g.add_frontier((3, 1, 0), (7.0, 3.0, 1.0))  # the GES is free again
     with pytest.raises(ValueError):
         g.add_frontier((3, 1, 0), (7.0, 3.0, 1.0))
@@ -102,6 +103,7 @@ def test_copies_share_neighbour_dicts_until_an_edit_on_either_side() -> None:
     d.add_edges([(h1, f, 3.0)])
     d.remove_edge(h1, h2)
     assert [list(g.iter_neighbors(n)) for n in g.nodes()] == before  # neither copy leaks back
+    assert [x.edge_count() for x in (g, c, d)] == [len(x.edges()) for x in (g, c, d)] == [3, 5, 3]
     assert c.neighbors(h1) == {h2: 4.0, m: 0.5, 4: 1.0} and c.neighbors(f) == {h2: 2.5, 4: 2.0}
     assert d.neighbors(h1) == {m: 0.5, f: 3.0} and not d.has_node(4)
     g.remove_node(h2)  # the original edits after copying: the copies keep their edges
@@ -179,3 +181,15 @@ def test_linked_frontiers_match_bulk_adds_and_splice_the_cached_export() -> None
         g.add_linked_frontiers(np.array([[9, 9, 9]]), [[0, 0, 0]], [1], [12345], [1.0])
     with pytest.raises(KeyError):
         g.rows_of([12345])
+
+
+def test_batch_rows_give_the_ges_tuples_of_ints() -> None:
+    from agent.graph import as_ges
+
+    for row in (np.array([3, -1, 7], np.int16), np.array([2, 0, 1], np.uint8), [4, 5, 6],
+                np.array([1.9, 2.0, -0.5])):
+        want = tuple(int(c) for c in row)
+        got = as_ges(row)
+        assert got == want and all(type(c) is int for c in got)
+    with pytest.raises(ValueError):
+        as_ges(np.array([1, 2], np.int64))
