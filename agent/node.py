@@ -219,7 +219,7 @@ class AgentNode:
         g = self.explorer.graph
         summary = wire.GraphSummary(
             nodes=len(g),
-            edges=len(g.edges()),
+            edges=g.edge_count(),
             frontiers=len(g.nodes_of_kind("F")),
             extended=0 if d.extended is None else len(d.extended) - len(g),
         )
