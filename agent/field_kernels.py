@@ -33,11 +33,16 @@ def window_dijkstra(where, ids, offsets, weights, source, limit):
     decrease, so what enters a FIFO over edges of one length never decreases either, and the
     nearest entry is at one of the FIFOs' heads. All entries at that distance are taken at
     once (relaxing them queues only farther ones) and scanned by node index, descending.
-    Stale entries (the node got nearer since) are skipped, as scipy skips them.
+    Stale entries (the node got nearer since) are skipped, as scipy skips them. Distances and
+    the queue live on padded cells (a node's neighbour is one offset away, with no lookup of
+    its node; cells that are no node hold -inf, which no relaxation beats), mapped back to
+    nodes at the end.
     """
     n = where.size
-    dist = np.full(n, np.inf)
-    pred = np.full(n, NO_PRED, np.int32)
+    pd = np.full(ids.size, -np.inf)  # distance by padded cell; -inf: no node, never relaxed
+    for a in range(n):
+        pd[where[a]] = np.inf
+    pp = np.empty(ids.size, np.int32)  # predecessor by padded cell
     m = offsets.size
     lengths = np.unique(weights)
     nq = lengths.size
@@ -49,15 +54,15 @@ def window_dijkstra(where, ids, offsets, weights, source, limit):
                 fifo[j] = q
                 head[q] += n  # a node enters FIFO q at most once per neighbour of its length
     qd = np.empty(1 + head.sum(), np.float64)
-    qi = np.empty(1 + head.sum(), np.int32)
+    qi = np.empty(1 + head.sum(), np.int32)  # padded cells
     start = 0
     for q in range(nq):
         start, head[q] = start + head[q], start
     tail = head.copy()
     group = np.empty(n, np.int32)
-    dist[source] = 0.0
+    pd[where[source]] = 0.0
     qd[tail[0]] = 0.0
-    qi[tail[0]] = source
+    qi[tail[0]] = where[source]
     tail[0] += 1
     while True:
         d = np.inf
@@ -70,12 +75,12 @@ def window_dijkstra(where, ids, offsets, weights, source, limit):
         for q in range(nq):
             h = head[q]
             while h < tail[q] and qd[h] == d:
-                if dist[qi[h]] == d:  # else stale
+                if pd[qi[h]] == d:  # else stale
                     group[g] = qi[h]
                     g += 1
                 h += 1
             head[q] = h
-        if g > 32:
+        if g > 32:  # padded cells sort as their nodes do (``where`` ascends)
             group[:g] = np.sort(group[:g])[::-1]
         else:
             for a in range(1, g):  # insertion sort, descending
@@ -86,19 +91,22 @@ def window_dijkstra(where, ids, offsets, weights, source, limit):
                 group[k] = u
         for a in range(g):
             v = group[a]
-            base = where[v]
             for j in range(m):
-                u = ids[base + offsets[j]]
-                if u < 0:
-                    continue
+                u = v + offsets[j]
                 nxt = d + weights[j]
-                if dist[u] > nxt and nxt <= limit:
-                    dist[u] = nxt
-                    pred[u] = v
+                if pd[u] > nxt and nxt <= limit:
+                    pd[u] = nxt
+                    pp[u] = v
                     q = fifo[j]
                     qd[tail[q]] = nxt
                     qi[tail[q]] = u
                     tail[q] += 1
+    dist = np.empty(n, np.float64)
+    pred = np.full(n, NO_PRED, np.int32)
+    for a in range(n):
+        dist[a] = pd[where[a]]
+        if a != source and dist[a] < np.inf:
+            pred[a] = ids[pp[where[a]]]
     return dist, pred
 
 
@@ -143,6 +151,108 @@ def cell_centres(flat, sy, sz, size, origin, cell):
         out[a, 1] = origin[1] + (q // sz % sy + 0.5) * cell
         out[a, 2] = origin[2] + (q % sz + 0.5) * cell
     return out, ok
+
+
+@njit(cache=True, nogil=True)
+def snap_cell(point, origin, cell, trav, reach, radius, tries, vgrid, voxel, occupied):
+    """``FreeSpace._snap``: of the traversable cells of ``trav`` within ``reach`` cells of the
+    point's own on each axis, the nearest by centre (ties in row-major order), among the first
+    ``tries`` of them within ``radius``, whose straight hop from ``point`` crosses no
+    ``occupied`` voxel of ``vgrid`` (3-D; sampled as ``np.linspace`` samples, or no test within
+    one cell); its global flat index, or -1. Centres and distances as numpy computed them."""
+    sx, sy, sz = trav.shape
+    base = np.empty(3, np.int64)
+    for c in range(3):
+        base[c] = int(np.floor((point[c] - origin[c]) / cell))
+    w = 2 * reach + 1
+    best_d = np.empty(tries, np.float64)  # the nearest so far, ascending, stable
+    best_q = np.empty(tries, np.int64)
+    n = 0
+    for a in range(w * w * w):
+        i, j, k = base[0] + a // (w * w) - reach, base[1] + a // w % w - reach, \
+            base[2] + a % w - reach
+        if not (0 <= i < sx and 0 <= j < sy and 0 <= k < sz) or not trav[i, j, k]:
+            continue
+        dx = origin[0] + (i + 0.5) * cell - point[0]
+        dy = origin[1] + (j + 0.5) * cell - point[1]
+        dz = origin[2] + (k + 0.5) * cell - point[2]
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if n == tries and d >= best_d[n - 1]:
+            continue
+        m = min(n, tries - 1)
+        while m > 0 and best_d[m - 1] > d:
+            best_d[m], best_q[m] = best_d[m - 1], best_q[m - 1]
+            m -= 1
+        best_d[m], best_q[m] = d, (i * sy + j) * sz + k
+        n = min(n + 1, tries)
+    for r in range(n):
+        if best_d[r] > radius + 1e-9:
+            break
+        q = best_q[r]
+        centre = np.empty(3, np.float64)
+        centre[0] = origin[0] + (q // (sy * sz) + 0.5) * cell
+        centre[1] = origin[1] + (q // sz % sy + 0.5) * cell
+        centre[2] = origin[2] + (q % sz + 0.5) * cell
+        if best_d[r] <= cell or not _hop_blocked(point, centre, best_d[r], vgrid, origin,
+                                                  voxel, occupied):
+            return q
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def _hop_blocked(a, b, length, vgrid, origin, voxel, occupied):
+    """Whether the segment a-b (``length`` long) has a sample in an ``occupied`` voxel: samples
+    every half voxel or less, as ``np.linspace(a, b, n)`` places them (its special case for a
+    zero step component included)."""
+    nx, ny, nz = vgrid.shape
+    n = max(2, int(np.ceil(length / (voxel / 2))) + 1)
+    div = n - 1
+    zero = False
+    for c in range(3):
+        zero = zero or (b[c] - a[c]) / div == 0
+    for s in range(n):
+        v = np.empty(3, np.int64)
+        for c in range(3):
+            delta = b[c] - a[c]
+            if s == n - 1:
+                p = b[c]
+            elif zero:
+                p = s / div * delta + a[c]
+            else:
+                p = s * (delta / div) + a[c]
+            v[c] = int(np.floor((p - origin[c]) / voxel))
+        if 0 <= v[0] < nx and 0 <= v[1] < ny and 0 <= v[2] < nz \
+                and vgrid[v[0], v[1], v[2]] == occupied:
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def ges_entry(trav, lo, hi, cells, dist, radius, centre, origin, cell):
+    """The HF-edge rule's entry into a GES, on the block ``[lo, hi)`` of ``trav`` (the cells
+    whose centre lies in it): of its traversable cells that are nodes of a field (``cells``,
+    ascending; ``dist`` float32) within ``radius`` (float32, compared as numpy compares a
+    float32 array with a float), the one minimising ``dist + |centre of the cell - centre|``
+    (the first in row-major order among equals, as ``argmin``); (that cost, global flat cell),
+    or (inf, -1) when none has a finite cost."""
+    _, sy, sz = trav.shape
+    best, best_q = np.inf, -1
+    for i in range(lo[0], hi[0]):
+        for j in range(lo[1], hi[1]):
+            for k in range(lo[2], hi[2]):
+                if not trav[i, j, k]:
+                    continue
+                q = (i * sy + j) * sz + k
+                p = np.searchsorted(cells, q)
+                if p >= cells.size or cells[p] != q or not dist[p] <= radius:
+                    continue
+                dx = origin[0] + (i + 0.5) * cell - centre[0]
+                dy = origin[1] + (j + 0.5) * cell - centre[1]
+                dz = origin[2] + (k + 0.5) * cell - centre[2]
+                cost = np.float64(dist[p]) + np.sqrt(dx * dx + dy * dy + dz * dz)
+                if cost < best:
+                    best, best_q = cost, q
+    return best, best_q
 
 
 @njit(cache=True, nogil=True)
@@ -194,5 +304,9 @@ def warm_kernels() -> None:
     window_dijkstra.compile((i8[::1], i4[::1], i8[::1], f8[::1], i8, f8))
     window_nodes.compile((t.Array(b1, 3, "C"), i8[::1], i8[::1], i8[::1]))
     cell_centres.compile((i8[::1], i8, i8, i8, f8[::1], f8))
+    snap_cell.compile((f8[::1], f8[::1], f8, t.Array(b1, 3, "C"), i8, f8, i8,
+                       t.Array(t.uint8, 3, "C"), f8, i8))
+    ges_entry.compile((t.Array(b1, 3, "C"), i8[::1], i8[::1], i8[::1], t.float32[::1],
+                       t.float32, f8[::1], f8[::1], f8))
     bump_versions.compile((i8[::1], i8[::1], i8[::1], i8[::1], i8[::1], t.UniTuple(i8, 3),
                            t.UniTuple(i8, 3), i8[::1], i8[::1], t.uint8[::1]))

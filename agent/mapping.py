@@ -27,6 +27,7 @@ from agent.kernels import (
     VARINT_TRUNCATED,
     commit_states,
     frontier_cells,
+    hit_voxels,
     traverse,
     varint_decode,
     varint_encode,
@@ -125,6 +126,9 @@ class VoxelMap:
         """Per flat voxel: UNKNOWN with a FREE face neighbour (a frontier voxel of its GES)."""
         self._n_frontier = np.zeros(self.n_ges, np.int64)
         """Frontier voxels per GES, kept by ``_commit``."""
+        every = np.stack(np.meshgrid(*map(np.arange, self.ges_shape), indexing="ij"), axis=-1)
+        self._centres = ges_center(every, self.ges_size, self.origin, top=self.top)
+        """``ges_center`` of every GES, computed at once (elementwise: the same floats)."""
 
     # ----------------------------------------------------------------- geometry
     def _in_box_counts(self) -> np.ndarray:
@@ -160,12 +164,17 @@ class VoxelMap:
         return (int(g[0]), int(g[1]), int(g[2]))
 
     def in_grid(self, ges: Ges) -> bool:
-        return all(0 <= int(a) < n for a, n in zip(ges, self.ges_shape, strict=True))
+        a, b, c = ges
+        gx, gy, gz = self.ges_shape
+        return 0 <= int(a) < gx and 0 <= int(b) < gy and 0 <= int(c) < gz
 
     def ges_center(self, ges: Ges) -> np.ndarray:
         """Centre of the in-box part of the GES (``agent.graph.ges_center`` clipped to the voxel
         grid): the cube centre unless the box clips it, so a clipped top-layer GES keeps its
         node inside the exploration box."""
+        i, j, k = ges
+        if 0 <= i < self.ges_shape[0] and 0 <= j < self.ges_shape[1] and 0 <= k < self.ges_shape[2]:
+            return self._centres[i, j, k].copy()  # callers may keep or change it
         return ges_center(ges, self.ges_size, self.origin, top=self.top)
 
     def ges_voxel_slices(self, ges: Ges) -> tuple[slice, slice, slice]:
@@ -194,13 +203,9 @@ class VoxelMap:
         p0 = (o - self.origin) / self.voxel
         p1 = (e - self.origin) / self.voxel
         free_flat = _traverse(p0, p1, self.shape, self._flat, FREE)  # what is not free yet
-        hit_pts = e[h]
-        if hit_pts.size:  # a hit on a face lying on a voxel boundary: take the voxel behind it
-            d = hit_pts - o
-            norm = np.linalg.norm(d, axis=1, keepdims=True)
-            hit_pts = hit_pts + d / np.maximum(norm, 1e-12) * (_HIT_NUDGE * self.voxel)
-        hit_flat, inside = self.voxel_of_points(hit_pts)
-        hit_flat = hit_flat[inside]
+        # a hit on a face lying on a voxel boundary: take the voxel behind it
+        hit_flat = hit_voxels(np.ascontiguousarray(e), np.ascontiguousarray(h), o, self.origin,
+                              self.voxel, _HIT_NUDGE * self.voxel, self.shape)
         flat = np.concatenate([free_flat, hit_flat])
         obs = np.full(flat.size, FREE, np.uint8)
         obs[free_flat.size :] = OCCUPIED
@@ -319,7 +324,7 @@ class VoxelMap:
         """Merge a peer's stage, forward only; terminal stages never change. True if it moved."""
         if not self.in_grid(ges) or stage not in (UNDISCOVERED, FRONTIER, EXPLORED, INFEASIBLE):
             raise ValueError(f"bad GES {ges} or stage {stage}")
-        key = tuple(int(a) for a in ges)
+        key = (int(ges[0]), int(ges[1]), int(ges[2]))
         cur = int(self._stages[key])
         if cur in (EXPLORED, INFEASIBLE) or stage <= cur:
             return False

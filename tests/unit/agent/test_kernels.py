@@ -13,7 +13,9 @@ from agent.synthetic_maze import BOX_MAX, BOX_MIN, cast, maze_route, maze_truth,
 from tests.unit.agent.kernel_oracles import (
     ReferenceGrid,
     reference_cell_centers,
+    reference_entry,
     reference_frontier_voxels,
+    reference_hit_voxels,
     reference_lines_of_sight,
     reference_note_change,
     reference_sealed,
@@ -344,3 +346,52 @@ def test_grid_changes_bump_the_ges_versions_the_numpy_masks_bumped() -> None:
         np.testing.assert_array_equal(up._trav_version, want_trav)
         np.testing.assert_array_equal(up._link_version, want_link)
         assert not up._ges_mark.any()
+
+
+@pytest.mark.parametrize("radius", [6.0, 2.3, np.inf])  # 2.3: float32(2.3) > 2.3
+def test_ges_entries_are_the_numpy_entries_on_a_flight(radius: float) -> None:
+    """Every FRONTIER GES from the H nodes of a maze flight (and from off-node points, fields
+    that reach nothing included): the same cost bit for bit and the same cell, or none."""
+    from agent.graph import ExplorationGraph
+    from agent.update import GraphUpdater
+
+    vm = VoxelMap(MAZE.map)
+    fs = FreeSpace(vm, MAZE.free)
+    up = GraphUpdater(ExplorationGraph(), vm, fs, 0, MAZE.update)
+    found = missed = 0
+    for k, (pos, ends, hits) in enumerate(_route_scans(MAZE, 120)):
+        up.step(pos, vm.integrate(pos, ends, hits))
+        if k % 30 != 29:
+            continue
+        ids, _ = up._history_arrays()
+        fields = [up._field(int(h)) for h in ids[-3:]]
+        fields += [fs.shortest_paths(pos + [0.0, 0.0, 9.0], 6.0)]  # above the box: no source
+        for fld in fields:
+            for ges in vm.frontiers():
+                want = reference_entry(up, fld, ges, radius)
+                cost, cell = up._entry(fld, ges, radius)
+                assert (None if cell < 0 else (cost, cell)) == want
+                found, missed = found + (want is not None), missed + (want is None)
+    assert found > 50 and missed > 50
+
+
+def test_hit_voxels_are_the_numpy_hit_voxels() -> None:
+    """Hits anywhere (outside the box, on voxel faces, at the ray's origin) and rays without."""
+    from agent.kernels import hit_voxels
+    from agent.mapping import _HIT_NUDGE
+
+    vm = VoxelMap(MAZE.map)
+    rng = np.random.default_rng(8)
+    lo, hi = vm.origin - 1.0, vm.top + 1.0
+    for n in (0, 1, 50, 3000):
+        o = rng.uniform(vm.origin, vm.top)
+        e = rng.uniform(lo, hi, (n, 3))
+        e[: n // 3] = np.round(e[: n // 3] / vm.voxel) * vm.voxel  # on voxel faces
+        e[: n // 10, 0] = o[0]  # a zero component
+        if n:
+            e[-1] = o  # a zero-length ray
+        e = e.astype(np.float32).astype(np.float64)  # as the world's float32 ends arrive
+        h = rng.random(n) < 0.6
+        nudge = _HIT_NUDGE * vm.voxel
+        got = hit_voxels(e, h, o, vm.origin, vm.voxel, nudge, vm.shape)
+        np.testing.assert_array_equal(got, reference_hit_voxels(vm, o, e, h, nudge))
