@@ -21,10 +21,14 @@ import numpy as np
 
 from swarm import vecmath
 from swarm.config import BRAKE_FRACTION, WorldSettings
+from worldsim.clearance import Clearance
 from worldsim.geometry import Box, World
 
 CONTACT_EPS = 1e-3
 """Closer than this (m) to a solid counts as touching it."""
+CLEAR_SLACK = 0.05
+"""Metres beyond radius + CONTACT_EPS that a skipped contact query keeps from every solid:
+far more than any rounding in Bullet's sphere-box distance."""
 PASS_RADIUS = 0.35
 """An intermediate waypoint is passed once the UAV is this close (m) and moving toward it or
 toward the next one: it cuts corners, but a UAV still flying away from where a new path
@@ -110,10 +114,20 @@ class BulletWorld:
             pb.setCollisionFilterGroupMask(body, -1, UAV_GROUP, WORLD_GROUP,
                                            physicsClientId=self.client)
             self.uav_bodies.append(body)
+        self.clearance = Clearance(world.solids(), world.box_min, world.box_max,
+                                   uav_radius + CONTACT_EPS + CLEAR_SLACK)
+        """Where the queries below provably find nothing (most of the flight: ~8 us each)."""
 
     def contacts(self, uav: int, position: np.ndarray, margin: float = 0.0,
                  ) -> list[tuple[np.ndarray, float]]:
         """(normal pointing out of the solid, signed distance) for solids within ``margin``."""
+        if margin <= CONTACT_EPS and self.clearance.is_clear(position):
+            return []
+        return self.query(uav, position, margin)
+
+    def query(self, uav: int, position: np.ndarray, margin: float,
+              ) -> list[tuple[np.ndarray, float]]:
+        """``contacts`` as pybullet answers it, never skipped."""
         body = self.uav_bodies[uav]
         pb.resetBasePositionAndOrientation(body, position.tolist(), (0, 0, 0, 1),
                                            physicsClientId=self.client)
