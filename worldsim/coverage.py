@@ -105,22 +105,30 @@ class CoverageGrid:
 
 @njit(cache=True, nogil=True)
 def _mark_rays(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, track):
-    """Sample ray i at ``o[i] + unit[i] * min(t[j], stop[i])`` (float32, as numpy computed it),
-    mark the voxels hit unseen -> seen and, with ``track``, set bit ``owners[i]`` in
-    ``seen_by``. Returns (voxels newly seen, voxels that gained a second UAV)."""
+    """Sample ray i at ``o[i] + unit[i] * min(t[j], stop[i])`` (float32, as numpy computed it)
+    up to the first sample at ``stop[i]`` (every later one repeats it), mark the voxels hit
+    unseen -> seen and, with ``track``, set bit ``owners[i]`` in ``seen_by``. Returns (voxels
+    newly seen, voxels that gained a second UAV)."""
+    if unseen.size <= np.iinfo(np.int32).max:  # flat indices in int32: 8 to a SIMD lane
+        narrow = (np.int32(strides[0]), np.int32(strides[1]), np.int32(strides[2]))
+        return _mark(o, unit, stop, t, hi, narrow, clip, unseen, seen_by, owners, track,
+                     np.empty(t.size, np.int32))
+    return _mark(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, track,
+                 np.empty(t.size, np.int64))
+
+
+@njit(cache=True, nogil=True)
+def _mark(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, track, flats):
+    """``_mark_rays`` with ``flats`` to hold one ray's voxel indices: computing them all
+    first, in a loop without branches, lets the compiler vectorize it."""
     new = 0
     multi = 0
-    zero = np.float32(0.0)
     for i in range(o.shape[0]):
         bit = np.uint64(1) << np.uint64(owners[i])
-        for j in range(t.size):
-            tj = min(t[j], stop[i])
-            flat = 0
-            for c in range(3):
-                f = unit[i, c] * tj + o[i, c]
-                if clip:
-                    f = min(max(f, zero), hi[c])
-                flat += int(f) * strides[c]
+        n = min(np.searchsorted(t, stop[i]) + 1, t.size)  # up to the first t[j] >= stop[i]
+        _ray_voxels(o, unit, i, t, stop[i], n, hi, strides, clip, flats)
+        for j in range(n):
+            flat = flats[j]
             # A sample repeating the voxel before it finds it seen (and its bit set), so it
             # changes nothing; testing for repeats first cost more than it saved: whether a
             # sample crosses into a new voxel is a coin toss the branch predictor loses.
@@ -138,9 +146,29 @@ def _mark_rays(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, tra
             elif unseen[flat]:
                 unseen[flat] = False
                 new += 1
-            if t[j] >= stop[i]:
-                break  # every later sample is this one again
     return new, multi
+
+
+@njit(cache=True, nogil=True)
+def _ray_voxels(o, unit, i, t, stop, n, hi, strides, clip, flats):
+    """Flat voxel indices of ray i's first ``n`` samples into ``flats``. A coordinate is at
+    most a few thousand voxels, so truncating it to int32 is int()'s truncation."""
+    zero = np.float32(0.0)
+    s0, s1, s2 = strides
+    o0, o1, o2 = o[i, 0], o[i, 1], o[i, 2]
+    u0, u1, u2 = unit[i, 0], unit[i, 1], unit[i, 2]
+    if clip:
+        h0, h1, h2 = hi[0], hi[1], hi[2]
+        for j in range(n):
+            tj = min(t[j], stop)
+            flats[j] = (np.int32(min(max(u0 * tj + o0, zero), h0)) * s0
+                        + np.int32(min(max(u1 * tj + o1, zero), h1)) * s1
+                        + np.int32(min(max(u2 * tj + o2, zero), h2)) * s2)
+    else:
+        for j in range(n):
+            tj = min(t[j], stop)
+            flats[j] = (np.int32(u0 * tj + o0) * s0 + np.int32(u1 * tj + o1) * s1
+                        + np.int32(u2 * tj + o2) * s2)
 
 
 def _bit_array(uavs: int, size: int) -> np.ndarray | None:

@@ -57,3 +57,24 @@ def test_marking_rays_that_leave_the_box_and_rays_without_owners() -> None:
         assert grid.mark(origins, ends, owners) == ref.mark(origins, ends, owners)
         _same(grid, ref)
     assert grid.seen_count > 0
+
+
+def test_int64_voxel_indices_of_huge_grids_mark_the_same(monkeypatch) -> None:
+    """Grids past int32's range index voxels in int64 (too big to test as they are)."""
+    from worldsim import coverage
+
+    def wide(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, track):
+        return coverage._mark(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners,
+                              track, np.empty(t.size, np.int64))
+
+    world = load_world("small")
+    narrow = CoverageGrid(world, 0.1, 4.0, uavs=2)
+    grid = CoverageGrid(world, 0.1, 4.0, uavs=2)
+    rng = np.random.default_rng(4)
+    origins = rng.uniform(world.box_min - 1, world.box_max + 1, (2000, 3))
+    ends = origins + rng.normal(size=(2000, 3)) * rng.uniform(0, 4, (2000, 1))
+    owners = rng.integers(0, 2, 2000)
+    expected = narrow.mark(origins, ends, owners)
+    monkeypatch.setattr(coverage, "_mark_rays", wide)
+    assert grid.mark(origins, ends, owners) == expected > 0
+    _same(grid, narrow)
