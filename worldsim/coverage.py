@@ -47,6 +47,11 @@ class CoverageGrid:
         self._t = np.arange(0, n + 1, dtype=np.float32) * np.float32(step / voxel)
 
     @property
+    def samples_per_ray(self) -> int:
+        """The most samples ``mark`` takes of one ray (``most_new`` counts no more)."""
+        return int(self._t.size)
+
+    @property
     def fraction(self) -> float:
         return self.seen_count / self.free_count if self.free_count else 1.0
 

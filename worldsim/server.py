@@ -154,7 +154,7 @@ class WorldServer:
         scans = self.sim.scan(self.agents if self.sim.senses_now() else [])
         poses = self.sim.poses()
         self._send([(self.keys.poses, poses)])
-        if self.sim.coverage_bound() >= self.run.goal:
+        if self.sim.may_reach(self.run.goal):
             self.sim.cover()
         return scans, poses
 

@@ -103,6 +103,15 @@ class Simulation:
         most = sum(c.most_new(origins, ends) for origins, ends, _ in self._uncovered)
         return (c.seen_count + most) / c.free_count if c.free_count else 1.0
 
+    def may_reach(self, goal: float) -> bool:
+        """``coverage_bound() >= goal``, most often decided by a looser bound that needs no
+        ray's length: no ray adds more than its samples (the tight bound is never above it)."""
+        c = self.coverage
+        unseen = c.free_count - c.seen_count
+        most = sum(min(len(ends) * c.samples_per_ray, unseen) for _, ends, _ in self._uncovered)
+        loose = (c.seen_count + most) / c.free_count if c.free_count else 1.0
+        return loose >= goal and self.coverage_bound() >= goal
+
     def command(self, uav: int, path: np.ndarray) -> None:
         self.uavs[uav].command(path)
 

@@ -127,7 +127,7 @@ def _tick(sim: Simulation, script: Wanderer, bus: Bus, keys: Keys, log: logs.Mca
     poses = sim.poses()
     bus.publish(keys.poses, poses)
     clock.lap("publishing")
-    if sim.coverage_bound() >= RunSettings().goal:  # as the server does
+    if sim.may_reach(RunSettings().goal):  # as the server does
         sim.cover()
     clock.lap("coverage")
     tick = wire.Tick(run="bench", k=sim.k, t=sim.t, agents=live,

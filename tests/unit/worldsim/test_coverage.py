@@ -103,3 +103,19 @@ def test_sweep_covers_the_small_world_monotonically_to_100_percent() -> None:
     assert t95 is not None and 0 < t95 < curve[-1][0]
     assert first_time(curve, 1.01) is None
     sim.close()
+
+
+def test_may_reach_decides_as_the_coverage_bound_does() -> None:
+    sim = Simulation(load_world("small"), S, 2)
+    sim.command(0, np.array(sweep_path(1.25)))
+    decided = set()
+    for _ in range(300):
+        if sim.senses_now():
+            sim.scan([0, 1])
+            bound = sim.coverage_bound()
+            for goal in (0.0, 0.3, 0.6, 0.9, 0.95, bound, np.nextafter(bound, 2.0)):
+                assert sim.may_reach(goal) == (bound >= goal)
+                decided.add(bound >= goal)
+            sim.cover()
+        sim.step()
+    assert decided == {True, False}
