@@ -74,19 +74,15 @@ class CoverageGrid:
         ``owners[i]`` is the UAV that cast ray i; it feeds the overlap count (when enabled)."""
         if len(ends) == 0:
             return 0
-        o = (np.asarray(origins, dtype=np.float32) - self._origin) / np.float32(self.voxel)
-        e = (np.asarray(ends, dtype=np.float32) - self._origin) / np.float32(self.voxel)
-        vec = e - o
-        length = np.sqrt(np.einsum("ij,ij->i", vec, vec))
-        unit = vec / np.maximum(length, np.float32(1e-6))[:, None]
-        # Samples lie between the ends, so rays with both ends in the grid need no clipping.
-        clip = not bool(np.all((e >= 0) & (e <= self._hi)) and np.all((o >= 0) & (o <= self._hi)))
-        stop = np.maximum(length - np.float32(1e-3), 0)  # just short of a hit on a surface
+        # float64 in (float32 ends widen exactly): the kernel rounds to float32 as numpy did.
+        # C-contiguous and writable: the one array type warm_kernels compiles for.
+        starts = np.require(np.broadcast_to(origins, np.shape(ends)), np.float64, "CW")
+        stops = np.require(ends, np.float64, "CW")
         track = owners is not None and self._seen_by is not None
         bits = self._seen_by if track else np.zeros(1, np.uint8)
-        who = np.asarray(owners, np.int64) if track else np.zeros(len(o), np.int64)
-        new, multi = _mark_rays(o, unit, stop, self._t, self._hi, self._strides, clip,
-                                self._unseen, bits, who, track)
+        who = np.asarray(owners, np.int64) if track else np.zeros(len(ends), np.int64)
+        new, multi = _mark_rays(starts, stops, self._origin, np.float32(self.voxel), self._t,
+                                self._hi, self._strides, self._unseen, bits, who, track)
         self.seen_count += new
         self.multi_count += multi
         return new
@@ -109,11 +105,15 @@ class CoverageGrid:
 
 
 @njit(cache=True, nogil=True)
-def _mark_rays(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, track):
-    """Sample ray i at ``o[i] + unit[i] * min(t[j], stop[i])`` (float32, as numpy computed it)
-    up to the first sample at ``stop[i]`` (every later one repeats it), mark the voxels hit
-    unseen -> seen and, with ``track``, set bit ``owners[i]`` in ``seen_by``. Returns (voxels
-    newly seen, voxels that gained a second UAV)."""
+def _mark_rays(origins, ends, lo, voxel, t, hi, strides, unseen, seen_by, owners, track):
+    """Mark the rays ``origins[i] -> ends[i]`` (metres): each in grid units (float32), its
+    unit vector and where it stops, as ``_rays`` works them out, then ``_mark``. Returns
+    (voxels newly seen, voxels that gained a second UAV)."""
+    o = _grid_units(origins, lo, voxel)
+    e = _grid_units(ends, lo, voxel)
+    # Samples lie between the ends, so rays with both ends in the grid need no clipping.
+    clip = not (_within(e, hi) and _within(o, hi))
+    unit, stop = _rays(o, e)
     if unseen.size <= np.iinfo(np.int32).max:  # flat indices in int32: 8 to a SIMD lane
         narrow = (np.int32(strides[0]), np.int32(strides[1]), np.int32(strides[2]))
         return _mark(o, unit, stop, t, hi, narrow, clip, unseen, seen_by, owners, track,
@@ -123,9 +123,48 @@ def _mark_rays(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, tra
 
 
 @njit(cache=True, nogil=True)
+def _grid_units(points, lo, voxel):
+    """``(points as float32 - lo) / voxel``, elementwise in float32 (numpy's rounding)."""
+    out = np.empty(points.shape, np.float32)
+    for i in range(points.shape[0]):
+        for c in range(3):
+            out[i, c] = (np.float32(points[i, c]) - lo[c]) / voxel
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _within(p, hi):
+    """Whether every point lies in [0, hi] (False for NaN, as numpy's comparisons)."""
+    for i in range(p.shape[0]):
+        for c in range(3):
+            if not (p[i, c] >= 0 and p[i, c] <= hi[c]):
+                return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _rays(o, e):
+    """Unit vectors from ``o`` to ``e`` and each ray's stop just short of its end (a hit on a
+    surface), in float32. The squared length sums left to right: numpy's einsum does so
+    for three components (a test checks it), and so rounds the same."""
+    n = o.shape[0]
+    unit = np.empty((n, 3), np.float32)
+    stop = np.empty(n, np.float32)
+    for i in range(n):
+        v0, v1, v2 = e[i, 0] - o[i, 0], e[i, 1] - o[i, 1], e[i, 2] - o[i, 2]
+        length = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        d = max(length, np.float32(1e-6))
+        unit[i, 0], unit[i, 1], unit[i, 2] = v0 / d, v1 / d, v2 / d
+        stop[i] = max(length - np.float32(1e-3), np.float32(0.0))
+    return unit, stop
+
+
+@njit(cache=True, nogil=True)
 def _mark(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, track, flats):
-    """``_mark_rays`` with ``flats`` to hold one ray's voxel indices: computing them all
-    first, in a loop without branches, lets the compiler vectorize it."""
+    """Sample ray i at ``o[i] + unit[i] * min(t[j], stop[i])`` up to the first sample at
+    ``stop[i]`` (every later one repeats it), mark the voxels hit unseen -> seen and, with
+    ``track``, set bit ``owners[i]`` in ``seen_by``. ``flats`` holds one ray's voxel indices:
+    computing them all first, in a loop without branches, lets the compiler vectorize it."""
     new = 0
     multi = 0
     for i in range(o.shape[0]):
@@ -199,8 +238,7 @@ def warm_kernels() -> None:
     with the overlap bits of up to 8 and up to 16 UAVs (launch/kernel_cache.py)."""
     from numba import types as t
 
-    f4, i8, b1 = t.float32, t.int64, t.boolean
-    for origins in (f4[::1, :], f4[:, ::1]):
-        for bits in (t.uint8, t.uint16):
-            _mark_rays.compile((origins, f4[:, ::1], f4[::1], f4[::1], f4[::1],
-                                t.UniTuple(i8, 3), b1, b1[::1], bits[::1], i8[::1], b1))
+    f4, f8, i8, b1 = t.float32, t.float64, t.int64, t.boolean
+    for bits in (t.uint8, t.uint16):
+        _mark_rays.compile((f8[:, ::1], f8[:, ::1], f4[::1], f4, f4[::1], f4[::1],
+                            t.UniTuple(i8, 3), b1[::1], bits[::1], i8[::1], b1))

@@ -63,7 +63,10 @@ def test_int64_voxel_indices_of_huge_grids_mark_the_same(monkeypatch) -> None:
     """Grids past int32's range index voxels in int64 (too big to test as they are)."""
     from worldsim import coverage
 
-    def wide(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, track):
+    def wide(origins, ends, lo, voxel, t, hi, strides, unseen, seen_by, owners, track):
+        o, e = coverage._grid_units(origins, lo, voxel), coverage._grid_units(ends, lo, voxel)
+        clip = not (coverage._within(e, hi) and coverage._within(o, hi))
+        unit, stop = coverage._rays(o, e)
         return coverage._mark(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners,
                               track, np.empty(t.size, np.int64))
 
@@ -78,3 +81,28 @@ def test_int64_voxel_indices_of_huge_grids_mark_the_same(monkeypatch) -> None:
     monkeypatch.setattr(coverage, "_mark_rays", wide)
     assert grid.mark(origins, ends, owners) == expected > 0
     _same(grid, narrow)
+
+
+def test_the_kernels_rays_round_as_numpy_did() -> None:
+    """Grid units, unit vectors and stops as the numpy code before the kernel worked them
+    out, bit for bit (its einsum summed x*x + y*y + z*z left to right in float32; a fused or
+    wider sum would differ in about a quarter of these rays)."""
+    from worldsim import coverage
+
+    rng = np.random.default_rng(2)
+    lo, voxel = np.array([-0.1, -0.1, -0.1], np.float32), np.float32(0.1)
+    origins = rng.uniform(0, 60, (200_000, 3))
+    ends = (origins + rng.normal(size=origins.shape) * 3).astype(np.float32)
+    o = (origins.astype(np.float32) - lo) / voxel
+    e = (ends - lo) / voxel
+    vec = e - o
+    length = np.sqrt(np.einsum("ij,ij->i", vec, vec))
+    ko, ke = coverage._grid_units(origins, lo, voxel), coverage._grid_units(ends.astype(float),
+                                                                             lo, voxel)
+    unit, stop = coverage._rays(ko, ke)
+    np.testing.assert_array_equal(ko, o)
+    np.testing.assert_array_equal(ke, e)
+    np.testing.assert_array_equal(unit, vec / np.maximum(length, np.float32(1e-6))[:, None])
+    np.testing.assert_array_equal(stop, np.maximum(length - np.float32(1e-3), 0))
+    hi = np.array([605, 605, 605], np.float32)  # origins reach 601: ends leave it
+    assert coverage._within(ko, hi) and not coverage._within(ke, hi)
