@@ -98,6 +98,12 @@ class CoverageGrid:
         samples = np.minimum(np.floor(halves) + 3, self._t.size)
         return int(min(samples.sum(), self.free_count - self.seen_count))
 
+    def unseen_columns(self) -> np.ndarray:
+        """Per (x, y) column, how many free voxels are not seen yet: (nx, ny) uint16 (one
+        pass over the grid; padding and solids are never unseen, so they add nothing)."""
+        unseen = self._unseen.reshape(self.shape).view(np.uint8)
+        return np.add.reduce(unseen, axis=2, dtype=np.uint16)[1:-1, 1:-1]
+
     def seen_grid(self) -> np.ndarray:
         """Bool (nx, ny, nz) of free voxels seen so far (for tests and pictures)."""
         unseen = self._unseen.reshape(self.shape)[1:-1, 1:-1, 1:-1]

@@ -79,19 +79,20 @@ class CoverageMap:
         self.grid = grid
         self.block = max(1, int(round(COVERAGE_CELL / grid.voxel)))
         free = world.free_grid(grid.voxel)
-        self._free = self._columns(free)
+        self._free_columns = np.add.reduce(free.view(np.uint8), axis=2, dtype=np.uint16)
+        self._free = self._blocks(self._free_columns)
 
-    def _columns(self, voxels: np.ndarray) -> np.ndarray:
-        """Count per column block (nx', ny') of a bool (nx, ny, nz) grid."""
+    def _blocks(self, column: np.ndarray) -> np.ndarray:
+        """Sum per column block (nx', ny') of per-column counts (nx, ny)."""
         b = self.block
-        nx, ny = voxels.shape[:2]
+        nx, ny = column.shape
         px, py = -nx % b, -ny % b
-        column = np.add.reduce(voxels.view(np.uint8), axis=2, dtype=np.uint16)  # 3x sum()
         v = np.pad(column.astype(np.int64), ((0, px), (0, py)))
         return v.reshape(v.shape[0] // b, b, v.shape[1] // b, b).sum(axis=(1, 3))
 
     def record(self, t: float) -> dict[str, Any]:
-        seen = self._columns(self.grid.seen_grid())
+        # seen = free - unseen, column by column: one pass over the grid, not three
+        seen = self._blocks(self._free_columns.astype(np.int64) - self.grid.unseen_columns())
         pct = np.where(self._free > 0, 100 * seen / np.maximum(self._free, 1), 0)
         cols, rows = pct.shape  # x, y: a Grid's rows run along y, its columns along x
         data = np.ascontiguousarray(pct.T.round().astype(np.uint8)).tobytes()
