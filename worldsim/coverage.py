@@ -76,8 +76,8 @@ class CoverageGrid:
             return 0
         # float64 in (float32 ends widen exactly): the kernel rounds to float32 as numpy did.
         # C-contiguous and writable: the one array type warm_kernels compiles for.
-        starts = np.require(np.broadcast_to(origins, np.shape(ends)), np.float64, "CW")
-        stops = np.require(ends, np.float64, "CW")
+        starts = np.require(np.broadcast_to(origins, np.shape(ends)), np.float64, ("C", "W"))
+        stops = np.require(ends, np.float64, ("C", "W"))
         track = owners is not None and self._seen_by is not None
         bits = self._seen_by if track else np.zeros(1, np.uint8)
         who = np.asarray(owners, np.int64) if track else np.zeros(len(ends), np.int64)
