@@ -39,13 +39,15 @@ class Clearance:
 
     def is_clear(self, p: np.ndarray) -> bool:
         """Whether every solid is farther than ``reach`` from the point ``p``."""
+        return self.is_clear_at(float(p[0]), float(p[1]), float(p[2]))
+
+    def is_clear_at(self, x: float, y: float, z: float) -> bool:
+        """``is_clear`` of the point (x, y, z)."""
         lo, h, n = self._lo, self.cell, self.shape
-        i = math.floor((float(p[0]) - lo[0]) / h)
-        j = math.floor((float(p[1]) - lo[1]) / h)
-        k = math.floor((float(p[2]) - lo[2]) / h)
-        if not (0 <= i < n[0] and 0 <= j < n[1] and 0 <= k < n[2]):
+        u, v, w = (x - lo[0]) / h, (y - lo[1]) / h, (z - lo[2]) / h
+        if not (0.0 <= u < n[0] and 0.0 <= v < n[1] and 0.0 <= w < n[2]):  # NaN too
             return False
-        return bool(self.clear[i, j, k])
+        return bool(self.clear[int(u), int(v), int(w)])  # int() floors what is >= 0
 
 
 def box_distance(box: Box, points: np.ndarray) -> np.ndarray:

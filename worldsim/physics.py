@@ -265,12 +265,26 @@ class Motion:
         n_sub = max(1, math.ceil(speed * self.s.dt / self.max_sub))
         hit = False
         for _ in range(n_sub):
-            start = m.position
-            pos, hit_now = self._resolve(m, start + m.velocity * (self.s.dt / n_sub))
-            hit |= hit_now
-            m.distance += vecmath.norm(pos - start)
-            m.position = pos
+            hit |= self._sub_step(m, self.s.dt / n_sub)
         return self._contact_onset(m, hit)
+
+    def _sub_step(self, m: UavMotion, h: float) -> bool:
+        """Move for ``h`` s along the velocity, out of any solid entered; whether one was
+        touched. Clear of every solid, in Python floats: numpy's elementwise roundings, and
+        vecmath.norm's sum, at a fifth of the cost of 3-element arrays."""
+        x, y, z = m.position.tolist()
+        vx, vy, vz = m.velocity.tolist()
+        px, py, pz = x + vx * h, y + vy * h, z + vz * h
+        if self.bullet.clearance.is_clear_at(px, py, pz):  # _resolve would find no contact
+            dx, dy, dz = px - x, py - y, pz - z
+            m.distance += math.sqrt(dx * dx + dy * dy + dz * dz)
+            m.position = np.array((px, py, pz))
+            return False
+        start = m.position
+        pos, hit = self._resolve(m, np.array((px, py, pz)))
+        m.distance += vecmath.norm(pos - start)
+        m.position = pos
+        return hit
 
     def _resolve(self, m: UavMotion, pos: np.ndarray) -> tuple[np.ndarray, bool]:
         """Push ``pos`` out of every solid it entered; cancel the velocity into them."""

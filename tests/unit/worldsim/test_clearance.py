@@ -85,6 +85,8 @@ def test_outside_the_grid_nothing_is_clear() -> None:
     grid = Clearance(YAWED.solids(), YAWED.box_min, YAWED.box_max, 0.3)
     assert not grid.is_clear(np.array([-5.0, 1.0, 1.0]))
     assert not grid.is_clear(np.array([1.0, 1.0, 50.0]))
+    assert not grid.is_clear(np.array([1.0, np.nan, 1.0]))
+    assert not grid.is_clear(np.array([np.inf, 1.0, 1.0]))
 
 
 def _same(a: list[tuple[np.ndarray, float]], b: list[tuple[np.ndarray, float]]) -> bool:
