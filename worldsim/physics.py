@@ -14,6 +14,7 @@ import ctypes
 import math
 import os
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
 
@@ -175,70 +176,97 @@ def clamp(x: float, lo: float, hi: float) -> float:
     return min(max(x, lo), hi)
 
 
-def turn_speed(max_speed: float, a: np.ndarray, b: np.ndarray) -> float:
+Vec3 = tuple[float, float, float]
+
+
+def _sub(a: Sequence[float], b: Sequence[float]) -> Vec3:
+    return a[0] - b[0], a[1] - b[1], a[2] - b[2]
+
+
+def _norm(a: Sequence[float]) -> float:
+    """vecmath.norm of a 3-vector: the same sum, left to right."""
+    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+def _dot(a: Sequence[float], b: Sequence[float]) -> float:
+    """vecmath.dot of 3-vectors: the same sum, from 0.0 (so -0.0 products sum as there)."""
+    return 0.0 + a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _scale(a: Sequence[float], k: float) -> Vec3:
+    return a[0] * k, a[1] * k, a[2] * k
+
+
+def turn_speed(max_speed: float, a: Sequence[float], b: Sequence[float]) -> float:
     """Speed allowed at a waypoint where the path turns from direction a to b."""
-    na, nb = vecmath.norm(a), vecmath.norm(b)
+    na, nb = _norm(a), _norm(b)
     if na < 1e-9 or nb < 1e-9:
         return 0.0
-    cos = clamp(vecmath.dot(a, b) / (na * nb), -1.0, 1.0)
+    cos = clamp(_dot(a, b) / (na * nb), -1.0, 1.0)
     return max_speed * ((1.0 + cos) / 2.0) ** 2
 
 
-def passes(m: UavMotion) -> bool:
-    """Whether the UAV is done with its intermediate waypoint: on it, or near it and moving
-    toward it or toward the next one."""
-    to = m.path[m.target] - m.position
-    here = vecmath.norm(to)
+def passes(m: UavMotion, pos: Sequence[float], vel: Sequence[float]) -> bool:
+    """Whether the UAV (at ``pos``, moving at ``vel``) is done with its intermediate
+    waypoint: on it, or near it and moving toward it or toward the next one."""
+    to = _sub(m.path[m.target].tolist(), pos)
+    here = _norm(to)
     if here >= PASS_RADIUS:
         return False
-    return here < 1e-6 or vecmath.dot(m.velocity, to) >= 0.0 or \
-        vecmath.dot(m.velocity, m.path[m.target + 1] - m.position) >= 0.0
+    return here < 1e-6 or _dot(vel, to) >= 0.0 or \
+        _dot(vel, _sub(m.path[m.target + 1].tolist(), pos)) >= 0.0
 
 
-def desired_velocity(m: UavMotion, s: WorldSettings) -> np.ndarray:
-    """The velocity the UAV wants now: toward its waypoint, braking for turns and the end."""
+def desired_velocity(m: UavMotion, s: WorldSettings) -> Vec3:
+    """The velocity the UAV wants now: toward its waypoint, braking for turns and the end.
+
+    In Python floats, as all of one tick's motion: numpy's elementwise roundings and
+    vecmath's sums, at a fraction of the cost of 3-element arrays."""
     path = m.path
-    while m.target < len(path) - 1 and passes(m):
+    pos, vel = m.position.tolist(), m.velocity.tolist()
+    while m.target < len(path) - 1 and passes(m, pos, vel):
         m.target += 1
     if m.target >= len(path):
-        return np.zeros(3)
-    to = path[m.target] - m.position
-    dist = vecmath.norm(to)
+        return 0.0, 0.0, 0.0
+    here = path[m.target].tolist()
+    to = _sub(here, pos)
+    dist = _norm(to)
     last = m.target == len(path) - 1
     if last and dist < ARRIVE_EPS:
-        return np.zeros(3)
-    v_end = 0.0 if last else turn_speed(s.max_speed, to, path[m.target + 1] - path[m.target])
+        return 0.0, 0.0, 0.0
+    v_end = 0.0 if last else turn_speed(s.max_speed, to, _sub(path[m.target + 1].tolist(), here))
     brake = BRAKE_FRACTION * s.max_accel
     speed = min(s.max_speed, math.sqrt(v_end**2 + 2.0 * brake * max(0.0, dist - ARRIVE_EPS)))
     if last:
         speed = min(speed, dist / s.dt)
-    return to / dist * speed
+    return to[0] / dist * speed, to[1] / dist * speed, to[2] / dist * speed
 
 
-def limit_velocity(v: np.ndarray, want: np.ndarray, s: WorldSettings) -> np.ndarray:
+def limit_velocity(v: Sequence[float], want: Sequence[float], s: WorldSettings) -> Vec3:
     """One tick of acceleration toward ``want``, at most max_accel * dt in all.
 
     The budget goes first to cancelling velocity across the wanted direction, so a UAV
     leaving a waypoint does not drift past it (into a floor, a ceiling or a door frame).
     """
     budget = s.max_accel * s.dt
-    speed_want = vecmath.norm(want)
+    speed_want = _norm(want)
     if speed_want < 1e-9:
-        dv = -v
-        n = vecmath.norm(dv)
-        return v + (dv * (budget / n) if n > budget else dv)
-    d = want / speed_want
-    par = vecmath.dot(v, d)
-    perp = v - par * d
-    n_perp = vecmath.norm(perp)
+        dv = (-v[0], -v[1], -v[2])
+        n = _norm(dv)
+        step = _scale(dv, budget / n) if n > budget else dv
+        return v[0] + step[0], v[1] + step[1], v[2] + step[2]
+    d = (want[0] / speed_want, want[1] / speed_want, want[2] / speed_want)
+    par = _dot(v, d)
+    perp = _sub(v, _scale(d, par))
+    n_perp = _norm(perp)
     fix = min(n_perp, budget)
     if n_perp > 0:
-        perp = perp * (1.0 - fix / n_perp)
+        perp = _scale(perp, 1.0 - fix / n_perp)
     rest = math.sqrt(max(0.0, budget**2 - fix**2))
     par += clamp(speed_want - par, -rest, rest)
-    v = par * d + perp
-    speed = vecmath.norm(v)
-    return v * (s.max_speed / speed) if speed > s.max_speed else v
+    out = (par * d[0] + perp[0], par * d[1] + perp[1], par * d[2] + perp[2])
+    speed = _norm(out)
+    return _scale(out, s.max_speed / speed) if speed > s.max_speed else out
 
 
 class Motion:
@@ -254,14 +282,15 @@ class Motion:
         if m.lost:
             m.velocity = np.zeros(3)
             return False
-        m.velocity = limit_velocity(m.velocity, desired_velocity(m, self.s), self.s)
-        speed = vecmath.norm(m.velocity)
+        v = limit_velocity(m.velocity.tolist(), desired_velocity(m, self.s), self.s)
+        speed = _norm(v)
         if speed < 1e-9:
             m.velocity = np.zeros(3)
             touching = bool(self.bullet.contacts(m.uav, m.position, CONTACT_EPS))
             return self._contact_onset(m, touching)
+        m.velocity = np.array(v)
         if speed > 0.05:
-            m.yaw = math.atan2(m.velocity[1], m.velocity[0])
+            m.yaw = math.atan2(v[1], v[0])
         n_sub = max(1, math.ceil(speed * self.s.dt / self.max_sub))
         hit = False
         for _ in range(n_sub):
