@@ -36,6 +36,9 @@ _ALLOWED_DTYPES = frozenset(
 _MAX_NDIM = 4
 _DTYPES = {np.dtype(name).str: np.dtype(name) for name in _ALLOWED_DTYPES}
 """The allowed dtypes by the strings encode writes (np.dtype() of a string costs ~1 us)."""
+_NAME_ALLOWED: dict[np.dtype, bool] = {}
+"""Whether a dtype's name is allowed, by dtype (numpy works a dtype's name out in Python,
+~2 us a time; a dtype hashes in ~0.1)."""
 
 Vec3 = tuple[float, float, float]
 
@@ -443,7 +446,7 @@ def _pack_default(obj: Any) -> Any:
     1), a numpy scalar (its Python value). Lists, tuples, dicts and Python scalars (their
     subclasses too) msgpack packs in C, as arrays, maps and scalars."""
     if isinstance(obj, np.ndarray):
-        if obj.dtype.name not in _ALLOWED_DTYPES:
+        if not _allowed(obj.dtype):
             raise WireError(f"dtype {obj.dtype} is not allowed on the wire")
         arr = np.ascontiguousarray(obj)
         inner = msgpack.packb([arr.dtype.str, list(arr.shape), arr.tobytes()], use_bin_type=True)
@@ -455,17 +458,27 @@ def _pack_default(obj: Any) -> Any:
     raise WireError(f"cannot encode a {type(obj).__name__}")
 
 
+def _allowed(dtype: np.dtype) -> bool:
+    """``dtype.name in _ALLOWED_DTYPES``, remembered per dtype (of the arrays this process
+    encodes: a few)."""
+    ok = _NAME_ALLOWED.get(dtype)
+    if ok is None:
+        ok = _NAME_ALLOWED[dtype] = dtype.name in _ALLOWED_DTYPES
+    return ok
+
+
 def _unpack_ext(code: int, data: bytes) -> Any:
     if code != _ND_EXT:
         raise WireError(f"unknown ext type {code}")
     try:
         dtype_str, shape, raw = msgpack.unpackb(data, raw=False)
         dtype = _DTYPES.get(dtype_str) if type(dtype_str) is str else None
+        known = dtype is not None  # one of the allowed: its name is
         if dtype is None:
             dtype = np.dtype(dtype_str)
     except Exception as exc:  # noqa: BLE001
         raise WireError(f"bad array header: {exc}") from exc
-    if dtype.name not in _ALLOWED_DTYPES or not isinstance(raw, bytes):
+    if not (known or dtype.name in _ALLOWED_DTYPES) or not isinstance(raw, bytes):
         raise WireError(f"array dtype {dtype_str!r} not allowed")
     if (not isinstance(shape, list) or len(shape) > _MAX_NDIM
             or not all(isinstance(n, int) and 0 <= n <= MAX_MESSAGE_BYTES for n in shape)):
