@@ -33,6 +33,7 @@ class CoverageGrid:
         self._unseen = padded.ravel()
         """True for free voxels not seen yet."""
         self.free_count = int(np.count_nonzero(free))
+        self._seen_columns = np.zeros(self.shape[0] * self.shape[1], dtype=np.int32)
         self.seen_count = 0
         self.multi_count = 0
         """Free voxels seen by at least two UAVs (counted only with ``uavs > 0``)."""
@@ -82,7 +83,8 @@ class CoverageGrid:
         bits = self._seen_by if track else np.zeros(1, np.uint8)
         who = np.asarray(owners, np.int64) if track else np.zeros(len(ends), np.int64)
         new, multi = _mark_rays(starts, stops, self._origin, np.float32(self.voxel), self._t,
-                                self._hi, self._strides, self._unseen, bits, who, track)
+                                self._hi, self._strides, self._unseen, self._seen_columns, bits,
+                                who, track)
         self.seen_count += new
         self.multi_count += multi
         return new
@@ -98,11 +100,10 @@ class CoverageGrid:
         samples = np.minimum(np.floor(halves) + 3, self._t.size)
         return int(min(samples.sum(), self.free_count - self.seen_count))
 
-    def unseen_columns(self) -> np.ndarray:
-        """Per (x, y) column, how many free voxels are not seen yet: (nx, ny) uint16 (one
-        pass over the grid; padding and solids are never unseen, so they add nothing)."""
-        unseen = self._unseen.reshape(self.shape).view(np.uint8)
-        return np.add.reduce(unseen, axis=2, dtype=np.uint16)[1:-1, 1:-1]
+    def seen_columns(self) -> np.ndarray:
+        """Per (x, y) column, how many of its free voxels are seen: (nx, ny) int32, counted
+        as they are marked."""
+        return self._seen_columns.reshape(self.shape[:2])[1:-1, 1:-1]
 
     def seen_grid(self) -> np.ndarray:
         """Bool (nx, ny, nz) of free voxels seen so far (for tests and pictures)."""
@@ -111,7 +112,8 @@ class CoverageGrid:
 
 
 @njit(cache=True, nogil=True)
-def _mark_rays(origins, ends, lo, voxel, t, hi, strides, unseen, seen_by, owners, track):
+def _mark_rays(origins, ends, lo, voxel, t, hi, strides, unseen, columns, seen_by, owners,
+               track):
     """Mark the rays ``origins[i] -> ends[i]`` (metres): each in grid units (float32), its
     unit vector and where it stops, as ``_rays`` works them out, then ``_mark``. Returns
     (voxels newly seen, voxels that gained a second UAV)."""
@@ -122,9 +124,9 @@ def _mark_rays(origins, ends, lo, voxel, t, hi, strides, unseen, seen_by, owners
     unit, stop = _rays(o, e)
     if unseen.size <= np.iinfo(np.int32).max:  # flat indices in int32: 8 to a SIMD lane
         narrow = (np.int32(strides[0]), np.int32(strides[1]), np.int32(strides[2]))
-        return _mark(o, unit, stop, t, hi, narrow, clip, unseen, seen_by, owners, track,
-                     np.empty(t.size, np.int32))
-    return _mark(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, track,
+        return _mark(o, unit, stop, t, hi, narrow, clip, unseen, columns, seen_by, owners,
+                     track, np.empty(t.size, np.int32))
+    return _mark(o, unit, stop, t, hi, strides, clip, unseen, columns, seen_by, owners, track,
                  np.empty(t.size, np.int64))
 
 
@@ -166,11 +168,13 @@ def _rays(o, e):
 
 
 @njit(cache=True, nogil=True)
-def _mark(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, track, flats):
+def _mark(o, unit, stop, t, hi, strides, clip, unseen, columns, seen_by, owners, track, flats):
     """Sample ray i at ``o[i] + unit[i] * min(t[j], stop[i])`` up to the first sample at
     ``stop[i]`` (every later one repeats it), mark the voxels hit unseen -> seen and, with
-    ``track``, set bit ``owners[i]`` in ``seen_by``. ``flats`` holds one ray's voxel indices:
-    computing them all first, in a loop without branches, lets the compiler vectorize it."""
+    ``track``, set bit ``owners[i]`` in ``seen_by``, and count each newly seen voxel in
+    ``columns`` at its (x, y) column (``flat // strides[1]``: a column holds strides[1]
+    voxels). ``flats`` holds one ray's voxel indices: computing them all first, in a loop
+    without branches, lets the compiler vectorize it."""
     new = 0
     multi = 0
     for i in range(o.shape[0]):
@@ -189,12 +193,14 @@ def _mark(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, track, f
                 if prev & bit == 0:
                     if unseen[flat]:
                         unseen[flat] = False
+                        columns[flat // strides[1]] += 1
                         new += 1
                     if prev != 0 and prev & (prev - np.uint64(1)) == 0:
                         multi += 1
                     seen_by[flat] = prev | bit
             elif unseen[flat]:
                 unseen[flat] = False
+                columns[flat // strides[1]] += 1
                 new += 1
     return new, multi
 
@@ -247,4 +253,4 @@ def warm_kernels() -> None:
     f4, f8, i8, b1 = t.float32, t.float64, t.int64, t.boolean
     for bits in (t.uint8, t.uint16):
         _mark_rays.compile((f8[:, ::1], f8[:, ::1], f4[::1], f4, f4[::1], f4[::1],
-                            t.UniTuple(i8, 3), b1[::1], bits[::1], i8[::1], b1))
+                            t.UniTuple(i8, 3), b1[::1], t.int32[::1], bits[::1], i8[::1], b1))

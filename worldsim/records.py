@@ -79,8 +79,7 @@ class CoverageMap:
         self.grid = grid
         self.block = max(1, int(round(COVERAGE_CELL / grid.voxel)))
         free = world.free_grid(grid.voxel)
-        self._free_columns = np.add.reduce(free.view(np.uint8), axis=2, dtype=np.uint16)
-        self._free = self._blocks(self._free_columns)
+        self._free = self._blocks(np.add.reduce(free.view(np.uint8), axis=2, dtype=np.uint16))
 
     def _blocks(self, column: np.ndarray) -> np.ndarray:
         """Sum per column block (nx', ny') of per-column counts (nx, ny)."""
@@ -91,8 +90,7 @@ class CoverageMap:
         return v.reshape(v.shape[0] // b, b, v.shape[1] // b, b).sum(axis=(1, 3))
 
     def record(self, t: float) -> dict[str, Any]:
-        # seen = free - unseen, column by column: one pass over the grid, not three
-        seen = self._blocks(self._free_columns.astype(np.int64) - self.grid.unseen_columns())
+        seen = self._blocks(self.grid.seen_columns())
         pct = np.where(self._free > 0, 100 * seen / np.maximum(self._free, 1), 0)
         cols, rows = pct.shape  # x, y: a Grid's rows run along y, its columns along x
         data = np.ascontiguousarray(pct.T.round().astype(np.uint8)).tobytes()

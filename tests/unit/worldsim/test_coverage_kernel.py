@@ -18,6 +18,8 @@ S = WorldSettings()
 def _same(grid: CoverageGrid, ref: CoverageGrid) -> None:
     assert (grid.seen_count, grid.multi_count) == (ref.seen_count, ref.multi_count)
     np.testing.assert_array_equal(grid._unseen, ref._unseen)
+    if isinstance(grid, CoverageGrid):  # its column counts are its seen voxels, counted
+        np.testing.assert_array_equal(grid.seen_columns(), grid.seen_grid().sum(axis=2))
     if grid._seen_by is not None:
         np.testing.assert_array_equal(grid._seen_by, ref._seen_by)
 
@@ -63,12 +65,12 @@ def test_int64_voxel_indices_of_huge_grids_mark_the_same(monkeypatch) -> None:
     """Grids past int32's range index voxels in int64 (too big to test as they are)."""
     from worldsim import coverage
 
-    def wide(origins, ends, lo, voxel, t, hi, strides, unseen, seen_by, owners, track):
+    def wide(origins, ends, lo, voxel, t, hi, strides, unseen, columns, seen_by, owners, track):
         o, e = coverage._grid_units(origins, lo, voxel), coverage._grid_units(ends, lo, voxel)
         clip = not (coverage._within(e, hi) and coverage._within(o, hi))
         unit, stop = coverage._rays(o, e)
-        return coverage._mark(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners,
-                              track, np.empty(t.size, np.int64))
+        return coverage._mark(o, unit, stop, t, hi, strides, clip, unseen, columns, seen_by,
+                              owners, track, np.empty(t.size, np.int64))
 
     world = load_world("small")
     narrow = CoverageGrid(world, 0.1, 4.0, uavs=2)
