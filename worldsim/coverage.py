@@ -33,6 +33,7 @@ class CoverageGrid:
         self._unseen = padded.ravel()
         """True for free voxels not seen yet."""
         self.free_count = int(np.count_nonzero(free))
+        self._seen_columns = np.zeros(self.shape[0] * self.shape[1], dtype=np.int32)
         self.seen_count = 0
         self.multi_count = 0
         """Free voxels seen by at least two UAVs (counted only with ``uavs > 0``)."""
@@ -45,6 +46,11 @@ class CoverageGrid:
         step = voxel / 2
         n = math.ceil(max_range / step)
         self._t = np.arange(0, n + 1, dtype=np.float32) * np.float32(step / voxel)
+
+    @property
+    def samples_per_ray(self) -> int:
+        """The most samples ``mark`` takes of one ray (``most_new`` counts no more)."""
+        return int(self._t.size)
 
     @property
     def fraction(self) -> float:
@@ -69,19 +75,16 @@ class CoverageGrid:
         ``owners[i]`` is the UAV that cast ray i; it feeds the overlap count (when enabled)."""
         if len(ends) == 0:
             return 0
-        o = (np.asarray(origins, dtype=np.float32) - self._origin) / np.float32(self.voxel)
-        e = (np.asarray(ends, dtype=np.float32) - self._origin) / np.float32(self.voxel)
-        vec = e - o
-        length = np.sqrt(np.einsum("ij,ij->i", vec, vec))
-        unit = vec / np.maximum(length, np.float32(1e-6))[:, None]
-        # Samples lie between the ends, so rays with both ends in the grid need no clipping.
-        clip = not bool(np.all((e >= 0) & (e <= self._hi)) and np.all((o >= 0) & (o <= self._hi)))
-        stop = np.maximum(length - np.float32(1e-3), 0)  # just short of a hit on a surface
+        # float64 in (float32 ends widen exactly): the kernel rounds to float32 as numpy did.
+        # C-contiguous and writable: the one array type warm_kernels compiles for.
+        starts = np.require(np.broadcast_to(origins, np.shape(ends)), np.float64, ("C", "W"))
+        stops = np.require(ends, np.float64, ("C", "W"))
         track = owners is not None and self._seen_by is not None
         bits = self._seen_by if track else np.zeros(1, np.uint8)
-        who = np.asarray(owners, np.int64) if track else np.zeros(len(o), np.int64)
-        new, multi = _mark_rays(o, unit, stop, self._t, self._hi, self._strides, clip,
-                                self._unseen, bits, who, track)
+        who = np.asarray(owners, np.int64) if track else np.zeros(len(ends), np.int64)
+        new, multi = _mark_rays(starts, stops, self._origin, np.float32(self.voxel), self._t,
+                                self._hi, self._strides, self._unseen, self._seen_columns, bits,
+                                who, track)
         self.seen_count += new
         self.multi_count += multi
         return new
@@ -97,6 +100,11 @@ class CoverageGrid:
         samples = np.minimum(np.floor(halves) + 3, self._t.size)
         return int(min(samples.sum(), self.free_count - self.seen_count))
 
+    def seen_columns(self) -> np.ndarray:
+        """Per (x, y) column, how many of its free voxels are seen: (nx, ny) int32, counted
+        as they are marked."""
+        return self._seen_columns.reshape(self.shape[:2])[1:-1, 1:-1]
+
     def seen_grid(self) -> np.ndarray:
         """Bool (nx, ny, nz) of free voxels seen so far (for tests and pictures)."""
         unseen = self._unseen.reshape(self.shape)[1:-1, 1:-1, 1:-1]
@@ -104,23 +112,77 @@ class CoverageGrid:
 
 
 @njit(cache=True, nogil=True)
-def _mark_rays(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, track):
-    """Sample ray i at ``o[i] + unit[i] * min(t[j], stop[i])`` (float32, as numpy computed it),
-    mark the voxels hit unseen -> seen and, with ``track``, set bit ``owners[i]`` in
-    ``seen_by``. Returns (voxels newly seen, voxels that gained a second UAV)."""
+def _mark_rays(origins, ends, lo, voxel, t, hi, strides, unseen, columns, seen_by, owners,
+               track):
+    """Mark the rays ``origins[i] -> ends[i]`` (metres): each in grid units (float32), its
+    unit vector and where it stops, as ``_rays`` works them out, then ``_mark``. Returns
+    (voxels newly seen, voxels that gained a second UAV)."""
+    o = _grid_units(origins, lo, voxel)
+    e = _grid_units(ends, lo, voxel)
+    # Samples lie between the ends, so rays with both ends in the grid need no clipping.
+    clip = not (_within(e, hi) and _within(o, hi))
+    unit, stop = _rays(o, e)
+    if unseen.size <= np.iinfo(np.int32).max:  # flat indices in int32: 8 to a SIMD lane
+        narrow = (np.int32(strides[0]), np.int32(strides[1]), np.int32(strides[2]))
+        return _mark(o, unit, stop, t, hi, narrow, clip, unseen, columns, seen_by, owners,
+                     track, np.empty(t.size, np.int32))
+    return _mark(o, unit, stop, t, hi, strides, clip, unseen, columns, seen_by, owners, track,
+                 np.empty(t.size, np.int64))
+
+
+@njit(cache=True, nogil=True)
+def _grid_units(points, lo, voxel):
+    """``(points as float32 - lo) / voxel``, elementwise in float32 (numpy's rounding)."""
+    out = np.empty(points.shape, np.float32)
+    for i in range(points.shape[0]):
+        for c in range(3):
+            out[i, c] = (np.float32(points[i, c]) - lo[c]) / voxel
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _within(p, hi):
+    """Whether every point lies in [0, hi] (False for NaN, as numpy's comparisons)."""
+    for i in range(p.shape[0]):
+        for c in range(3):
+            if not (p[i, c] >= 0 and p[i, c] <= hi[c]):
+                return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _rays(o, e):
+    """Unit vectors from ``o`` to ``e`` and each ray's stop just short of its end (a hit on a
+    surface), in float32. The squared length sums left to right: numpy's einsum does so
+    for three components (a test checks it), and so rounds the same."""
+    n = o.shape[0]
+    unit = np.empty((n, 3), np.float32)
+    stop = np.empty(n, np.float32)
+    for i in range(n):
+        v0, v1, v2 = e[i, 0] - o[i, 0], e[i, 1] - o[i, 1], e[i, 2] - o[i, 2]
+        length = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        d = max(length, np.float32(1e-6))
+        unit[i, 0], unit[i, 1], unit[i, 2] = v0 / d, v1 / d, v2 / d
+        stop[i] = max(length - np.float32(1e-3), np.float32(0.0))
+    return unit, stop
+
+
+@njit(cache=True, nogil=True)
+def _mark(o, unit, stop, t, hi, strides, clip, unseen, columns, seen_by, owners, track, flats):
+    """Sample ray i at ``o[i] + unit[i] * min(t[j], stop[i])`` up to the first sample at
+    ``stop[i]`` (every later one repeats it), mark the voxels hit unseen -> seen and, with
+    ``track``, set bit ``owners[i]`` in ``seen_by``, and count each newly seen voxel in
+    ``columns`` at its (x, y) column (``flat // strides[1]``: a column holds strides[1]
+    voxels). ``flats`` holds one ray's voxel indices: computing them all first, in a loop
+    without branches, lets the compiler vectorize it."""
     new = 0
     multi = 0
-    zero = np.float32(0.0)
     for i in range(o.shape[0]):
         bit = np.uint64(1) << np.uint64(owners[i])
-        for j in range(t.size):
-            tj = min(t[j], stop[i])
-            flat = 0
-            for c in range(3):
-                f = unit[i, c] * tj + o[i, c]
-                if clip:
-                    f = min(max(f, zero), hi[c])
-                flat += int(f) * strides[c]
+        n = min(np.searchsorted(t, stop[i]) + 1, t.size)  # up to the first t[j] >= stop[i]
+        _ray_voxels(o, unit, i, t, stop[i], n, hi, strides, clip, flats)
+        for j in range(n):
+            flat = flats[j]
             # A sample repeating the voxel before it finds it seen (and its bit set), so it
             # changes nothing; testing for repeats first cost more than it saved: whether a
             # sample crosses into a new voxel is a coin toss the branch predictor loses.
@@ -131,16 +193,38 @@ def _mark_rays(o, unit, stop, t, hi, strides, clip, unseen, seen_by, owners, tra
                 if prev & bit == 0:
                     if unseen[flat]:
                         unseen[flat] = False
+                        columns[flat // strides[1]] += 1
                         new += 1
                     if prev != 0 and prev & (prev - np.uint64(1)) == 0:
                         multi += 1
                     seen_by[flat] = prev | bit
             elif unseen[flat]:
                 unseen[flat] = False
+                columns[flat // strides[1]] += 1
                 new += 1
-            if t[j] >= stop[i]:
-                break  # every later sample is this one again
     return new, multi
+
+
+@njit(cache=True, nogil=True)
+def _ray_voxels(o, unit, i, t, stop, n, hi, strides, clip, flats):
+    """Flat voxel indices of ray i's first ``n`` samples into ``flats``. A coordinate is at
+    most a few thousand voxels, so truncating it to int32 is int()'s truncation."""
+    zero = np.float32(0.0)
+    s0, s1, s2 = strides
+    o0, o1, o2 = o[i, 0], o[i, 1], o[i, 2]
+    u0, u1, u2 = unit[i, 0], unit[i, 1], unit[i, 2]
+    if clip:
+        h0, h1, h2 = hi[0], hi[1], hi[2]
+        for j in range(n):
+            tj = min(t[j], stop)
+            flats[j] = (np.int32(min(max(u0 * tj + o0, zero), h0)) * s0
+                        + np.int32(min(max(u1 * tj + o1, zero), h1)) * s1
+                        + np.int32(min(max(u2 * tj + o2, zero), h2)) * s2)
+    else:
+        for j in range(n):
+            tj = min(t[j], stop)
+            flats[j] = (np.int32(u0 * tj + o0) * s0 + np.int32(u1 * tj + o1) * s1
+                        + np.int32(u2 * tj + o2) * s2)
 
 
 def _bit_array(uavs: int, size: int) -> np.ndarray | None:
@@ -166,8 +250,7 @@ def warm_kernels() -> None:
     with the overlap bits of up to 8 and up to 16 UAVs (launch/kernel_cache.py)."""
     from numba import types as t
 
-    f4, i8, b1 = t.float32, t.int64, t.boolean
-    for origins in (f4[::1, :], f4[:, ::1]):
-        for bits in (t.uint8, t.uint16):
-            _mark_rays.compile((origins, f4[:, ::1], f4[::1], f4[::1], f4[::1],
-                                t.UniTuple(i8, 3), b1, b1[::1], bits[::1], i8[::1], b1))
+    f4, f8, i8, b1 = t.float32, t.float64, t.int64, t.boolean
+    for bits in (t.uint8, t.uint16):
+        _mark_rays.compile((f8[:, ::1], f8[:, ::1], f4[::1], f4, f4[::1], f4[::1],
+                            t.UniTuple(i8, 3), b1[::1], t.int32[::1], bits[::1], i8[::1], b1))
