@@ -198,6 +198,7 @@ def execute(spec: RunSpec, run_dir: Path, groups: ProcessGroups | None = None,
             template: Template | None = None) -> Outcome:
     """Run one launch into ``run_dir`` (cleared first), as its own process group: forked from
     the grid's warm ``template`` if there is one, else a new interpreter."""
+    run_dir = run_dir.absolute()  # the launch runs in its parent: a relative --out would nest
     if run_dir.exists():
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True)

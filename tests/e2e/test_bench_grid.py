@@ -55,9 +55,10 @@ def test_grid_enumerates_methods_comms_exts_seeds_per_world() -> None:
     assert Path(argv[argv.index("--world") + 1]) == Path("examples/worlds/tunnels.png").resolve()
 
 
-def test_tiny_grid_runs_reports_and_resumes(tmp_path: Path) -> None:
+def test_tiny_grid_runs_reports_and_resumes(tmp_path: Path, monkeypatch) -> None:
     out = tmp_path / "grid"
-    res = CliRunner().invoke(cli(), ["bench", "paper", *TINY, "--jobs", "2", "--out", str(out)])
+    monkeypatch.chdir(tmp_path)  # a relative --out, as docs/results is given
+    res = CliRunner().invoke(cli(), ["bench", "paper", *TINY, "--jobs", "2", "--out", "grid"])
     assert res.exit_code == 0, res.output
     runs = sorted(p.parent for p in out.glob("runs/*/*/metrics.json"))
     assert [r.parent.name for r in runs] == ["small-kmedoids-geodesic-loc-ext",
