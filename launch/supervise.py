@@ -57,7 +57,8 @@ class Child:
     proc: Process
     log: Path
     cpu: float = 0.0
-    """CPU seconds (user + system) seen so far, sampled from /proc while it runs."""
+    """CPU seconds (user + system) seen so far: sampled from /proc while it runs, exact once a
+    forked child has exited."""
 
     def sample_cpu(self) -> None:
         """While it runs, from /proc; once a forked child has exited, its exact total."""
