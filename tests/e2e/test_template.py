@@ -88,11 +88,13 @@ def test_forked_children_die_with_the_launcher(tmp_path: Path) -> None:
     out = tmp_path / "run"
     launcher = subprocess.Popen(
         [sys.executable, "-m", "launch.cli", "launch", "--world", "small", "--agents", "2",
-         "--out", str(out), "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL,
+         "--goal", "1.0", "--out", str(out), "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL)
     try:
         assert wait_for(lambda: (out / "world.mcap").exists(), 60), "the run never started"
-        assert len(pids_of(f"--out {out}")) >= 4  # netem, two agents, the world
+        # netem, two agents, the world (a warm small run reaches 95% within seconds: the goal
+        # of 100% keeps them all alive until the launcher is killed)
+        assert len(pids_of(f"--out {out}")) >= 4
         launcher.send_signal(signal.SIGKILL)
         launcher.wait()
         assert wait_for(lambda: not pids_of(f"--out {out}"), 20), \
