@@ -31,6 +31,17 @@ def norm(v: np.ndarray | Sequence[float]) -> float:
     return math.sqrt(total)
 
 
+def dot3(a: Sequence[float], b: Sequence[float]) -> float:
+    """:func:`dot` of two 3-vectors already in Python floats (the same sum, from 0.0, so signed
+    zeros come out as there), without converting them: a hot path's form."""
+    return 0.0 + a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def norm3(v: Sequence[float]) -> float:
+    """:func:`norm` of a 3-vector already in Python floats, without converting it."""
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
 def dot_rows(rows: np.ndarray, v: np.ndarray | Sequence[float]) -> np.ndarray:
     """``rows @ v`` for (n, k) rows: column products summed left to right, elementwise."""
     r = np.asarray(rows, dtype=np.float64)

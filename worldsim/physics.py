@@ -183,26 +183,16 @@ def _sub(a: Sequence[float], b: Sequence[float]) -> Vec3:
     return a[0] - b[0], a[1] - b[1], a[2] - b[2]
 
 
-def _norm(a: Sequence[float]) -> float:
-    """vecmath.norm of a 3-vector: the same sum, left to right."""
-    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-
-
-def _dot(a: Sequence[float], b: Sequence[float]) -> float:
-    """vecmath.dot of 3-vectors: the same sum, from 0.0 (so -0.0 products sum as there)."""
-    return 0.0 + a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
 def _scale(a: Sequence[float], k: float) -> Vec3:
     return a[0] * k, a[1] * k, a[2] * k
 
 
 def turn_speed(max_speed: float, a: Sequence[float], b: Sequence[float]) -> float:
     """Speed allowed at a waypoint where the path turns from direction a to b."""
-    na, nb = _norm(a), _norm(b)
+    na, nb = vecmath.norm3(a), vecmath.norm3(b)
     if na < 1e-9 or nb < 1e-9:
         return 0.0
-    cos = clamp(_dot(a, b) / (na * nb), -1.0, 1.0)
+    cos = clamp(vecmath.dot3(a, b) / (na * nb), -1.0, 1.0)
     return max_speed * ((1.0 + cos) / 2.0) ** 2
 
 
@@ -210,11 +200,11 @@ def passes(m: UavMotion, pos: Sequence[float], vel: Sequence[float]) -> bool:
     """Whether the UAV (at ``pos``, moving at ``vel``) is done with its intermediate
     waypoint: on it, or near it and moving toward it or toward the next one."""
     to = _sub(m.path[m.target].tolist(), pos)
-    here = _norm(to)
+    here = vecmath.norm3(to)
     if here >= PASS_RADIUS:
         return False
-    return here < 1e-6 or _dot(vel, to) >= 0.0 or \
-        _dot(vel, _sub(m.path[m.target + 1].tolist(), pos)) >= 0.0
+    return here < 1e-6 or vecmath.dot3(vel, to) >= 0.0 or \
+        vecmath.dot3(vel, _sub(m.path[m.target + 1].tolist(), pos)) >= 0.0
 
 
 def desired_velocity(m: UavMotion, s: WorldSettings) -> Vec3:
@@ -230,7 +220,7 @@ def desired_velocity(m: UavMotion, s: WorldSettings) -> Vec3:
         return 0.0, 0.0, 0.0
     here = path[m.target].tolist()
     to = _sub(here, pos)
-    dist = _norm(to)
+    dist = vecmath.norm3(to)
     last = m.target == len(path) - 1
     if last and dist < ARRIVE_EPS:
         return 0.0, 0.0, 0.0
@@ -249,23 +239,23 @@ def limit_velocity(v: Sequence[float], want: Sequence[float], s: WorldSettings) 
     leaving a waypoint does not drift past it (into a floor, a ceiling or a door frame).
     """
     budget = s.max_accel * s.dt
-    speed_want = _norm(want)
+    speed_want = vecmath.norm3(want)
     if speed_want < 1e-9:
         dv = (-v[0], -v[1], -v[2])
-        n = _norm(dv)
+        n = vecmath.norm3(dv)
         step = _scale(dv, budget / n) if n > budget else dv
         return v[0] + step[0], v[1] + step[1], v[2] + step[2]
     d = (want[0] / speed_want, want[1] / speed_want, want[2] / speed_want)
-    par = _dot(v, d)
+    par = vecmath.dot3(v, d)
     perp = _sub(v, _scale(d, par))
-    n_perp = _norm(perp)
+    n_perp = vecmath.norm3(perp)
     fix = min(n_perp, budget)
     if n_perp > 0:
         perp = _scale(perp, 1.0 - fix / n_perp)
     rest = math.sqrt(max(0.0, budget**2 - fix**2))
     par += clamp(speed_want - par, -rest, rest)
     out = (par * d[0] + perp[0], par * d[1] + perp[1], par * d[2] + perp[2])
-    speed = _norm(out)
+    speed = vecmath.norm3(out)
     return _scale(out, s.max_speed / speed) if speed > s.max_speed else out
 
 
@@ -283,7 +273,7 @@ class Motion:
             m.velocity = np.zeros(3)
             return False
         v = limit_velocity(m.velocity.tolist(), desired_velocity(m, self.s), self.s)
-        speed = _norm(v)
+        speed = vecmath.norm3(v)
         if speed < 1e-9:
             m.velocity = np.zeros(3)
             touching = bool(self.bullet.contacts(m.uav, m.position, CONTACT_EPS))
@@ -305,8 +295,7 @@ class Motion:
         vx, vy, vz = m.velocity.tolist()
         px, py, pz = x + vx * h, y + vy * h, z + vz * h
         if self.bullet.clearance.is_clear_at(px, py, pz):  # _resolve would find no contact
-            dx, dy, dz = px - x, py - y, pz - z
-            m.distance += math.sqrt(dx * dx + dy * dy + dz * dz)
+            m.distance += vecmath.norm3((px - x, py - y, pz - z))
             m.position = np.array((px, py, pz))
             return False
         start = m.position

@@ -35,3 +35,11 @@ def test_lengths_of_known_vectors() -> None:
     assert vecmath.norm([3.0, 4.0, 0.0]) == 5.0
     assert vecmath.norm(np.zeros(3)) == 0.0
     assert vecmath.norm((1.0, 2.0)) == math.sqrt(5.0)
+
+
+@given(st.lists(st.floats(-1e6, 1e6), min_size=3, max_size=3),
+       st.lists(st.floats(-1e6, 1e6), min_size=3, max_size=3))
+def test_the_3_vector_forms_are_norm_and_dot_to_the_bit(a, b) -> None:
+    assert vecmath.norm3(a) == vecmath.norm(a)
+    assert math.copysign(1, vecmath.dot3(a, b)) == math.copysign(1, vecmath.dot(a, b))
+    assert vecmath.dot3(a, b) == vecmath.dot(a, b)
