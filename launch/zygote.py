@@ -69,9 +69,9 @@ def die_with_parent() -> None:
 class Template:
     """The launcher's end of a template: have it fork children, stop it."""
 
-    def __init__(self, pid: int, requests: IO[bytes], replies: IO[bytes], *,
-                 warm: bool = False, proc: subprocess.Popen | None = None) -> None:
-        self.pid = pid
+    def __init__(self, proc: subprocess.Popen | ForkedChild, requests: IO[bytes],
+                 replies: IO[bytes], *, warm: bool = False) -> None:
+        self.pid = proc.pid
         self.warm = warm
         """Ready at once (forked from a warm launcher): it may fork the router too."""
         self._requests, self._replies, self._proc = requests, replies, proc
@@ -87,7 +87,7 @@ class Template:
                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                 preexec_fn=die_with_parent, env={**os.environ, **env})
         assert proc.stdin is not None and proc.stdout is not None
-        return cls(proc.pid, proc.stdin, proc.stdout, proc=proc)
+        return cls(proc, proc.stdin, proc.stdout)
 
     def cpu(self) -> float:
         """CPU seconds the template (and its intermediates) used so far."""
@@ -129,10 +129,12 @@ class Template:
             except OSError:
                 pass
         if kill:
-            _kill(self.pid)
-        if not _reaped(self.pid, 5.0):
-            _kill(self.pid)
-            _reaped(self.pid, None)
+            self._proc.kill()
+        try:
+            self._proc.wait(5)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
         self._replies.close()
 
 
@@ -187,28 +189,6 @@ def proc_cpu(pid: int, children: bool = False) -> float:
     if children:
         ticks += int(fields[13]) + int(fields[14])
     return ticks / _CLOCK_TICKS
-
-
-def _reaped(pid: int, timeout: float | None) -> bool:
-    """Wait for child ``pid`` to exit (at most ``timeout`` s); whether it has."""
-    end = None if timeout is None else time.monotonic() + timeout
-    while True:
-        try:
-            done, _ = os.waitpid(pid, os.WNOHANG)
-        except ChildProcessError:  # already reaped
-            return True
-        if done:
-            return True
-        if end is not None and time.monotonic() >= end:
-            return False
-        time.sleep(0.005)
-
-
-def _kill(pid: int) -> None:
-    try:
-        os.kill(pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
 
 
 def _prctl(option: int, value: int) -> int:
@@ -404,7 +384,8 @@ def _hold_template() -> None:
         os._exit(0)  # the launcher closed its end (the children it forked left from inside)
     os.close(req_r)
     os.close(rep_w)
-    _held = Template(pid, os.fdopen(req_w, "wb"), os.fdopen(rep_r, "rb"), warm=True)
+    _held = Template(ForkedChild(pid, "swarm launch template"), os.fdopen(req_w, "wb"),
+                     os.fdopen(rep_r, "rb"), warm=True)
     atexit.register(_drop_held)  # a launch that ends before it starts its children
 
 
