@@ -25,6 +25,10 @@ Choices where the paper is open:
   records, and so for ``swarm report``.
 * Peers are M nodes at their last known position while their record is younger than
   ``knowledge_timeout``; older ones get no work.
+* A UAV that has frontiers but none it can reach after an allocation links again the parts
+  of its graph it cannot reach (``GraphUpdater.relink_islands``: a peer's H nodes can stay an
+  island once linked to each other); the next allocation sees what joined. Nothing else
+  calls it, so runs that never reach this state are unchanged by it.
 * Own observations (voxel changes, GES stages touched, new History nodes) are cut into one
   numbered batch every share period; peers' batches are relayed as they are.
 """
@@ -138,6 +142,8 @@ class Explorer(TargetFlight):
         self._pending_allocs: deque[tuple[int, ExplorationGraph, Allocation]] = deque()
         """Allocations computed but not yet in force (alloc_latency): (due tick, G_ext, it)."""
         self.merged_batches = 0
+        self.islands_joined = 0
+        """Nodes joined to the UAV's part of its graph by ``GraphUpdater.relink_islands``."""
 
     # ------------------------------------------------------------------ one tick
     def tick(
@@ -187,6 +193,10 @@ class Explorer(TargetFlight):
             self.target_ges = None  # new obstacles cut the path and no other way is known
         if before is not None and self.target_ges != before:
             self._count_end(before)
+        if allocated and self.target_ges is None and self.graph.nodes_of_kind("F"):
+            # frontiers, none reachable: maybe islands of peers' nodes (the next allocation
+            # sees them joined)
+            self.islands_joined += self.updater.relink_islands()
         goal = None if self.target_ges is None else self.map.ges_center(self.target_ges)
         # the beacon carries this tick's decision: recorded before it, a UAV announced each goal
         # one allocation late

@@ -393,6 +393,16 @@ class ExplorationGraph:
     def degree(self, node: int) -> int:
         return len(self._adj[node])
 
+    def reachable(self, node: int) -> set[int]:
+        """The nodes connected to `node` (itself included)."""
+        adj, seen, todo = self._adj, {node}, [node]
+        while todo:
+            for nbr in adj[todo.pop()]:
+                if nbr not in seen:
+                    seen.add(nbr)
+                    todo.append(nbr)
+        return seen
+
     def has_edge(self, a: int, b: int) -> bool:
         return a in self._adj and b in self._adj[a]
 

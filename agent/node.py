@@ -285,6 +285,7 @@ class AgentNode:
                 "tau_ms_mean": float(np.mean(taus)) if taus else None,
                 "bytes_sent": ex.knowledge.bytes_sent if ex is not None else 0,
                 "merged_batches": ex.merged_batches if ex is not None else 0,
+                "islands_joined": ex.islands_joined if ex is not None else 0,
                 "target_ends": dict(ex.target_ends) if ex is not None else {},
                 "drops": self._drops(),
                 "resent_answers": self.inbox.resent,

@@ -366,6 +366,25 @@ class GraphUpdater:
             if self._link_history(h):
                 del self._unlinked[h]
 
+    def relink_islands(self) -> int:
+        """Link again, by free space, every H node the UAV's own node cannot reach; returns how
+        many nodes it can reach now that it could not.
+
+        A remote H node leaves the pending list at its first HH edge. When that edge is to
+        another remote node, because the free space between the peer's chain and this UAV's
+        part was not mapped yet, the chain and its frontiers can stay an island after that
+        space is mapped: only new and pending H nodes are linked. The explorer calls this
+        when it has frontiers but none it can reach.
+        """
+        me = self.graph.uav_node(self.uav)
+        if me is None:
+            return 0
+        before = self.graph.reachable(me)
+        island = sorted(h for h in self._h_pos if h not in before and self.graph.has_node(h))
+        for h in island:
+            self._link_history(h)
+        return len(self.graph.reachable(me)) - len(before)
+
     # ============================================================== frontiers
     def _ges_cells(self, ges: Ges) -> np.ndarray:
         """Traversable planning cells whose centre lies in ``ges`` (global flat indices)."""

@@ -18,6 +18,7 @@ its Decision's goal and path, the map's GES stages and the batches it sends its 
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -434,3 +435,34 @@ def test_the_path_check_sees_cells_closed_after_it_found_the_path_clear():
     fs.version += 1
     assert ex._path_clear(np.array([7.0, 1.0, Z]))
     assert not ex._path_clear(np.array([3.0, 1.0, Z]))  # back behind it: looked at again
+
+
+# ------------------------------------------------------------------ islands
+
+
+def test_a_uav_whose_frontiers_are_all_on_an_island_joins_it_and_flies_again():
+    """A peer's chain of H nodes (and the frontiers beside it) arrives with the room it flew
+    through, x >= 5 m, before the way there is mapped: it links to itself only. Once the
+    corridor (y < 2 m) is mapped, nothing links it again while the UAV, with no frontier it can
+    reach, holds; at its next allocation it joins the island, and at the one after it flies."""
+    ex = explorer()
+    centres = voxel_centres(ex)
+    x, y = centres[..., 0], centres[..., 1]
+    room = (x < 2.0) | ((x >= 5.0) & ~((x >= 7.0) & (y >= 6.0)))
+    chain = np.array([[1.0, 3.0, Z], [5.5, 1.0, Z], [6.5, 3.0, Z], [6.5, 5.0, Z]], np.float32)
+    first = dataclasses.replace(peer_batch(room), history=chain)
+    corridor = (x >= 2.0) & (x < 5.0) & (y < 2.0)
+    idx = np.flatnonzero(corridor.reshape(-1))
+    second = wire.Batch(origin=PEER, seq=2, t=0.1,
+                        map_delta=encode_delta(idx, np.full(idx.size, FREE)),
+                        ges_index=np.zeros((0, 3), np.int16), ges_stage=np.zeros(0, np.uint8),
+                        history=np.zeros((0, 3), np.float32))
+    position = np.array([1.0, 1.0, Z])
+    goals = {}
+    for k in range(21):
+        batches = [first] if k == 0 else [second] if k == 1 else []
+        d = ex.tick(k, k * 0.1, position, None, [peer_share(k, batches)])
+        goals[k] = d.goal
+    assert goals[10] is None and ex.graph.nodes_of_kind("F")
+    assert goals[20] is not None
+    assert ex.islands_joined > 0

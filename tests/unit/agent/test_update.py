@@ -262,3 +262,38 @@ def test_an_h_node_under_the_uav_stays_linked_when_its_cells_lose_clearance() ->
     assert fs.line_of_sight(here, graph.position(h1))  # a farther H node is in sight
     assert not fs.line_of_sight(here, graph.position(h3))
     assert h3 in graph.neighbors(graph.uav_node(0))
+
+
+def test_a_peers_chain_left_an_island_is_joined_by_relink_islands() -> None:
+    """The SubT seed 1 Voronoi-Loc case: a peer's H nodes arrive where only the room behind the
+    wall is mapped, so they link to each other, leave the pending list, and stay an island
+    after the way round the wall is mapped too; a hovering UAV makes no new H node that would
+    link them. `relink_islands` joins them by free space."""
+    vm, _, graph, up = make()
+    fly(up, np.arange(1.0, 5.01, 0.1), y=1.0)
+    me = graph.uav_node(0)
+    assert me is not None
+    room = np.zeros(vm.shape, bool)
+    room[92:120, 0:60, 1:20] = True  # behind the wall only: the gap x in [7, 9.2) stays unknown
+    room &= vm.grid == UNKNOWN
+    idx = np.flatnonzero(room.reshape(-1))
+    delta = vm.apply(idx, np.full(idx.size, FREE, np.uint8))
+    a = up.add_remote_history(np.array([10.0, 1.0, Z]))
+    b = up.add_remote_history(np.array([11.0, 3.0, Z]))
+    up.step(np.array([5.0, 1.0, Z]), delta)
+    assert b in graph.neighbors(a)  # linked to each other ...
+    assert a not in graph.reachable(me)  # ... and to nothing of ours
+    gap = np.zeros(vm.shape, bool)
+    gap[70:92, 0:14, 1:20] = True  # the way round the wall end (y < 1.4) is mapped
+    gap &= vm.grid == UNKNOWN
+    idx = np.flatnonzero(gap.reshape(-1))
+    delta = vm.apply(idx, np.full(idx.size, FREE, np.uint8))
+    for _ in range(3):
+        up.step(np.array([5.0, 1.0, Z]), delta)
+        delta = None
+    assert a not in graph.reachable(me)  # nothing links them again by itself
+    assert up.relink_islands() >= 2
+    assert {a, b} <= graph.reachable(me)
+    h5 = min(history(graph), key=lambda h: np.linalg.norm(graph.position(h) - [5, 1, Z]))
+    assert graph.neighbors(a)[h5] == pytest.approx(5.0, abs=0.3)
+    assert up.relink_islands() == 0  # nothing left to join
