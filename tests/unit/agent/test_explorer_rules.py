@@ -14,6 +14,8 @@ its Decision's goal and path, the map's GES stages and the batches it sends its 
 - Stopping point: a new path starts where the UAV would stop braking, if that drift is clear.
 - Final leg: a UAV close to its target keeps it when the partition gives it away, unless a
   peer known to be nearer flies to it.
+- Islands: a UAV whose frontiers all hang on a peer's H nodes linked only to each other
+  joins them to its part of the graph at its allocation, and flies again.
 """
 
 from __future__ import annotations

@@ -45,6 +45,17 @@ def test_edges_listed_once_and_removal_cleans_up() -> None:
         g.add_frontier((3, 1, 0), (7.0, 3.0, 1.0))
 
 
+def test_reachable_is_the_connected_component() -> None:
+    g, h1, h2, f, m = small()
+    assert g.reachable(m) == {m, h1, h2, f}
+    island = g.add_history((9.0, 1.0, 1.0))
+    far = g.add_frontier((5, 0, 0), ges_center((5, 0, 0), 2.0))
+    g.add_edge(island, far, 1.0)
+    assert g.reachable(m) == {m, h1, h2, f} and g.reachable(far) == {island, far}
+    g.add_edge(h2, island, 4.0)
+    assert g.reachable(m) == {m, h1, h2, f, island, far}
+
+
 def test_invalid_input_rejected() -> None:
     g, h1, h2, f, m = small()
     with pytest.raises(ValueError):
