@@ -20,7 +20,6 @@ its Decision's goal and path, the map's GES stages and the batches it sends its 
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -48,16 +47,18 @@ def voxel_centres(ex: Explorer) -> np.ndarray:
     return ex.map.origin + (np.indices(ex.map.shape).transpose(1, 2, 3, 0) + 0.5) * ex.map.voxel
 
 
-def peer_batch(free: np.ndarray, explored: list[tuple[int, int, int]] | None = None,
-               ) -> wire.Batch:
-    """The peer's first batch: the voxels where ``free`` holds seen free, and GES explored."""
+def peer_batch(free: np.ndarray, explored: list[tuple[int, int, int]] | None = None, *,
+               seq: int = 1, history: np.ndarray | None = None) -> wire.Batch:
+    """The peer's batch ``seq`` (sent at tick seq - 1): the voxels where ``free`` holds seen
+    free, GES explored, and the H nodes it flew (``history``, (k, 3))."""
     idx = np.flatnonzero(free.reshape(-1))
     ges = explored or []
     delta = encode_delta(idx, np.full(idx.size, FREE))
-    return wire.Batch(origin=PEER, seq=1, t=0.0, map_delta=delta,
+    return wire.Batch(origin=PEER, seq=seq, t=(seq - 1) * 0.1, map_delta=delta,
                       ges_index=np.array(ges, np.int16).reshape(-1, 3),
                       ges_stage=np.full(len(ges), EXPLORED, np.uint8),
-                      history=np.zeros((0, 3), np.float32))
+                      history=np.zeros((0, 3), np.float32) if history is None
+                      else np.asarray(history, np.float32).reshape(-1, 3))
 
 
 def known_but(ex: Explorer, lo: tuple[float, ...], hi: tuple[float, ...]) -> wire.Batch:
@@ -452,13 +453,8 @@ def test_a_uav_whose_frontiers_are_all_on_an_island_joins_it_and_flies_again():
     x, y = centres[..., 0], centres[..., 1]
     room = (x < 2.0) | ((x >= 5.0) & ~((x >= 7.0) & (y >= 6.0)))
     chain = np.array([[1.0, 3.0, Z], [5.5, 1.0, Z], [6.5, 3.0, Z], [6.5, 5.0, Z]], np.float32)
-    first = dataclasses.replace(peer_batch(room), history=chain)
-    corridor = (x >= 2.0) & (x < 5.0) & (y < 2.0)
-    idx = np.flatnonzero(corridor.reshape(-1))
-    second = wire.Batch(origin=PEER, seq=2, t=0.1,
-                        map_delta=encode_delta(idx, np.full(idx.size, FREE)),
-                        ges_index=np.zeros((0, 3), np.int16), ges_stage=np.zeros(0, np.uint8),
-                        history=np.zeros((0, 3), np.float32))
+    first = peer_batch(room, history=chain)
+    second = peer_batch((x >= 2.0) & (x < 5.0) & (y < 2.0), seq=2)  # the corridor
     position = np.array([1.0, 1.0, Z])
     goals = {}
     for k in range(21):
