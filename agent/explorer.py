@@ -376,7 +376,8 @@ class Explorer(TargetFlight):
         (an extension target is flown to through the frontier it extends)."""
         target = choose_target(graph, alloc, self.uav, w_uav=self.s.w_uav,
                                w_medoid=self.s.w_medoid, exclude=exclude, penalty=penalty,
-                               origin=origin, include_extension=self.s.extension_targets)
+                               origin=origin, include_extension=self.s.extension_targets,
+                               metric=self.s.planning_metric)
         return None if target is None else base_frontier(graph, target)
 
     def _finishing(self, position: np.ndarray, t: float) -> bool:

@@ -243,8 +243,10 @@ def register_metric(name: str, metric: Metric, *, replace: bool = False,
                     label: str | None = None) -> Metric:
     """Add a metric (and allow it as ``agent.metric``): `rows(space, sources)` returning
     (len(sources), n) distances, inf for unreachable, and `median_lower_bound(space, members)`
-    (None when it has none). The planner measures its targets with path lengths unless the
-    name is ``euclidean``, so a metric should agree with graph paths where it can.
+    (None when it has none). The planner reuses the allocation's rows as path lengths unless
+    the name is ``euclidean`` (and scores targets by straight line under
+    ``agent.planning_metric = "partition"`` only then), so a metric should agree with graph
+    paths where it can.
 
     Optional: `graph_metric = True` when distances are path lengths in `space.csr` (enables the
     pendant-tree pruning and the 2-core medoid search), `straight_line = True` when they are

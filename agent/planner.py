@@ -4,20 +4,24 @@ Readings of steps the paper leaves open:
 
 * Targets are sensed frontiers: F nodes added by an extension are undiscovered GES of unknown
   reachability that shape the partition, so they are skipped unless `include_extension=True`.
-* Score of a target v: w_uav * d(M node, v) + w_medoid * d(medoid, v) in the allocation's
-  metric; the scenario's weights are 1.0 and 0.5 (the UAV's own distance dominates, the medoid
-  keeps it from drifting to the rim of its part). A target at inf distance is not a target.
-  Ties go to the lexicographically smallest position. If the medoid left the graph since the
-  allocation, its term is dropped.
+* Score of a target v: w_uav * d(M node, v) + w_medoid * d(medoid, v), d a graph path length
+  whatever metric partitioned the graph (the paper: the shortest-path matrix of Dijkstra 1 is
+  computed "in all cases" and read by planning; ``metric="partition"``: the allocation's
+  metric, straight-line for a Euclidean one); the scenario's weights are 1.0 and 0.5 (the
+  UAV's own distance dominates, the medoid keeps it from drifting to the rim of its part). A
+  target at inf distance is not a target. Ties go to the lexicographically smallest position.
+  If the medoid left the graph since the allocation, its term is dropped.
 * An optional ``penalty`` (metres per target position, e.g. ``viewpoint.turn_penalty``) is
   added to the score of the UAV's own targets and of the fallback ones alike.
 * Empty part fallback: the frontier of other UAVs' parts (then, if none, unassigned ones)
   nearest to the part's centroid (mean position of the part's non-M nodes; the M node position
-  when the part holds none). Euclidean metric: straight-line distance from the centroid point;
-  geodesic: path distance from the part node nearest to the centroid (the M node if empty).
+  when the part holds none): path distance from the part node nearest to the centroid (the M
+  node if empty); straight-line distance from the centroid point when targets are scored in a
+  Euclidean allocation's metric.
 * New frontiers (between allocations) go to the discovering UAV when a graph neighbour is in
-  its part, or when they are strictly closer to its medoid than to every other medoid;
-  otherwise they stay unowned until the next allocation.
+  its part, or when they are strictly closer to its medoid than to every other medoid, in the
+  partition's metric (this extends the partition); otherwise they stay unowned until the next
+  allocation.
 * Between allocations a partition is read on the base graph of the current tick
   (``carry_over``): owners of the nodes still there; extension nodes dropped (their ids are
   reused by nodes added since); a medoid no longer there (or an extension node) moved to the
@@ -37,22 +41,32 @@ from scipy.sparse.csgraph import dijkstra
 from agent.graph import ExplorationGraph
 from agent.partition import Allocation
 
+PLANNING_METRICS = ("path", "partition")
+
 
 class _Dist:
-    """Metric distances on the graph the planner is given, reusing allocation rows if valid."""
+    """Distances on the graph the planner is given: straight-line ones, or path lengths
+    reusing the allocation's rows when they are path lengths of this graph."""
 
-    def __init__(self, graph: ExplorationGraph, allocation: Allocation) -> None:
+    def __init__(self, graph: ExplorationGraph, allocation: Allocation, *,
+                 straight: bool) -> None:
         self.graph = graph
         self.alloc = allocation
+        self.straight = straight
         self.ids, self.csr, self.index = graph.to_csr()
-        self.fresh = allocation.revision == graph.revision()
+        self.fresh = allocation.revision == graph.revision() and allocation.metric != "euclidean"
         self._rows: dict[int, np.ndarray] = {}
+
+    @classmethod
+    def partition(cls, graph: ExplorationGraph, allocation: Allocation) -> _Dist:
+        """In the allocation's metric."""
+        return cls(graph, allocation, straight=allocation.metric == "euclidean")
 
     def from_node(self, node: int) -> np.ndarray:
         """Distance from `node` to every row of `graph` (rows in `graph.to_csr()` order)."""
         if node in self._rows:
             return self._rows[node]
-        if self.alloc.metric == "euclidean":
+        if self.straight:
             coords = self.graph.coords()
             row = np.linalg.norm(coords - self.graph.position(node), axis=1)
         elif self.fresh and node in self.alloc.rows:
@@ -63,8 +77,8 @@ class _Dist:
         return row
 
     def from_point(self, point: np.ndarray, anchor_nodes: list[int]) -> np.ndarray:
-        """Distance from a point: Euclidean, or geodesic from the anchor node nearest to it."""
-        if self.alloc.metric == "euclidean":
+        """Distance from a point: straight-line, or by path from the anchor node nearest it."""
+        if self.straight:
             return np.linalg.norm(self.graph.coords() - point, axis=1)
         pts = np.array([self.graph.position(n) for n in anchor_nodes])
         near = anchor_nodes[int(np.argmin(np.linalg.norm(pts - point, axis=1)))]
@@ -98,6 +112,7 @@ def choose_target(
     exclude: Collection[int] = (),
     penalty: Callable[[np.ndarray], np.ndarray] | None = None,
     origin: int | None = None,
+    metric: str = "path",
 ) -> int | None:
     """F node `uav` should fly to next, or None when no frontier is reachable or left.
 
@@ -105,7 +120,11 @@ def choose_target(
     `penalty`: metres added to a target's score, from the (k, 3) positions of targets.
     `origin`: the node the UAV's distance is measured from (default its own): the target
     after the one it flies to now is the best one as seen from there.
+    `metric`: what scores are measured in, ``path`` lengths or the ``partition``'s metric
+    (``agent.planning_metric``).
     """
+    if metric not in PLANNING_METRICS:
+        raise ValueError(f"planning metric must be one of {PLANNING_METRICS}, got {metric!r}")
 
     def extra(nodes: list[int]) -> np.ndarray | float:
         if penalty is None:
@@ -115,7 +134,8 @@ def choose_target(
     me = graph.uav_node(uav) if origin is None else origin
     if me is None:
         raise KeyError(f"UAV {uav} has no node in the graph")
-    dist = _Dist(graph, allocation)
+    dist = (_Dist.partition(graph, allocation) if metric == "partition"
+            else _Dist(graph, allocation, straight=False))
     frontiers = _targets(graph, include_extension, exclude)
     own = [n for n in frontiers if allocation.owner.get(n) == uav]
     if own:
@@ -150,7 +170,7 @@ def assign_new_frontiers(
     owner = dict(allocation.owner)
     mine = allocation.medoid.get(uav)
     others = [m for u, m in allocation.medoid.items() if u != uav and graph.has_node(m)]
-    dist = _Dist(graph, allocation)
+    dist = _Dist.partition(graph, allocation)
     for n in new:
         if any(owner.get(nbr) == uav for nbr, _ in graph.iter_neighbors(n)):
             owner[n] = uav

@@ -3,7 +3,8 @@
 ``swarm bench paper --study NAME`` (or ``--study FILE.toml``) runs one; a flag given beside it
 overrides the study's value. The built-in studies are the readings the paper leaves open, at
 10 seeds each (issue 17): Euclidean partitioning under Loc, the planning medoid ``cell`` and
-the paper's allocation latency for Voronoi-Loc Std/Ext. A study file holds the same fields as
+the paper's allocation latency for Voronoi-Loc Std/Ext, and Euclidean-Loc with the other
+reading of the planning metric. A study file holds the same fields as
 ``Study`` (``methods``, ``comms``, ``exts`` and ``settings`` as lists of strings).
 """
 
@@ -58,6 +59,9 @@ STUDIES = {s.name: s for s in (
     Study("latency", "Voronoi-Loc Std/Ext with the paper's allocation latency (Table III's "
           "tau).", methods=("voronoi",), comms=("loc",), exts=("std", "ext"),
           settings=("agent.alloc_latency=paper",)),
+    Study("planning-partition", "The Euclidean-Loc study with targets scored in the "
+          "partition's metric, straight-line, instead of by path length.",
+          metric="euclidean", comms=("loc",), settings=("agent.planning_metric=partition",)),
 )}
 
 

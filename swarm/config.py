@@ -181,6 +181,12 @@ class AgentSettings:
     M node (the paper: UAVs act as medoids), or ``cell``, the closeness medoid of the UAV's
     Voronoi cell of G_ext (what "avoids planning toward overly peripheral regions" needs to
     mean anything for Voronoi). K-medoid parts keep their cluster medoid either way."""
+    planning_metric: str = field(default="path", metadata=_choices("path", "partition"))
+    """Distances a target's planning score is measured in. ``path`` (default; the paper:
+    Dijkstra 1 on G_uav runs "in all cases" and its matrix is what planning reads, while
+    ``agent.metric`` names how the graph is partitioned): graph path lengths, whatever the
+    partition's metric. ``partition``: the allocation's metric, so a Euclidean run scores
+    targets by straight-line distance (the previous reading). Same for geodesic runs."""
     extension_targets: bool = False
     """Whether F nodes added by an extension may be targets. Choice: no; they are undiscovered
     GES of unknown reachability that shape the partition."""

@@ -78,15 +78,32 @@ def test_the_target_after_the_current_one_is_the_best_seen_from_it() -> None:
     assert target(g, alloc, 0, origin=n["far"], exclude={n["near"]}) == n["far"]
 
 
-def test_euclidean_allocation_plans_with_euclidean_distances() -> None:
+def test_targets_are_scored_by_path_length_whatever_metric_partitioned() -> None:
     g, n = corridor()
-    # a shortcut edge makes "far" geodesically close to UAV 0, not in straight line
+    # a shortcut edge makes "far" close to UAV 0 by path, not in straight line
     g.add_edge(n["m0"], n["far"], 1.0)
     owner = {v: 0 for v in g.nodes()} | {n["m1"]: 1}
     geo = with_parts(allocate(g, "voronoi", "geodesic"), owner, {0: n["m0"], 1: n["m1"]})
     euc = with_parts(allocate(g, "voronoi", "euclidean"), owner, {0: n["m0"], 1: n["m1"]})
     assert target(g, geo, 0) == n["far"]
-    assert target(g, euc, 0) == n["near"]
+    assert target(g, euc, 0) == n["far"]  # the paper: planning reads the shortest paths
+    # the other reading: the allocation's metric, straight-line for a Euclidean one
+    assert target(g, euc, 0, metric="partition") == n["near"]
+    assert target(g, geo, 0, metric="partition") == n["far"]
+    with pytest.raises(ValueError, match="planning metric"):
+        target(g, euc, 0, metric="euclidean")
+
+
+def test_a_euclidean_fallback_measures_along_the_graph_unless_asked() -> None:
+    # UAV 0 owns no frontier; its part's centroid is at h1 (x 2). "far" (x 14) hangs on a
+    # shortcut from h1, so it is nearer by path than "mid" (x 6), not in straight line
+    g, n = corridor()
+    g.add_edge(n["h1"], n["far"], 1.0)
+    owner = {n["m0"]: 0, n["h1"]: 0, n["m1"]: 1, n["mid"]: 1, n["far"]: 1}
+    g.remove_node(n["near"])
+    alloc = with_parts(allocate(g, "voronoi", "euclidean"), owner, {0: n["h1"], 1: n["m1"]})
+    assert target(g, alloc, 0) == n["far"]
+    assert target(g, alloc, 0, metric="partition") == n["mid"]
 
 
 def test_extension_nodes_are_not_targets_by_default() -> None:

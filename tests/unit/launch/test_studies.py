@@ -18,6 +18,9 @@ def test_the_built_in_studies_are_the_issues_readings_at_ten_seeds() -> None:
         s = STUDIES[name]
         assert (s.methods, s.comms, s.exts, s.settings) == (("voronoi",), ("loc",),
                                                             ("std", "ext"), (field,))
+    straight = STUDIES["planning-partition"]
+    assert (straight.metric, straight.comms, straight.settings) == (
+        "euclidean", ("loc",), ("agent.planning_metric=partition",))
 
 
 def test_a_study_file_gives_its_fields_and_is_named_by_its_stem(tmp_path: Path) -> None:
@@ -45,7 +48,7 @@ def test_a_bad_study_file_names_the_bad_field(tmp_path: Path, text: str, message
 
 
 def test_an_unknown_study_lists_the_known_ones(tmp_path: Path) -> None:
-    with pytest.raises(StudyError, match="paper, euclidean-loc, cell, latency"):
+    with pytest.raises(StudyError, match="paper, euclidean-loc, cell, latency, planning-partition"):
         load_study("celll")
     with pytest.raises(StudyError, match="cannot read"):
         load_study(str(tmp_path / "missing.toml"))

@@ -54,6 +54,7 @@ def test_shipped_scenarios_choose_the_agent_values_of_config_py(path: Path) -> N
         ({"agent.alloc_latency": -1.0}, "agent.alloc_latency", ">= 0"),
         ({"agent.replan": "never"}, "agent.replan", "paper, immediate"),
         ({"agent.planning_medoid": "centre"}, "agent.planning_medoid", "uav, cell"),
+        ({"agent.planning_metric": "euclidean"}, "agent.planning_metric", "path, partition"),
     ],
 )
 def test_bad_fields_are_named(overrides: dict, field: str, says: str) -> None:
