@@ -5,15 +5,17 @@ report): what came before it is start-up (imports, Zenoh sessions, the kernels' 
 the rest is the run. The start-up's wall runs from the launcher's ``start`` (after the kernel
 warm-up) to that tick, with the launcher's own steps on the way (the router listening, every
 child started, its own session open), and the template's CPU (launch/zygote.py; it ends once
-it has forked them) is start-up too. ``--cold-cache`` points numba at an empty cache
-directory, so the launcher's warm-up compiles every kernel first (its wall time is shown apart:
-no process runs meanwhile).
+it has forked them) is start-up too. The launcher is this process: its row is its own CPU
+from the start on (the kernel warm-up before it excluded), as a grid's forked launcher pays
+it. ``--cold-cache`` points numba at an empty cache directory, so the launcher's warm-up
+compiles every kernel first (its wall time is shown apart: no process runs meanwhile).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -65,8 +67,9 @@ def _timed_run(run: Launch) -> dict:
         if not first_tick_wall and p.t > 0:
             first_tick_wall.append(time.monotonic() - began)
             startup.update({c.name: c.cpu for c in run.sup.children})
+            startup["launcher"] = _own_cpu() - own_began
 
-    began = time.monotonic()
+    began, own_began = time.monotonic(), _own_cpu()
     run.start()
     try:
         reason, failed = run.watch(on_progress)
@@ -77,6 +80,7 @@ def _timed_run(run: Launch) -> dict:
     cpu = {c.name: c.cpu for c in run.sup.children}  # the router relays every frame
     if run.sup.template_cpu:  # the template's CPU is all start-up: it ends once all are forked
         cpu["template"] = startup["template"] = run.sup.template_cpu
+    cpu["launcher"] = _own_cpu() - own_began
     sim = metrics["sim_time"]
     per_sim_s = {name: 1000 * s / sim if sim else 0.0 for name, s in cpu.items()}
     after = {name: 1000 * (s - startup.get(name, 0.0)) / sim if sim else 0.0
@@ -92,6 +96,12 @@ def _timed_run(run: Launch) -> dict:
         "kernel_warm_wall_s": warm_wall,
         "run_cpu_ms_per_sim_s": after,
     }
+
+
+def _own_cpu() -> float:
+    """CPU seconds of this process, every thread (its reaped children are not in it)."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
 
 
 def _restore_env(name: str, value: str | None) -> None:
