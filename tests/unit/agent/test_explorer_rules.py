@@ -16,6 +16,7 @@ its Decision's goal and path, the map's GES stages and the batches it sends its 
   peer known to be nearer flies to it.
 - Islands: a UAV whose frontiers all hang on a peer's H nodes linked only to each other
   joins them to its part of the graph at its allocation, and flies again.
+- Planning metric: the scenario's ``agent.planning_metric`` is what the planner scores in.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 from agent.explorer import Decision, Explorer
 from agent.flight import DWELL_STRIKES, LOCAL_PLAN, MAX_STALLED_LEGS, MIN_LEG_PROGRESS
 from agent.mapping import EXPLORED, FREE, FRONTIER, INFEASIBLE, encode_delta
+from agent.planner import choose_target
 from swarm import wire
 from tests.unit.agent.scenario import explorer_params
 
@@ -464,3 +466,26 @@ def test_a_uav_whose_frontiers_are_all_on_an_island_joins_it_and_flies_again():
     assert goals[10] is None and ex.graph.nodes_of_kind("F")
     assert goals[20] is not None
     assert ex.islands_joined > 0
+
+
+# ------------------------------------------------------------------ planning metric
+
+
+def test_the_explorer_scores_targets_in_the_planning_metric_it_is_given(monkeypatch) -> None:
+    """``agent.planning_metric`` reaches the planner (its two readings are tested there)."""
+    import agent.explorer
+
+    seen: list[str] = []
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["metric"])
+        return choose_target(*args, **kwargs)
+
+    monkeypatch.setattr(agent.explorer, "choose_target", spy)
+    for metric in ("path", "partition"):
+        seen.clear()
+        ex = Explorer(0, explorer_params(*BOX, metric="euclidean", planning_metric=metric),
+                      seed=0)
+        flight = list(fly(ex, inside_world(ex), np.array([2.5, 3.0, Z]), range(2)))
+        assert goal_is(ex, flight[0][1], TARGET)
+        assert seen and set(seen) == {metric}
