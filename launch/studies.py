@@ -4,8 +4,8 @@
 overrides the study's value. The built-in studies are the readings the paper leaves open, at
 10 seeds each (issue 17): Euclidean partitioning under Loc, the planning medoid ``cell`` and
 the paper's allocation latency for Voronoi-Loc Std/Ext, and Euclidean-Loc with the other
-reading of the planning metric. A study file holds the same fields as
-``Study`` (``methods``, ``comms``, ``exts`` and ``settings`` as lists of strings).
+reading of the planning metric. A study file holds the same fields as ``Study``
+(``methods``, ``comms``, ``exts`` and ``settings`` as lists of strings).
 """
 
 from __future__ import annotations
