@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from launch.supervise import Process
-from launch.zygote import Template, TemplateError
+from launch.zygote import Template, TemplateError, reap_session
 
 METHODS = ("voronoi", "kmedoids")
 METHOD_LABEL = {"voronoi": "Voronoi", "kmedoids": "K-medoid"}
@@ -223,6 +223,7 @@ def execute(spec: RunSpec, run_dir: Path, groups: ProcessGroups | None = None,
     finally:
         if groups is not None:
             groups.discard(proc)
+    reap_session(proc.pid, GRACE)  # what a launcher killed first left to this subreaper
     if reason or (groups is not None and groups.stopping.is_set()):
         # launch writes metrics.json even when stopped; a cut run must be redone, not kept.
         reason = reason or "grid interrupted"

@@ -28,6 +28,7 @@ loaded earlier.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import ctypes
 import importlib
 import json
@@ -189,6 +190,46 @@ def proc_cpu(pid: int, children: bool = False) -> float:
     if children:
         ticks += int(fields[13]) + int(fields[14])
     return ticks / _CLOCK_TICKS
+
+
+def _session_children(session: int) -> list[int]:
+    """This process's children in ``session`` (from /proc; after the ")" of the command name
+    come state, ppid, pgrp, session)."""
+    me, out = os.getpid(), []
+    try:
+        entries = list(os.scandir("/proc"))
+    except OSError:
+        return out  # no /proc: no subreaper either (Linux only)
+    for entry in entries:
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = Path(entry.path, "stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue  # gone meanwhile
+        if int(fields[1]) == me and int(fields[3]) == session:
+            out.append(int(entry.name))
+    return out
+
+
+def reap_session(session: int, timeout: float) -> int:
+    """Wait for the processes of a finished launch's ``session`` that were re-parented to this
+    process (a subreaper) because the launcher died first; returns how many. They die of
+    PDEATHSIG; one still alive after ``timeout`` is killed. Unwaited for, each would stay a
+    zombie of this process until it ends (a grid: hours)."""
+    end, reaped = time.monotonic() + timeout, 0
+    while pids := _session_children(session):
+        for pid in pids:
+            if time.monotonic() >= end:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
+            try:
+                done, _ = os.waitpid(pid, 0 if time.monotonic() >= end else os.WNOHANG)
+            except ChildProcessError:
+                done = pid  # waited for elsewhere
+            reaped += int(done == pid)
+        time.sleep(0.05)
+    return reaped
 
 
 def _prctl(option: int, value: int) -> int:
