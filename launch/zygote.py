@@ -195,7 +195,8 @@ def proc_cpu(pid: int, children: bool = False) -> float:
 def _session_children(session: int) -> list[int]:
     """This process's children in ``session`` (from /proc; after the ")" of the command name
     come state, ppid, pgrp, session)."""
-    me, out = os.getpid(), []
+    me = os.getpid()
+    out: list[int] = []
     try:
         entries = list(os.scandir("/proc"))
     except OSError:
