@@ -182,9 +182,8 @@ class ForkedChild:
 def proc_cpu(pid: int, children: bool = False) -> float:
     """User + system CPU seconds of a live process from /proc (with ``children``: plus those
     of its children it has waited for); 0.0 once it is gone."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except (OSError, IndexError):
+    fields = _stat_fields(pid)
+    if fields is None:
         return 0.0
     ticks = int(fields[11]) + int(fields[12])
     if children:
@@ -192,25 +191,24 @@ def proc_cpu(pid: int, children: bool = False) -> float:
     return ticks / _CLOCK_TICKS
 
 
-def _session_children(session: int) -> list[int]:
-    """This process's children in ``session`` (from /proc; after the ")" of the command name
-    come state, ppid, pgrp, session)."""
-    me = os.getpid()
-    out: list[int] = []
+def _stat_fields(pid: int) -> list[str] | None:
+    """The fields of /proc/<pid>/stat after the ")" closing the command name (state, ppid,
+    pgrp, session, ...), or None once the process is gone."""
     try:
-        entries = list(os.scandir("/proc"))
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+
+
+def _session_children(session: int) -> list[int]:
+    """This process's children in ``session``, from /proc."""
+    try:
+        pids = [int(e.name) for e in os.scandir("/proc") if e.name.isdigit()]
     except OSError:
-        return out  # no /proc: no subreaper either (Linux only)
-    for entry in entries:
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = Path(entry.path, "stat").read_text().rsplit(")", 1)[1].split()
-        except (OSError, IndexError):
-            continue  # gone meanwhile
-        if int(fields[1]) == me and int(fields[3]) == session:
-            out.append(int(entry.name))
-    return out
+        return []  # no /proc: no subreaper either (Linux only)
+    me = os.getpid()
+    return [pid for pid in pids if (f := _stat_fields(pid)) is not None
+            and int(f[1]) == me and int(f[3]) == session]
 
 
 def reap_session(session: int, timeout: float) -> int:
@@ -221,11 +219,12 @@ def reap_session(session: int, timeout: float) -> int:
     end, reaped = time.monotonic() + timeout, 0
     while pids := _session_children(session):
         for pid in pids:
-            if time.monotonic() >= end:
+            late = time.monotonic() >= end
+            if late:
                 with contextlib.suppress(ProcessLookupError):
                     os.kill(pid, signal.SIGKILL)
             try:
-                done, _ = os.waitpid(pid, 0 if time.monotonic() >= end else os.WNOHANG)
+                done, _ = os.waitpid(pid, 0 if late else os.WNOHANG)
             except ChildProcessError:
                 done = pid  # waited for elsewhere
             reaped += int(done == pid)

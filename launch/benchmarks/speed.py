@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import tempfile
 import time
 from pathlib import Path
@@ -24,6 +23,7 @@ import typer
 
 from launch import kernel_cache
 from launch.run import Launch, Progress, write_metrics
+from launch.zygote import proc_cpu
 from swarm import config
 from swarm.cliutil import shipped_scenario
 
@@ -99,9 +99,8 @@ def _timed_run(run: Launch) -> dict:
 
 
 def _own_cpu() -> float:
-    """CPU seconds of this process, every thread (its reaped children are not in it)."""
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    return usage.ru_utime + usage.ru_stime
+    """CPU seconds of this process, every thread, as every other row is read."""
+    return proc_cpu(os.getpid())
 
 
 def _restore_env(name: str, value: str | None) -> None:
